@@ -1,0 +1,5 @@
+import sys
+
+from facegeo.cli import main
+
+sys.exit(main())

@@ -1,0 +1,69 @@
+"""Exception types. Every error facegeo raises on bad input is a `FacegeoError`.
+
+Messages name the file (or array, or config key) and the problem, so that a
+user can act on them without reading a traceback.
+"""
+
+from __future__ import annotations
+
+
+class FacegeoError(Exception):
+    """Base class of all facegeo errors."""
+
+
+class MeshReadError(FacegeoError):
+    """A mesh file cannot be read: missing, empty, truncated, malformed or unsupported."""
+
+
+class MeshError(FacegeoError):
+    """A mesh is unusable: wrong shapes, non-finite coordinates, bad indices, no triangles."""
+
+
+class ManifestError(FacegeoError):
+    """A scan table (manifest) is malformed: columns, ids, paths."""
+
+
+class ModelFileError(FacegeoError):
+    """A morphable-model file is missing arrays or has inconsistent shapes."""
+
+
+class PreprocessError(FacegeoError):
+    """Pre-processing cannot produce a usable facial surface."""
+
+
+class LandmarkError(FacegeoError):
+    """The nose tip or the canonical frame cannot be found."""
+
+
+class SurfaceDistanceError(FacegeoError):
+    """Surface distances cannot be computed (unknown method, bad source, disconnected mesh)."""
+
+
+class LevelCurveError(FacegeoError):
+    """A level set is not a single closed curve around the nose tip.
+
+    Attributes
+    ----------
+    level : float or None
+        The offending level, mm.
+    suggested_max_level : float or None
+        The largest maximum level `L` for which every level would be a closed loop, mm.
+    """
+
+    def __init__(self, message: str, level: float | None = None,
+                 suggested_max_level: float | None = None):
+        super().__init__(message)
+        self.level = level
+        self.suggested_max_level = suggested_max_level
+
+
+class StoreError(FacegeoError):
+    """A Zarr store is missing, incomplete or has an unexpected layout."""
+
+
+class GeometryError(FacegeoError):
+    """Inputs to the curve or face geometry have wrong shapes or are not on the space."""
+
+
+class ConfigError(FacegeoError):
+    """A configuration value is invalid."""
