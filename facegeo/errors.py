@@ -67,3 +67,15 @@ class GeometryError(FacegeoError):
 
 class ConfigError(FacegeoError):
     """A configuration value is invalid."""
+
+
+class RecognitionError(FacegeoError):
+    """Inputs to a recognition protocol are inconsistent (shapes, ids, empty gallery)."""
+
+
+class BaselineError(FacegeoError):
+    """The rigid-alignment baseline distance cannot be computed (empty mesh, bad parameters)."""
+
+
+class ReportError(FacegeoError):
+    """A figure or report cannot be written from the given inputs."""
