@@ -1,0 +1,466 @@
+"""Recognition protocols on a distance matrix: identification (CMC, rank-1) and verification
+(ROC, EER, verification rate at a fixed false-accept rate).
+
+Pure numpy and pandas. Distances are dissimilarities: smaller means more alike.
+
+Protocols (method.md section 6):
+
+- **Identification**: the gallery holds one scan per subject, of the gallery expression
+  (``"neutral"`` by default; when a subject has several, the first by ``scan_id`` in string
+  order); every other scan is a probe. A probe's rank is the position of its own subject's
+  gallery scan among all gallery scans ordered by distance to the probe. The CMC gives, for
+  each rank ``r``, the fraction of probes whose rank is at most ``r``; the rank-1 rate is
+  ``CMC(1)``. Probes whose subject has no gallery scan cannot be identified in a closed set
+  and are left out (and counted, ``n_probes_excluded``).
+- **Verification**: every unordered pair of distinct scans, genuine when both belong to the
+  same subject, impostor otherwise. A pair is accepted at threshold ``t`` when its distance is
+  ``<= t``. The ROC lists, for every distinct distance used as a threshold, the false-accept
+  rate (fraction of impostor pairs accepted) and the verification rate (fraction of genuine
+  pairs accepted), starting from ``(0, 0)``.
+- **Identification against means**: a (probes x subjects) matrix of distances from each probe
+  to each subject's mean; the caller supplies the distance to the probe's own subject's mean
+  computed without the probe (leave one out), see `leave_one_out_mean_distances`.
+
+Ties are handled deterministically and pessimistically: a probe's rank counts every impostor
+gallery entry at a distance ``<=`` the genuine one as ranked ahead of it (so a constant
+distance matrix gives every probe rank ``n_gallery`` and a rank-1 rate of 0). In the ROC,
+pairs with equal distances are accepted together at one threshold, so ties produce one
+diagonal ROC segment, never an order-dependent staircase.
+
+Interpolation: the ROC is treated as the polyline through its points. The equal error rate is
+where that polyline crosses ``FAR = 1 - VR`` (linear interpolation between the two ROC points
+that bracket the crossing; on a segment FAR and FRR are both linear in the segment parameter,
+so the value is exact for the polyline). The verification rate at a target FAR is the largest
+VR on the polyline at ``FAR <= target``: the top of any vertical segment at FAR below the
+target, or the linear interpolation inside the segment that crosses the target. With fewer
+than ``1 / target`` impostor pairs the target lies inside the first segment, so the value is
+an interpolation between the VR at FAR 0 and at the first impostor accept; ``n_impostor`` is
+reported with it so that a reader can judge.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from facegeo.errors import RecognitionError
+
+SCAN_COLUMNS = ("scan_id", "subject", "expression")
+
+
+# --------------------------------------------------------------------------- validation
+
+
+def _check_matrix(distances: np.ndarray, name: str = "distances",
+                  square: bool = True) -> np.ndarray:
+    d = np.asarray(distances, dtype=np.float64)
+    if d.ndim != 2:
+        raise RecognitionError(f"{name}: expected a 2-D matrix, got shape {d.shape}")
+    if square and d.shape[0] != d.shape[1]:
+        raise RecognitionError(f"{name}: expected a square matrix, got shape {d.shape}")
+    if not np.isfinite(d).all():
+        bad = np.argwhere(~np.isfinite(d))[0]
+        raise RecognitionError(
+            f"{name}: non-finite entry at row {int(bad[0])}, column {int(bad[1])}")
+    return d
+
+
+def _check_scans(scans: pd.DataFrame, n: int) -> pd.DataFrame:
+    if not isinstance(scans, pd.DataFrame):
+        scans = pd.DataFrame(scans)
+    missing = [c for c in SCAN_COLUMNS if c not in scans.columns]
+    if missing:
+        raise RecognitionError(f"scan table: missing columns {missing}")
+    if len(scans) != n:
+        raise RecognitionError(
+            f"scan table: {len(scans)} rows but the distance matrix has {n} rows")
+    scans = scans.reset_index(drop=True).copy()
+    for c in SCAN_COLUMNS:
+        scans[c] = scans[c].astype(str)
+    dup = scans["scan_id"][scans["scan_id"].duplicated()]
+    if len(dup):
+        raise RecognitionError(f"scan table: duplicated scan_id {dup.iloc[0]!r}")
+    return scans
+
+
+# --------------------------------------------------------------------------- ranks and CMC
+
+
+def genuine_ranks(distances: np.ndarray, genuine: np.ndarray) -> np.ndarray:
+    """Rank of the genuine gallery entry of each probe, ties counted against it.
+
+    Parameters
+    ----------
+    distances : (p, g) float
+        Distance from each probe to each gallery entry.
+    genuine : (p,) int
+        Column of each probe's genuine gallery entry.
+
+    Returns
+    -------
+    (p,) int
+        ``1 + #{j != genuine : d[i, j] <= d[i, genuine]}``; 1 is a correct first match.
+    """
+    d = _check_matrix(distances, square=False)
+    genuine = np.asarray(genuine, dtype=np.int64)
+    if genuine.shape != (d.shape[0],):
+        raise RecognitionError(f"genuine: expected shape ({d.shape[0]},), got {genuine.shape}")
+    if len(genuine) and (genuine.min() < 0 or genuine.max() >= d.shape[1]):
+        raise RecognitionError("genuine: column index out of range")
+    rows = np.arange(d.shape[0])
+    own = d[rows, genuine]
+    ahead = (d <= own[:, None]).sum(axis=1) - 1  # minus the genuine entry itself
+    return (1 + ahead).astype(np.int64)
+
+
+def cmc_curve(ranks: np.ndarray, n_gallery: int) -> pd.DataFrame:
+    """Cumulative match characteristic from genuine ranks.
+
+    Parameters
+    ----------
+    ranks : (p,) int
+        Genuine ranks, ``1 <= rank <= n_gallery``.
+    n_gallery : int
+
+    Returns
+    -------
+    DataFrame
+        Columns ``rank`` (1 .. n_gallery) and ``rate`` (fraction of probes with rank <= r).
+    """
+    ranks = np.asarray(ranks, dtype=np.int64)
+    r = np.arange(1, n_gallery + 1)
+    if len(ranks) == 0:
+        raise RecognitionError("cmc: no probes")
+    counts = np.bincount(ranks, minlength=n_gallery + 1)[1: n_gallery + 1]
+    return pd.DataFrame({"rank": r, "rate": np.cumsum(counts) / len(ranks)})
+
+
+# --------------------------------------------------------------------------- identification
+
+
+def choose_gallery(scans: pd.DataFrame, gallery_expression: str = "neutral") -> pd.Series:
+    """One gallery scan per subject: the first scan (by ``scan_id``) of `gallery_expression`.
+
+    Parameters
+    ----------
+    scans : DataFrame
+        Columns ``scan_id``, ``subject``, ``expression``.
+    gallery_expression : str
+
+    Returns
+    -------
+    Series
+        Index: subject (sorted); values: the row position of its gallery scan in `scans`.
+    """
+    scans = scans.reset_index(drop=True)
+    sel = scans[scans["expression"].astype(str) == str(gallery_expression)]
+    if sel.empty:
+        raise RecognitionError(
+            f"gallery: no scan with expression {gallery_expression!r} "
+            f"(expressions present: {sorted(scans['expression'].astype(str).unique())})")
+    sel = sel.assign(_pos=sel.index).sort_values(["subject", "scan_id"], kind="stable")
+    first = sel.groupby("subject", sort=True)["_pos"].first()
+    return first.astype(np.int64)
+
+
+def identification(distances: np.ndarray, scans: pd.DataFrame,
+                   gallery_expression: str = "neutral") -> dict[str, Any]:
+    """Closed-set identification, one gallery scan per subject, every other scan a probe.
+
+    Parameters
+    ----------
+    distances : (n, n) float
+        Distances between all scans (rows and columns in the order of `scans`).
+    scans : DataFrame
+        ``n`` rows with columns ``scan_id``, ``subject``, ``expression``.
+    gallery_expression : str
+        Expression of the gallery scans.
+
+    Returns
+    -------
+    dict
+        ``rank1`` (float), ``cmc`` (DataFrame rank, rate), ``ranks`` (DataFrame scan_id,
+        subject, rank), ``gallery`` (list of gallery scan ids), ``n_gallery``, ``n_probes``,
+        ``n_probes_excluded`` (probes of subjects without a gallery scan).
+    """
+    d = _check_matrix(distances)
+    scans = _check_scans(scans, d.shape[0])
+    gallery = choose_gallery(scans, gallery_expression)
+    gpos = gallery.to_numpy()
+    gsubjects = gallery.index.to_numpy().astype(str)
+    is_gallery = np.zeros(len(scans), dtype=bool)
+    is_gallery[gpos] = True
+    subject_col = {s: j for j, s in enumerate(gsubjects)}
+    probe_mask = ~is_gallery & scans["subject"].isin(subject_col).to_numpy()
+    excluded = int((~is_gallery & ~probe_mask).sum())
+    probes = np.flatnonzero(probe_mask)
+    if len(probes) == 0:
+        raise RecognitionError("identification: no probe scans (every scan is in the gallery)")
+    genuine = np.array([subject_col[s] for s in scans["subject"].to_numpy()[probes]])
+    ranks = genuine_ranks(d[np.ix_(probes, gpos)], genuine)
+    cmc = cmc_curve(ranks, len(gpos))
+    return {
+        "rank1": float(cmc["rate"].iloc[0]),
+        "cmc": cmc,
+        "ranks": pd.DataFrame({"scan_id": scans["scan_id"].to_numpy()[probes],
+                               "subject": scans["subject"].to_numpy()[probes],
+                               "rank": ranks}),
+        "gallery": scans["scan_id"].to_numpy()[gpos].tolist(),
+        "n_gallery": int(len(gpos)),
+        "n_probes": int(len(probes)),
+        "n_probes_excluded": excluded,
+    }
+
+
+def identification_against_means(distances: np.ndarray, probe_subjects, subjects,
+                                 probe_ids=None) -> dict[str, Any]:
+    """Identification of probes against one mean per subject.
+
+    Parameters
+    ----------
+    distances : (p, s) float
+        Distance from each probe to each subject's mean. For the probe's own subject the
+        entry must come from a mean computed without the probe (see
+        `leave_one_out_mean_distances`); this function cannot check that.
+    probe_subjects : (p,) str
+        Subject of each probe.
+    subjects : (s,) str
+        Subject of each column.
+    probe_ids : (p,) str, optional
+        Probe scan ids, for the per-probe table.
+
+    Returns
+    -------
+    dict
+        ``rank1``, ``cmc``, ``ranks``, ``n_gallery`` (= s), ``n_probes``.
+    """
+    d = _check_matrix(distances, "mean distances", square=False)
+    subjects = [str(s) for s in subjects]
+    probe_subjects = [str(s) for s in probe_subjects]
+    if len(subjects) != d.shape[1]:
+        raise RecognitionError(
+            f"mean distances: {d.shape[1]} columns but {len(subjects)} subjects")
+    if len(set(subjects)) != len(subjects):
+        raise RecognitionError("mean distances: subjects are not unique")
+    if len(probe_subjects) != d.shape[0]:
+        raise RecognitionError(
+            f"mean distances: {d.shape[0]} rows but {len(probe_subjects)} probe subjects")
+    col = {s: j for j, s in enumerate(subjects)}
+    unknown = [s for s in probe_subjects if s not in col]
+    if unknown:
+        raise RecognitionError(f"mean distances: probe subject {unknown[0]!r} has no mean")
+    genuine = np.array([col[s] for s in probe_subjects], dtype=np.int64)
+    ranks = genuine_ranks(d, genuine)
+    cmc = cmc_curve(ranks, d.shape[1])
+    ids = list(probe_ids) if probe_ids is not None else list(range(d.shape[0]))
+    return {
+        "rank1": float(cmc["rate"].iloc[0]),
+        "cmc": cmc,
+        "ranks": pd.DataFrame({"scan_id": ids, "subject": probe_subjects, "rank": ranks}),
+        "n_gallery": int(d.shape[1]),
+        "n_probes": int(d.shape[0]),
+    }
+
+
+def leave_one_out_mean_distances(to_means: np.ndarray, to_own_loo_mean: np.ndarray,
+                                 probe_subjects, subjects) -> np.ndarray:
+    """Assemble the (probes x subjects) matrix used by `identification_against_means`.
+
+    Parameters
+    ----------
+    to_means : (p, s) float
+        Distance from each probe to each subject's mean over all of that subject's scans.
+    to_own_loo_mean : (p,) float
+        Distance from each probe to its own subject's mean computed without the probe.
+    probe_subjects : (p,) str
+    subjects : (s,) str
+
+    Returns
+    -------
+    (p, s) float
+        `to_means` with each probe's own-subject entry replaced by `to_own_loo_mean`.
+    """
+    d = _check_matrix(to_means, "to_means", square=False).copy()
+    loo = np.asarray(to_own_loo_mean, dtype=np.float64)
+    if loo.shape != (d.shape[0],):
+        raise RecognitionError(f"to_own_loo_mean: expected shape ({d.shape[0]},), got {loo.shape}")
+    col = {str(s): j for j, s in enumerate(subjects)}
+    cols = np.array([col[str(s)] for s in probe_subjects], dtype=np.int64)
+    d[np.arange(d.shape[0]), cols] = loo
+    return d
+
+
+# --------------------------------------------------------------------------- verification
+
+
+def pair_labels(distances: np.ndarray, subjects) -> tuple[np.ndarray, np.ndarray]:
+    """Distances and genuine flags of every unordered pair ``i < j``.
+
+    Parameters
+    ----------
+    distances : (n, n) float
+        Read from the upper triangle only.
+    subjects : (n,) str
+
+    Returns
+    -------
+    scores : (n (n - 1) / 2,) float
+    genuine : (n (n - 1) / 2,) bool
+    """
+    d = _check_matrix(distances)
+    subjects = np.asarray([str(s) for s in subjects])
+    if len(subjects) != d.shape[0]:
+        raise RecognitionError(f"subjects: {len(subjects)} entries for a {d.shape} matrix")
+    i, j = np.triu_indices(d.shape[0], k=1)
+    return d[i, j], subjects[i] == subjects[j]
+
+
+def roc_curve(scores: np.ndarray, genuine: np.ndarray) -> pd.DataFrame:
+    """ROC of a distance score: accept a pair when its distance is ``<= t``.
+
+    Parameters
+    ----------
+    scores : (m,) float
+        Pair distances.
+    genuine : (m,) bool
+        Whether each pair is genuine.
+
+    Returns
+    -------
+    DataFrame
+        Columns ``threshold``, ``far``, ``vr``; first row ``(-inf, 0, 0)``, then one row per
+        distinct score in increasing order; non-decreasing in ``far`` and ``vr``.
+    """
+    scores = np.asarray(scores, dtype=np.float64)
+    genuine = np.asarray(genuine, dtype=bool)
+    n_gen, n_imp = int(genuine.sum()), int((~genuine).sum())
+    if n_gen == 0:
+        raise RecognitionError("verification: no genuine pairs (every subject has one scan)")
+    if n_imp == 0:
+        raise RecognitionError("verification: no impostor pairs (only one subject)")
+    thresholds, inverse = np.unique(scores, return_inverse=True)
+    gen_counts = np.bincount(inverse[genuine], minlength=len(thresholds))
+    imp_counts = np.bincount(inverse[~genuine], minlength=len(thresholds))
+    far = np.concatenate([[0.0], np.cumsum(imp_counts) / n_imp])
+    vr = np.concatenate([[0.0], np.cumsum(gen_counts) / n_gen])
+    return pd.DataFrame({"threshold": np.concatenate([[-np.inf], thresholds]),
+                         "far": far, "vr": vr})
+
+
+def equal_error_rate(roc: pd.DataFrame) -> float:
+    """Where the ROC polyline crosses ``FAR = 1 - VR`` (linear interpolation).
+
+    Parameters
+    ----------
+    roc : DataFrame
+        As returned by `roc_curve`.
+
+    Returns
+    -------
+    float
+        The equal error rate, in [0, 1].
+    """
+    far = roc["far"].to_numpy()
+    frr = 1.0 - roc["vr"].to_numpy()
+    f = far - frr  # non-decreasing: -1 at the start, +1 at the end
+    k = int(np.argmax(f >= 0))  # first point at or past the crossing (f[-1] = 1 >= 0)
+    if f[k] == 0 or k == 0:
+        return float(far[k])
+    a = -f[k - 1] / (f[k] - f[k - 1])  # f[k-1] < 0 <= f[k]
+    return float(far[k - 1] + a * (far[k] - far[k - 1]))
+
+
+def vr_at_far(roc: pd.DataFrame, target: float) -> float:
+    """Largest verification rate on the ROC polyline at ``FAR <= target``.
+
+    Parameters
+    ----------
+    roc : DataFrame
+        As returned by `roc_curve`.
+    target : float
+        False-accept rate, in [0, 1].
+
+    Returns
+    -------
+    float
+    """
+    if not 0.0 <= target <= 1.0:
+        raise RecognitionError(f"target FAR {target} outside [0, 1]")
+    far = roc["far"].to_numpy()
+    vr = roc["vr"].to_numpy()
+    best = float(vr[far <= target].max())  # far[0] = 0, so never empty
+    k = int(np.searchsorted(far, target, side="right"))  # first point with far > target
+    if k < len(far):
+        a = (target - far[k - 1]) / (far[k] - far[k - 1])
+        best = max(best, float(vr[k - 1] + a * (vr[k] - vr[k - 1])))
+    return best
+
+
+def verification(distances: np.ndarray, scans: pd.DataFrame,
+                 far_target: float = 0.001) -> dict[str, Any]:
+    """Verification over all unordered pairs of scans.
+
+    Parameters
+    ----------
+    distances : (n, n) float
+    scans : DataFrame
+        Columns ``scan_id``, ``subject``, ``expression``.
+    far_target : float
+        FAR at which the verification rate is read.
+
+    Returns
+    -------
+    dict
+        ``roc`` (DataFrame threshold, far, vr), ``eer``, ``vr_at_far`` (float), ``far_target``,
+        ``n_pairs``, ``n_genuine``, ``n_impostor``.
+    """
+    d = _check_matrix(distances)
+    scans = _check_scans(scans, d.shape[0])
+    scores, genuine = pair_labels(d, scans["subject"].to_numpy())
+    roc = roc_curve(scores, genuine)
+    return {
+        "roc": roc,
+        "eer": equal_error_rate(roc),
+        "vr_at_far": vr_at_far(roc, far_target),
+        "far_target": float(far_target),
+        "n_pairs": int(len(scores)),
+        "n_genuine": int(genuine.sum()),
+        "n_impostor": int((~genuine).sum()),
+    }
+
+
+# --------------------------------------------------------------------------- one method
+
+
+def evaluate(distances: np.ndarray, scans: pd.DataFrame, gallery_expression: str = "neutral",
+             far_target: float = 0.001) -> tuple[dict[str, Any], pd.DataFrame, pd.DataFrame]:
+    """Identification and verification of one distance matrix.
+
+    Returns
+    -------
+    summary : dict
+        ``rank1``, ``eer``, ``vr_at_far_<target>`` (e.g. ``vr_at_far_0.001``), ``n_gallery``,
+        ``n_probes``, ``n_probes_excluded``, ``n_pairs``, ``n_genuine``, ``n_impostor``,
+        ``gallery_expression``; plain Python types (JSON-ready).
+    cmc : DataFrame
+        ``rank``, ``rate``.
+    roc : DataFrame
+        ``threshold``, ``far``, ``vr``.
+    """
+    ident = identification(distances, scans, gallery_expression)
+    verif = verification(distances, scans, far_target)
+    summary = {
+        "rank1": ident["rank1"],
+        "eer": verif["eer"],
+        f"vr_at_far_{far_target:g}": verif["vr_at_far"],
+        "n_gallery": ident["n_gallery"],
+        "n_probes": ident["n_probes"],
+        "n_probes_excluded": ident["n_probes_excluded"],
+        "n_pairs": verif["n_pairs"],
+        "n_genuine": verif["n_genuine"],
+        "n_impostor": verif["n_impostor"],
+        "gallery_expression": str(gallery_expression),
+    }
+    return summary, ident["cmc"], verif["roc"]

@@ -1,0 +1,192 @@
+"""Recognition protocols against hand-computed cases."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from facegeo.errors import RecognitionError
+from facegeo.recognition import (choose_gallery, cmc_curve, equal_error_rate, evaluate,
+                                 genuine_ranks, identification, identification_against_means,
+                                 leave_one_out_mean_distances, roc_curve, verification,
+                                 vr_at_far)
+
+
+def table(subjects, expressions, ids=None):
+    ids = ids or [f"{s}_{e}" for s, e in zip(subjects, expressions)]
+    return pd.DataFrame({"scan_id": ids, "subject": subjects, "expression": expressions})
+
+
+def symmetric(upper: dict, n: int) -> np.ndarray:
+    d = np.zeros((n, n))
+    for (i, j), v in upper.items():
+        d[i, j] = d[j, i] = v
+    return d
+
+
+# Six scans: subjects A, B, C with a neutral and a smile each.
+SCANS6 = table(["A", "A", "B", "B", "C", "C"],
+               ["neutral", "smile", "neutral", "smile", "neutral", "smile"])
+# Hand-made distances. Gallery: rows 0 (A), 2 (B), 4 (C); probes: 1 (A), 3 (B), 5 (C).
+#  probe A_smile: to A 1.0, B 3.0, C 4.0       -> rank 1
+#  probe B_smile: to A 2.0, B 2.5, C 5.0       -> rank 2
+#  probe C_smile: to A 6.0, B 1.5, C 7.0       -> rank 3
+D6 = symmetric({
+    (0, 1): 1.0, (1, 2): 3.0, (1, 4): 4.0,
+    (0, 3): 2.0, (2, 3): 2.5, (3, 4): 5.0,
+    (0, 5): 6.0, (2, 5): 1.5, (4, 5): 7.0,
+    (0, 2): 8.0, (0, 4): 9.0, (2, 4): 10.0,
+    (1, 3): 11.0, (1, 5): 12.0, (3, 5): 13.0,
+}, 6)
+
+
+def test_identification_hand_computed():
+    out = identification(D6, SCANS6)
+    assert out["gallery"] == ["A_neutral", "B_neutral", "C_neutral"]
+    assert list(out["ranks"]["rank"]) == [1, 2, 3]
+    assert out["rank1"] == pytest.approx(1 / 3)
+    assert list(out["cmc"]["rate"]) == pytest.approx([1 / 3, 2 / 3, 1.0])
+    assert (out["n_gallery"], out["n_probes"], out["n_probes_excluded"]) == (3, 3, 0)
+
+
+def test_verification_hand_computed():
+    out = verification(D6, SCANS6)
+    assert (out["n_pairs"], out["n_genuine"], out["n_impostor"]) == (15, 3, 12)
+    roc = out["roc"]
+    # genuine distances 1, 2.5, 7; impostors 1.5, 2, 3, 4, 5, 6, 8, ..., 13
+    at = dict(zip(roc["threshold"], zip(roc["far"], roc["vr"])))
+    assert at[1.0] == pytest.approx((0.0, 1 / 3))
+    assert at[2.5] == pytest.approx((2 / 12, 2 / 3))
+    assert at[7.0] == pytest.approx((6 / 12, 1.0))
+    # f = FAR - FRR: at t=3: far 3/12, frr 1/3 -> f < 0; at t=4: far 4/12 = frr 1/3 -> EER 1/3
+    assert out["eer"] == pytest.approx(1 / 3)
+    # FAR 0.001 lies in the first segment (0, 1/3) -> (1/12, 1/3): VR 1/3
+    assert out["vr_at_far"] == pytest.approx(1 / 3)
+
+
+def test_eer_interpolates_inside_a_segment():
+    # genuine 0, 2 ; impostor 1, 3.  ROC: (0,0) t0:(0,.5) t1:(.5,.5) t2:(.5,1) t3:(1,1)
+    roc = roc_curve(np.array([0.0, 2.0, 1.0, 3.0]), np.array([True, True, False, False]))
+    assert list(roc["far"]) == [0, 0, 0.5, 0.5, 1.0]
+    assert list(roc["vr"]) == [0, 0.5, 0.5, 1.0, 1.0]
+    # f: -1, -0.5, 0, ... -> crossing exactly at the t1 point, EER 0.5
+    assert equal_error_rate(roc) == pytest.approx(0.5)
+    # genuine 0, 1.5 ; impostor 1 (x1), 2 (x3): ROC (0,0) (0,.5) (.25,.5) (.25,1) (1,1)
+    roc = roc_curve(np.array([0.0, 1.5, 1.0, 2.0, 2.0, 2.0]),
+                    np.array([True, True, False, False, False, False]))
+    # f at (.25, .5) = .25 - .5 = -.25 ; at (.25, 1) = .25 >= 0: vertical segment at FAR .25
+    assert equal_error_rate(roc) == pytest.approx(0.25)
+    # a genuinely sloped crossing: tie of one genuine and one impostor at the same distance
+    roc = roc_curve(np.array([1.0, 1.0]), np.array([True, False]))
+    # ROC (0,0) -> (1,1): crossing FAR = 1 - VR at 0.5
+    assert equal_error_rate(roc) == pytest.approx(0.5)
+    assert vr_at_far(roc, 0.2) == pytest.approx(0.2)
+
+
+def test_vr_at_far_interpolation_and_vertical_segments():
+    roc = pd.DataFrame({"threshold": [-np.inf, 1, 2, 3], "far": [0, 0.0, 0.002, 1.0],
+                        "vr": [0, 0.4, 0.8, 1.0]})
+    assert vr_at_far(roc, 0.001) == pytest.approx(0.6)  # halfway along 0.4 -> 0.8
+    assert vr_at_far(roc, 0.0) == pytest.approx(0.4)    # top of the vertical segment at 0
+    assert vr_at_far(roc, 0.002) == pytest.approx(0.8)
+    with pytest.raises(RecognitionError):
+        vr_at_far(roc, 1.5)
+
+
+def test_perfect_separation():
+    rng = np.random.default_rng(0)
+    subjects = np.repeat(np.arange(8), 4).astype(str)
+    expressions = np.tile(["neutral", "smile", "frown", "angry"], 8)
+    same = subjects[:, None] == subjects[None, :]
+    d = np.where(same, rng.uniform(0, 1, (32, 32)), rng.uniform(2, 3, (32, 32)))
+    d = np.triu(d, 1)
+    d = d + d.T
+    summary, cmc, roc = evaluate(d, table(list(subjects), list(expressions)))
+    assert summary["rank1"] == 1.0
+    assert summary["eer"] == 0.0
+    assert summary["vr_at_far_0.001"] == 1.0
+    assert (cmc["rate"] == 1.0).all()
+    assert summary["n_gallery"] == 8 and summary["n_probes"] == 24
+    assert summary["n_pairs"] == 32 * 31 // 2
+    assert summary["n_genuine"] == 8 * 6
+
+
+def test_random_matrix_eer_near_half():
+    rng = np.random.default_rng(12345)
+    n = 400
+    subjects = np.repeat(np.arange(100), 4).astype(str)
+    expressions = np.tile(["neutral", "smile", "frown", "angry"], 100)
+    d = rng.uniform(size=(n, n))
+    d = np.triu(d, 1)
+    d = d + d.T
+    summary, cmc, roc = evaluate(d, table(list(subjects), list(expressions)))
+    assert abs(summary["eer"] - 0.5) < 0.03
+    # random identification: rank-1 about 1 / 100, CMC roughly linear in rank
+    assert summary["rank1"] < 0.05
+    assert abs(cmc["rate"].iloc[49] - 0.5) < 0.1
+    assert summary["vr_at_far_0.001"] < 0.02
+
+
+def test_ties_are_pessimistic_and_deterministic():
+    d = np.ones((4, 4))
+    np.fill_diagonal(d, 0)
+    scans = table(["A", "A", "B", "B"], ["neutral", "smile", "neutral", "smile"])
+    out = identification(d, scans)
+    assert list(out["ranks"]["rank"]) == [2, 2]
+    assert out["rank1"] == 0.0
+    ver = verification(d, scans)
+    # every pair at one threshold: the ROC is the diagonal, EER 0.5
+    assert ver["eer"] == pytest.approx(0.5)
+    assert genuine_ranks(np.array([[1.0, 1.0, 0.5]]), np.array([0]))[0] == 3
+
+
+def test_gallery_choice_first_by_scan_id_and_expression_option():
+    scans = table(["A", "A", "A", "B", "B"], ["neutral", "neutral", "smile", "smile", "neutral"],
+                  ids=["a2", "a1", "a3", "b1", "b2"])
+    g = choose_gallery(scans)
+    assert scans["scan_id"][g["A"]] == "a1" and scans["scan_id"][g["B"]] == "b2"
+    g = choose_gallery(scans, "smile")
+    assert scans["scan_id"][g["A"]] == "a3" and scans["scan_id"][g["B"]] == "b1"
+    with pytest.raises(RecognitionError, match="expression 'scared'"):
+        choose_gallery(scans, "scared")
+
+
+def test_probes_without_gallery_subject_are_excluded():
+    scans = table(["A", "A", "B", "B", "C"], ["neutral", "smile", "neutral", "smile", "smile"])
+    d = np.full((5, 5), 5.0)
+    np.fill_diagonal(d, 0)
+    d[0, 1] = d[1, 0] = 1
+    d[2, 3] = d[3, 2] = 1
+    out = identification(d, scans)
+    assert out["n_probes"] == 2 and out["n_probes_excluded"] == 1
+    assert out["rank1"] == 1.0
+
+
+def test_means_identification_and_leave_one_out():
+    # probes p0 (A), p1 (B), p2 (A); subjects A, B
+    full = np.array([[0.1, 2.0], [3.0, 0.2], [0.3, 1.0]])
+    loo = np.array([2.5, 0.5, 0.9])  # without the probe its own mean is farther
+    m = leave_one_out_mean_distances(full, loo, ["A", "B", "A"], ["A", "B"])
+    assert m.tolist() == [[2.5, 2.0], [3.0, 0.5], [0.9, 1.0]]
+    out = identification_against_means(m, ["A", "B", "A"], ["A", "B"], probe_ids=["p0", "p1", "p2"])
+    assert list(out["ranks"]["rank"]) == [2, 1, 1]
+    assert out["rank1"] == pytest.approx(2 / 3)
+    assert (out["n_gallery"], out["n_probes"]) == (2, 3)
+    with pytest.raises(RecognitionError, match="no mean"):
+        identification_against_means(m, ["A", "C", "A"], ["A", "B"])
+
+
+def test_cmc_curve_and_bad_inputs():
+    cmc = cmc_curve(np.array([1, 1, 3, 2]), 4)
+    assert list(cmc["rate"]) == [0.5, 0.75, 1.0, 1.0]
+    with pytest.raises(RecognitionError, match="square"):
+        identification(np.zeros((3, 4)), SCANS6.iloc[:3])
+    with pytest.raises(RecognitionError, match="rows"):
+        identification(D6[:5, :5], SCANS6)
+    bad = D6.copy()
+    bad[1, 2] = np.nan
+    with pytest.raises(RecognitionError, match="row 1, column 2"):
+        verification(bad, SCANS6)
+    with pytest.raises(RecognitionError, match="no impostor"):
+        verification(D6[:2, :2], SCANS6.iloc[:2])
+    with pytest.raises(RecognitionError, match="missing columns"):
+        identification(D6, SCANS6.drop(columns="expression"))
