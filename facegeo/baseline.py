@@ -1,0 +1,370 @@
+"""The baseline distance a user would otherwise reach for: rigid ICP, then closest points.
+
+For two meshes ``a`` and ``b``:
+
+1. **Coarse initialisation**: translate the centroids (or the given anchor points, e.g. nose
+   tips) onto each other and rotate the principal axes (PCA of the vertices) of ``a`` onto
+   those of ``b``. PCA fixes the axes only up to order and sign, so all 24 proper rotations
+   that map the one frame's axes onto the other's (signed permutations with determinant +1)
+   are scored by the mean closest-point distance of a vertex subsample, and the best
+   ``n_starts`` go on to ICP. An explicit initial transform (for instance from two canonical
+   frames) replaces this step.
+2. **ICP**: open3d ``registration_icp`` (point-to-plane by default, or point-to-point) on a
+   deterministic subsample of at most ``max_points`` vertices, over a coarse-to-fine schedule
+   of correspondence distances (mm).
+3. **Distance**: the symmetric mean closest-point distance between the aligned vertex sets
+   (scipy ``cKDTree``), ``(mean_{x in a} min_{y in b} |x - y| + mean_{y in b} min_{x in a}
+   |x - y|) / 2``, in mm.
+
+The pair distance aligns ``a`` to ``b`` and ``b`` to ``a`` and keeps the smaller result, so
+``pair_distance(a, b) == pair_distance(b, a)`` exactly, and a poor local minimum in one
+direction is repaired by the other. Every choice is deterministic (fixed subsample seed,
+fixed candidate order, ties broken by candidate index), and ICP runs on one open3d thread,
+which makes its result bit-reproducible (with several threads the last bits vary).
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from facegeo.errors import BaselineError
+from facegeo.mesh import Mesh
+
+METHODS = ("point_to_plane", "point_to_point")
+
+
+def _proper_signed_permutations() -> np.ndarray:
+    """The 24 rotations that permute and flip coordinate axes, (24, 3, 3); identity first."""
+    mats = []
+    for perm in itertools.permutations(range(3)):
+        for signs in itertools.product((1.0, -1.0), repeat=3):
+            m = np.zeros((3, 3))
+            m[np.arange(3), perm] = signs
+            if np.linalg.det(m) > 0:
+                mats.append(m)
+    return np.array(mats)
+
+
+_AXIS_MAPS = _proper_signed_permutations()
+
+
+@dataclass
+class BaselineParams:
+    """Parameters of the ICP baseline.
+
+    Parameters
+    ----------
+    method : {"point_to_plane", "point_to_point"}
+        ICP error metric.
+    thresholds : sequence of float, mm
+        Maximum correspondence distance of each ICP stage, coarse to fine.
+    max_iterations : int
+        ICP iterations per stage.
+    max_points : int
+        Vertices used for ICP and for scoring the initial candidates (deterministic subsample);
+        the final distance uses every vertex.
+    n_starts : int
+        How many of the best-scoring PCA candidates are refined by ICP.
+    normal_neighbours : int
+        Neighbours used by open3d to estimate normals for point-to-plane ICP, when the mesh
+        gives no triangles to compute vertex normals from.
+    seed : int
+        Seed of the subsample.
+    """
+
+    method: str = "point_to_plane"
+    thresholds: Sequence[float] = (10.0, 5.0, 2.5)
+    max_iterations: int = 30
+    max_points: int = 4000
+    n_starts: int = 3
+    normal_neighbours: int = 20
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise BaselineError(f"baseline.method: {self.method!r} is not one of {METHODS}")
+        self.thresholds = tuple(float(t) for t in self.thresholds)
+        if not self.thresholds or min(self.thresholds) <= 0:
+            raise BaselineError(f"baseline.thresholds: need positive distances, got {self.thresholds}")
+        for name in ("max_iterations", "max_points", "n_starts"):
+            if int(getattr(self, name)) < 1:
+                raise BaselineError(f"baseline.{name}: must be at least 1")
+        if self.n_starts > len(_AXIS_MAPS):
+            raise BaselineError(f"baseline.n_starts: at most {len(_AXIS_MAPS)}")
+
+
+@dataclass
+class PreparedMesh:
+    """A mesh made ready for repeated alignment (tree, subsample, normals, PCA frame)."""
+
+    vertices: np.ndarray            # (n, 3) mm
+    tree: cKDTree                   # over `vertices`
+    sample: np.ndarray              # (s, 3) mm, subsample for ICP and scoring
+    sample_normals: np.ndarray      # (s, 3) unit
+    centre: np.ndarray              # (3,) mm: anchor or centroid
+    axes: np.ndarray                # (3, 3) columns: principal axes, right-handed
+    name: str = "<mesh>"
+    _cloud: Any = field(default=None, repr=False)
+
+    def cloud(self):
+        """The open3d point cloud of the subsample, with normals."""
+        if self._cloud is None:
+            from facegeo._open3d import open3d
+
+            o3d = open3d()
+            pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(self.sample))
+            pc.normals = o3d.utility.Vector3dVector(self.sample_normals)
+            self._cloud = pc
+        return self._cloud
+
+
+def _vertex_normals(mesh: Mesh) -> np.ndarray:
+    """Area-weighted vertex normals, (n, 3), unit (zero for isolated vertices)."""
+    v, t = mesh.vertices, mesh.triangles.astype(np.int64)
+    fn = np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]])
+    n = np.zeros_like(v)
+    for k in range(3):
+        np.add.at(n, t[:, k], fn)
+    norm = np.linalg.norm(n, axis=1, keepdims=True)
+    return np.divide(n, norm, out=np.zeros_like(n), where=norm > 0)
+
+
+def prepare(mesh: Mesh, params: BaselineParams | None = None,
+            anchor: np.ndarray | None = None) -> PreparedMesh:
+    """Precompute what aligning `mesh` needs.
+
+    Parameters
+    ----------
+    mesh : Mesh
+        At least 4 vertices (for a degenerate, e.g. planar, vertex set the PCA axes are
+        arbitrary but deterministic).
+    params : BaselineParams, optional
+    anchor : (3,) float, mm, optional
+        A landmark (e.g. the nose tip) used as the centre instead of the centroid.
+    """
+    params = params or BaselineParams()
+    v = np.asarray(mesh.vertices, dtype=np.float64)
+    if len(v) < 4:
+        raise BaselineError(f"{mesh.name}: needs at least 4 vertices for ICP, has {len(v)}")
+    if mesh.n_triangles:
+        normals = _vertex_normals(mesh)
+    else:
+        normals = None
+    rng = np.random.default_rng(params.seed)
+    if len(v) > params.max_points:
+        idx = np.sort(rng.choice(len(v), size=params.max_points, replace=False))
+    else:
+        idx = np.arange(len(v))
+    sample = v[idx]
+    if normals is None or not np.all(np.linalg.norm(normals[idx], axis=1) > 0):
+        from facegeo._open3d import open3d
+
+        o3d = open3d()
+        pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(sample))
+        pc.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(params.normal_neighbours))
+        sample_normals = np.asarray(pc.normals)
+    else:
+        sample_normals = normals[idx]
+    centroid = v.mean(axis=0)
+    centre = centroid if anchor is None else np.asarray(anchor, dtype=np.float64).reshape(3)
+    cov = np.cov((v - centroid).T)
+    _, vecs = np.linalg.eigh(cov)
+    axes = vecs[:, ::-1].copy()  # decreasing variance
+    # fix signs deterministically: largest-|component| of each axis positive, right-handed
+    for k in range(3):
+        j = int(np.argmax(np.abs(axes[:, k])))
+        if axes[j, k] < 0:
+            axes[:, k] *= -1
+    if np.linalg.det(axes) < 0:
+        axes[:, 2] *= -1
+    return PreparedMesh(vertices=v, tree=cKDTree(v), sample=sample,
+                        sample_normals=sample_normals, centre=centre, axes=axes,
+                        name=mesh.name)
+
+
+def _apply(matrix: np.ndarray, points: np.ndarray) -> np.ndarray:
+    return points @ matrix[:3, :3].T + matrix[:3, 3]
+
+
+def _rigid(rotation: np.ndarray, source_centre: np.ndarray, target_centre: np.ndarray) -> np.ndarray:
+    m = np.eye(4)
+    m[:3, :3] = rotation
+    m[:3, 3] = target_centre - rotation @ source_centre
+    return m
+
+
+def symmetric_closest_point_distance(a: np.ndarray, b: np.ndarray,
+                                     tree_a: cKDTree | None = None,
+                                     tree_b: cKDTree | None = None) -> float:
+    """Symmetric mean closest-point distance between two point sets, mm.
+
+    Parameters
+    ----------
+    a : (n, 3) float, mm
+    b : (m, 3) float, mm
+    tree_a, tree_b : cKDTree, optional
+        Prebuilt trees over `a` and `b`.
+
+    Returns
+    -------
+    float
+        ``(mean_i min_j |a_i - b_j| + mean_j min_i |a_i - b_j|) / 2``.
+    """
+    tree_a = tree_a if tree_a is not None else cKDTree(a)
+    tree_b = tree_b if tree_b is not None else cKDTree(b)
+    ab, _ = tree_b.query(a)
+    ba, _ = tree_a.query(b)
+    return float(0.5 * (ab.mean() + ba.mean()))
+
+
+def coarse_candidates(source: PreparedMesh, target: PreparedMesh, n_starts: int) -> list[np.ndarray]:
+    """The `n_starts` best PCA initialisations of `source` onto `target`, (4, 4) each.
+
+    Candidates ``R = A_t S A_s^T`` for the 24 axis maps ``S`` are scored by the one-sided mean
+    distance from the transformed source subsample to the target vertices; ties keep the
+    candidate order (identity map first).
+    """
+    scores = []
+    mats = []
+    for s in _AXIS_MAPS:
+        r = target.axes @ s @ source.axes.T
+        m = _rigid(r, source.centre, target.centre)
+        d, _ = target.tree.query(_apply(m, source.sample))
+        scores.append(float(d.mean()))
+        mats.append(m)
+    order = np.argsort(np.asarray(scores), kind="stable")[:n_starts]
+    return [mats[i] for i in order]
+
+
+def icp(source: PreparedMesh, target: PreparedMesh, init: np.ndarray,
+        params: BaselineParams | None = None) -> np.ndarray:
+    """Refine `init` (4 x 4, source -> target) by coarse-to-fine ICP; returns the transform."""
+    from facegeo._open3d import open3d
+
+    o3d = open3d()
+    params = params or BaselineParams()
+    reg = o3d.pipelines.registration
+    if params.method == "point_to_plane":
+        estimation = reg.TransformationEstimationPointToPlane()
+    else:
+        estimation = reg.TransformationEstimationPointToPoint()
+    criteria = reg.ICPConvergenceCriteria(relative_fitness=1e-7, relative_rmse=1e-7,
+                                          max_iteration=int(params.max_iterations))
+    current = np.asarray(init, dtype=np.float64)
+    # open3d's multi-threaded reductions change the last bits from run to run; one thread
+    # makes ICP bit-reproducible (the workflow spreads blocks over cores instead)
+    threads = o3d.utility.get_max_threads()
+    o3d.utility.set_max_threads(1)
+    try:
+        for threshold in params.thresholds:
+            result = reg.registration_icp(source.cloud(), target.cloud(), float(threshold),
+                                          current, estimation, criteria)
+            if len(result.correspondence_set) >= 3:
+                current = np.asarray(result.transformation, dtype=np.float64)
+    finally:
+        o3d.utility.set_max_threads(threads)
+    return current
+
+
+def align(source: PreparedMesh, target: PreparedMesh, params: BaselineParams | None = None,
+          init: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+    """Rigidly align `source` to `target`.
+
+    Parameters
+    ----------
+    source, target : PreparedMesh
+    params : BaselineParams, optional
+    init : (4, 4) float, optional
+        Initial transform (source -> target); replaces the PCA candidates.
+
+    Returns
+    -------
+    transform : (4, 4) float
+        Source -> target.
+    distance : float, mm
+        Symmetric mean closest-point distance after alignment.
+    """
+    params = params or BaselineParams()
+    starts = [np.asarray(init, dtype=np.float64)] if init is not None else \
+        coarse_candidates(source, target, params.n_starts)
+    best, best_d = None, np.inf
+    for start in starts:
+        m = icp(source, target, start, params)
+        d = symmetric_closest_point_distance(_apply(m, source.vertices), target.vertices,
+                                             tree_b=target.tree)
+        if d < best_d:
+            best, best_d = m, d
+    return best, float(best_d)
+
+
+def pair_distance(a: Mesh | PreparedMesh, b: Mesh | PreparedMesh,
+                  params: BaselineParams | None = None) -> float:
+    """Baseline distance between two meshes, mm (symmetric: the better of both directions).
+
+    Parameters
+    ----------
+    a, b : Mesh or PreparedMesh
+    params : BaselineParams, optional
+
+    Returns
+    -------
+    float
+        Symmetric mean closest-point distance after rigid ICP alignment, mm.
+    """
+    params = params or BaselineParams()
+    pa = a if isinstance(a, PreparedMesh) else prepare(a, params)
+    pb = b if isinstance(b, PreparedMesh) else prepare(b, params)
+    _, d_ab = align(pa, pb, params)
+    _, d_ba = align(pb, pa, params)
+    return min(d_ab, d_ba)
+
+
+def block_distances(rows: Sequence[Mesh | PreparedMesh], cols: Sequence[Mesh | PreparedMesh],
+                    params: BaselineParams | None = None, row_ids: Sequence[str] | None = None,
+                    col_ids: Sequence[str] | None = None, progress_desc: str | None = None
+                    ) -> np.ndarray:
+    """Baseline distances for a block of pairs.
+
+    Parameters
+    ----------
+    rows : sequence of Mesh or PreparedMesh, length r
+    cols : sequence of Mesh or PreparedMesh, length c
+    params : BaselineParams, optional
+    row_ids, col_ids : sequence of str, optional
+        Scan ids. A pair with equal ids is 0 without computation, and a pair that appears in
+        both orders inside the block is computed once (the distance is symmetric).
+    progress_desc : str, optional
+        Label of a progress bar over the pairs.
+
+    Returns
+    -------
+    (r, c) float, mm
+    """
+    params = params or BaselineParams()
+    pr = [m if isinstance(m, PreparedMesh) else prepare(m, params) for m in rows]
+    pc = [m if isinstance(m, PreparedMesh) else prepare(m, params) for m in cols]
+    row_ids = list(row_ids) if row_ids is not None else [f"r{i}" for i in range(len(pr))]
+    col_ids = list(col_ids) if col_ids is not None else [f"c{j}" for j in range(len(pc))]
+    if len(row_ids) != len(pr) or len(col_ids) != len(pc):
+        raise BaselineError("block_distances: ids and meshes differ in number")
+    out = np.zeros((len(pr), len(pc)))
+    done: dict[tuple[str, str], float] = {}
+    pairs = [(i, j) for i in range(len(pr)) for j in range(len(pc))]
+    if progress_desc:
+        from facegeo.progress import progress
+
+        pairs = list(progress(pairs, progress_desc))
+    for i, j in pairs:
+        a, b = row_ids[i], col_ids[j]
+        if a == b:
+            continue
+        key = (a, b) if a < b else (b, a)
+        if key not in done:
+            done[key] = pair_distance(pr[i], pc[j], params)
+        out[i, j] = done[key]
+    return out
