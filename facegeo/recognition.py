@@ -464,3 +464,150 @@ def evaluate(distances: np.ndarray, scans: pd.DataFrame, gallery_expression: str
         "gallery_expression": str(gallery_expression),
     }
     return summary, ident["cmc"], verif["roc"]
+
+
+# --------------------------------------------------------------------------- matrix stores
+
+
+def assemble_symmetric(blocks, ids) -> np.ndarray:
+    """Assemble a symmetric (n, n) matrix from blocks of rows and columns.
+
+    Parameters
+    ----------
+    blocks : iterable of (row_ids, col_ids, values)
+        ``values`` is (len(row_ids), len(col_ids)); every unordered pair of distinct ids must
+        be covered by at least one block (in either orientation); where blocks overlap they
+        must agree. The diagonal is 0.
+    ids : sequence of str, length n
+        The order of the matrix.
+
+    Returns
+    -------
+    (n, n) float
+    """
+    ids = [str(i) for i in ids]
+    pos = {s: k for k, s in enumerate(ids)}
+    if len(pos) != len(ids):
+        raise RecognitionError("assemble: duplicated ids")
+    n = len(ids)
+    out = np.full((n, n), np.nan)
+    np.fill_diagonal(out, 0.0)
+    for b, (rows, cols, values) in enumerate(blocks):
+        values = np.asarray(values, dtype=np.float64)
+        unknown = [s for s in [*rows, *cols] if str(s) not in pos]
+        if unknown:
+            raise RecognitionError(f"assemble: block {b} has unknown id {unknown[0]!r}")
+        if values.shape != (len(rows), len(cols)):
+            raise RecognitionError(f"assemble: block {b} values have shape {values.shape}, "
+                                   f"expected {(len(rows), len(cols))}")
+        r = np.array([pos[str(s)] for s in rows], dtype=np.int64)
+        c = np.array([pos[str(s)] for s in cols], dtype=np.int64)
+        off = r[:, None] != c[None, :]
+        rr, cc = np.broadcast_to(r[:, None], values.shape)[off], np.broadcast_to(c[None, :], values.shape)[off]
+        v = values[off]
+        for a, bb in ((rr, cc), (cc, rr)):
+            prev = out[a, bb]
+            clash = ~np.isnan(prev) & ~np.isclose(prev, v, rtol=1e-9, atol=0.0)
+            if clash.any():
+                k = int(np.flatnonzero(clash)[0])
+                raise RecognitionError(
+                    f"assemble: block {b} disagrees at ({ids[a[k]]}, {ids[bb[k]]}): "
+                    f"{v[k]} vs {prev[k]}")
+            out[a, bb] = v
+    missing = np.argwhere(np.isnan(out))
+    if len(missing):
+        i, j = missing[0]
+        raise RecognitionError(f"assemble: no block covers the pair ({ids[i]}, {ids[j]}) "
+                               f"({len(missing) // 2} pairs missing)")
+    return out
+
+
+def write_matrices(path, matrices: dict[str, np.ndarray], scans: pd.DataFrame,
+                   attrs: dict[str, Any] | None = None) -> None:
+    """Write named (n, n) matrices and their scan table to a Zarr store, atomically.
+
+    Layout: one float64 array per matrix (e.g. ``total``, ``start``, ``velocity``,
+    ``length``); attributes ``scan_id``, ``subject``, ``expression`` (lists of str, the
+    matrix order) plus `attrs`; consolidated metadata.
+    """
+    import os
+    import shutil
+    import tempfile
+    import warnings
+    from pathlib import Path
+
+    import zarr
+
+    from facegeo.store import _jsonable
+
+    path = Path(path)
+    n = len(scans)
+    for name, m in matrices.items():
+        if np.shape(m) != (n, n):
+            raise RecognitionError(f"{path}: matrix {name!r} has shape {np.shape(m)}, "
+                                   f"expected {(n, n)} for {n} scans")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+    tmp.chmod(0o755)
+    try:
+        group = zarr.open_group(str(tmp), mode="w", zarr_format=3)
+        for name, m in matrices.items():
+            arr = group.create_array(name, shape=(n, n), dtype="float64", chunks=(n, n),
+                                     compressors=None)
+            arr[...] = np.asarray(m, dtype=np.float64)
+        meta = {c: scans[c].astype(str).tolist() for c in SCAN_COLUMNS}
+        meta.update(attrs or {})
+        group.attrs.update(_jsonable(meta))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            zarr.consolidate_metadata(str(tmp))
+        if path.exists():
+            old = path.with_name(f".{path.name}.old-{os.getpid()}")
+            os.replace(path, old)
+            os.replace(tmp, path)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(tmp, path)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def read_matrices(path) -> tuple[dict[str, np.ndarray], pd.DataFrame, dict[str, Any]]:
+    """Read a store written by `write_matrices`: (matrices, scan table, other attributes)."""
+    import json
+    import warnings
+    from pathlib import Path
+
+    import zarr
+
+    path = Path(path)
+    if not path.is_dir():
+        raise RecognitionError(f"{path}: no such matrix store")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            group = zarr.open_consolidated(str(path), mode="r", zarr_format=3)
+            matrices = {k: np.asarray(group[k][...]) for k in sorted(group.array_keys())}
+            attrs = json.loads(json.dumps(dict(group.attrs)))
+    except Exception as exc:
+        raise RecognitionError(f"{path}: cannot read matrix store ({type(exc).__name__}: {exc})") \
+            from exc
+    missing = [c for c in SCAN_COLUMNS if c not in attrs]
+    if missing:
+        raise RecognitionError(f"{path}: matrix store lacks attributes {missing}")
+    scans = pd.DataFrame({c: attrs.pop(c) for c in SCAN_COLUMNS})
+    return matrices, scans, attrs
+
+
+def pairs_table(matrices: dict[str, np.ndarray], scans: pd.DataFrame) -> pd.DataFrame:
+    """Long table of every unordered pair ``i < j``: ids, subjects, genuine flag, each matrix."""
+    n = len(scans)
+    i, j = np.triu_indices(n, k=1)
+    sid = scans["scan_id"].astype(str).to_numpy()
+    sub = scans["subject"].astype(str).to_numpy()
+    out = pd.DataFrame({"scan_a": sid[i], "scan_b": sid[j], "subject_a": sub[i],
+                        "subject_b": sub[j], "genuine": sub[i] == sub[j]})
+    for name, m in matrices.items():
+        out[name] = np.asarray(m)[i, j]
+    return out

@@ -190,3 +190,36 @@ def test_cmc_curve_and_bad_inputs():
         verification(D6[:2, :2], SCANS6.iloc[:2])
     with pytest.raises(RecognitionError, match="missing columns"):
         identification(D6, SCANS6.drop(columns="expression"))
+
+
+def test_assemble_store_roundtrip(tmp_path):
+    from facegeo.recognition import assemble_symmetric, pairs_table, read_matrices, write_matrices
+
+    ids = ["a", "b", "c", "d", "e"]
+    rng = np.random.default_rng(1)
+    full = rng.uniform(1, 2, (5, 5))
+    full = np.triu(full, 1) + np.triu(full, 1).T
+    blocks = []
+    for r0 in (0, 2, 4):
+        for c0 in (0, 2, 4):
+            if c0 >= r0:
+                rows, cols = ids[r0:r0 + 2], ids[c0:c0 + 2]
+                blocks.append((rows, cols, full[r0:r0 + 2, c0:c0 + 2]))
+    out = assemble_symmetric(blocks, ids)
+    assert np.array_equal(out, full)
+    with pytest.raises(RecognitionError, match=r"no block covers the pair \(a, e\)"):
+        assemble_symmetric(blocks[:2], ids)
+    bad = blocks + [(["a"], ["b"], np.array([[9.0]]))]
+    with pytest.raises(RecognitionError, match="disagrees"):
+        assemble_symmetric(bad, ids)
+    scans = table(["A", "A", "B", "B", "C"], ["neutral", "smile"] * 2 + ["neutral"], ids=ids)
+    write_matrices(tmp_path / "m.zarr", {"total": full, "start": full / 2}, scans, {"w": 1})
+    mats, scans2, attrs = read_matrices(tmp_path / "m.zarr")
+    assert np.array_equal(mats["total"], full) and np.array_equal(mats["start"], full / 2)
+    assert scans2.equals(scans) and attrs["w"] == 1
+    pt = pairs_table(mats, scans2)
+    assert len(pt) == 10 and pt["genuine"].sum() == 2
+    assert pt.loc[0, "total"] == full[0, 1]
+    with pytest.raises(RecognitionError, match="shape"):
+        write_matrices(tmp_path / "x.zarr", {"total": full[:3, :3]}, scans)
+    assert not (tmp_path / "x.zarr").exists()
