@@ -1,0 +1,745 @@
+"""Pre-processing of a facial scan (method.md section 2, step 1; paper section 2.1).
+
+`preprocess` turns a raw triangulated scan into the surface `S` that the rest of the pipeline
+expects: one connected, edge-manifold, consistently oriented surface whose only boundary is
+the outer rim of the face, with regular edge lengths. The steps, each switched by a field of
+`PreprocessOptions`, run in this order:
+
+1. ``clean``: remove duplicated vertices and triangles, degenerate (repeated-index or
+   zero-area) triangles, non-manifold edges and unreferenced vertices (open3d), and orient the
+   triangles consistently.
+2. ``keep_main_component``: keep the connected component of largest area
+   (``cluster_connected_triangles``), drop the fragments.
+3. ``fill_holes``: every boundary loop except the outer one (the longest, in mm) is closed by
+   a fan of triangles around its centroid; the patch is refined (longest-edge bisection of its
+   interior edges down to the target edge length) and faired (its vertices solve the
+   bi-Laplace equation with the surrounding surface fixed), so that it joins the surface
+   smoothly. This closes the eye and mouth openings of the ICT faces topologically whatever
+   the shape of the lip boundary (open3d's ``fill_holes`` leaves folded mouths partly open).
+4. ``remesh``: isotropic remeshing towards the target edge length `l` (Botsch and Kobbelt
+   2004): split edges longer than ``4/3 l``, collapse edges shorter than ``4/5 l`` (link
+   condition, no normal flips, no new long edges, boundary kept on the boundary), flip edges
+   to even out valences, tangential relaxation, projection back onto the surface before
+   remeshing (open3d ray-casting scene). Every pass is vectorised over edges (independent sets
+   of operations chosen by local minima of a priority), so it is deterministic.
+5. ``refine_levels``: optional midpoint subdivision (each level halves the edge lengths).
+6. ``smooth``: light Taubin smoothing (uniform weights; the outer boundary is smoothed as a
+   curve, along itself).
+
+The summary dict records what each step did, in plain JSON-serialisable types.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from facegeo._open3d import open3d
+from facegeo.errors import PreprocessError
+from facegeo.mesh import Mesh
+from facegeo.tolerances import (PREPROCESS_COLLAPSE_MAX_NORMAL_TURN,
+                                PREPROCESS_FLIP_MAX_NORMAL_TURN,
+                                PREPROCESS_ZERO_AREA_FACTOR)
+
+__all__ = ["PreprocessOptions", "preprocess", "boundary_loops", "edge_length_stats"]
+
+
+@dataclass(frozen=True)
+class PreprocessOptions:
+    """Which pre-processing steps run, and their parameters.
+
+    Parameters
+    ----------
+    clean : bool
+        Remove duplicated, degenerate, non-manifold and unreferenced elements and orient the
+        triangles consistently.
+    keep_main_component : bool
+        Keep only the connected component with the largest area.
+    fill_holes : bool
+        Close every boundary loop except the outer (longest) one.
+    remesh : bool
+        Isotropic remeshing to `target_edge_length`.
+    target_edge_length : float or None, mm
+        Target edge length; None uses the median edge length of the cleaned input.
+    remesh_iterations : int
+        Rounds of split / collapse / flip / relax.
+    refine_levels : int
+        Midpoint subdivisions after remeshing (each halves the edge lengths).
+    smooth : bool
+        Light Taubin smoothing at the end.
+    smooth_iterations : int
+        Taubin passes (each one shrink step and one inflate step).
+    smooth_lambda, smooth_mu : float
+        Taubin step sizes (``0 < lambda < -mu``).
+    """
+
+    clean: bool = True
+    keep_main_component: bool = True
+    fill_holes: bool = True
+    remesh: bool = True
+    target_edge_length: float | None = None
+    remesh_iterations: int = 5
+    refine_levels: int = 0
+    smooth: bool = True
+    smooth_iterations: int = 3
+    smooth_lambda: float = 0.5
+    smooth_mu: float = -0.53
+
+    def validate(self, name: str = "PreprocessOptions") -> None:
+        """Raise `PreprocessError` on out-of-range values."""
+        if self.target_edge_length is not None and not (
+                np.isfinite(self.target_edge_length) and self.target_edge_length > 0):
+            raise PreprocessError(
+                f"{name}: target_edge_length must be a positive number of mm, "
+                f"got {self.target_edge_length!r}")
+        for key in ("remesh_iterations", "refine_levels", "smooth_iterations"):
+            value = getattr(self, key)
+            if int(value) != value or value < 0:
+                raise PreprocessError(f"{name}: {key} must be a non-negative integer, got {value!r}")
+        if not (0 < self.smooth_lambda < -self.smooth_mu):
+            raise PreprocessError(
+                f"{name}: Taubin smoothing needs 0 < smooth_lambda < -smooth_mu, got "
+                f"lambda={self.smooth_lambda}, mu={self.smooth_mu}")
+
+
+# --------------------------------------------------------------------------- topology helpers
+
+
+def _edge_table(F: np.ndarray, n: int):
+    """Unique edges of triangles `F`.
+
+    Returns
+    -------
+    E : (e, 2) int64, sorted pairs
+    he2e : (3m,) int64
+        Edge of half-edge ``3 t + k`` (from ``F[t, k]`` to ``F[t, (k + 1) % 3]``).
+    count : (e,) int64
+        Number of triangles on each edge.
+    """
+    F = F.astype(np.int64, copy=False)
+    a = F.reshape(-1)
+    b = np.roll(F, -1, axis=1).reshape(-1)
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    keys, he2e, count = np.unique(lo * n + hi, return_inverse=True, return_counts=True)
+    E = np.stack([keys // n, keys % n], axis=1)
+    return E, he2e.reshape(-1), count
+
+
+def _adjacency(E: np.ndarray, n: int) -> sp.csr_matrix:
+    """Symmetric 0/1 vertex adjacency, (n, n) CSR with sorted indices."""
+    data = np.ones(2 * len(E), dtype=np.float64)
+    A = sp.csr_matrix((data, (np.r_[E[:, 0], E[:, 1]], np.r_[E[:, 1], E[:, 0]])), shape=(n, n))
+    A.sum_duplicates()
+    A.sort_indices()
+    return A
+
+
+def _row_min(A: sp.csr_matrix, values: np.ndarray) -> np.ndarray:
+    """``min(values[v], min_{u in N(v)} values[u])`` for every row `v` of adjacency `A`."""
+    out = values.copy()
+    nonempty = np.diff(A.indptr) > 0
+    if A.nnz:
+        mins = np.minimum.reduceat(values[A.indices], A.indptr[:-1][nonempty])
+        out[nonempty] = np.minimum(out[nonempty], mins)
+    return out
+
+
+def _triangle_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Unnormalised triangle normals (twice the area vector), (m, 3)."""
+    return np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+
+
+def _vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Area-weighted unit vertex normals, (n, 3)."""
+    tn = _triangle_normals(V, F)
+    idx = F.reshape(-1)
+    N = np.stack([np.bincount(idx, weights=np.repeat(tn[:, j], 3), minlength=len(V))
+                  for j in range(3)], axis=1)
+    norm = np.linalg.norm(N, axis=1, keepdims=True)
+    return N / np.where(norm > 0, norm, 1.0)
+
+
+def _compact(V: np.ndarray, F: np.ndarray, flags: np.ndarray | None = None):
+    """Drop unreferenced vertices and renumber."""
+    used = np.zeros(len(V), dtype=bool)
+    used[F.reshape(-1)] = True
+    remap = np.cumsum(used) - 1
+    F = remap[F]
+    V = V[used]
+    if flags is not None:
+        flags = flags[used]
+    return V, F, flags
+
+
+def boundary_loops(mesh_or_triangles, n_vertices: int | None = None) -> list[np.ndarray]:
+    """Boundary loops of a triangle mesh, as ordered vertex indices.
+
+    Parameters
+    ----------
+    mesh_or_triangles : Mesh or (m, 3) int array
+    n_vertices : int, optional
+        Number of vertices, when triangles are given.
+
+    Returns
+    -------
+    list of (k,) int64
+        One array per closed boundary loop, in the direction of the boundary half-edges
+        (the surface lies on the left for a counter-clockwise oriented mesh). Chains that do
+        not close (at non-manifold boundary vertices) are left out. The loops are sorted by
+        their smallest vertex index, so the order is deterministic.
+    """
+    if isinstance(mesh_or_triangles, Mesh):
+        F = mesh_or_triangles.triangles.astype(np.int64)
+        n = mesh_or_triangles.n_vertices
+    else:
+        F = np.asarray(mesh_or_triangles, dtype=np.int64).reshape(-1, 3)
+        n = int(n_vertices if n_vertices is not None else (F.max() + 1 if F.size else 0))
+    if len(F) == 0:
+        return []
+    E, he2e, count = _edge_table(F, n)
+    bhe = np.flatnonzero(count[he2e] == 1)
+    src = F.reshape(-1)[bhe]
+    dst = np.roll(F, -1, axis=1).reshape(-1)[bhe]
+    succ = np.full(n, -1, dtype=np.int64)
+    succ[src[::-1]] = dst[::-1]          # first half-edge wins where several leave a vertex
+    visited = np.zeros(n, dtype=bool)
+    loops = []
+    for s in np.unique(src):
+        if visited[s]:
+            continue
+        loop = [s]
+        visited[s] = True
+        v = succ[s]
+        while v >= 0 and v != s and not visited[v]:
+            loop.append(v)
+            visited[v] = True
+            v = succ[v]
+        if v == s and len(loop) >= 3:
+            loops.append(np.asarray(loop, dtype=np.int64))
+    return loops
+
+
+def _loop_length(V: np.ndarray, loop: np.ndarray) -> float:
+    return float(np.linalg.norm(V[loop] - V[np.roll(loop, -1)], axis=1).sum())
+
+
+def edge_length_stats(mesh: Mesh) -> dict[str, float]:
+    """Edge-length statistics of `mesh`, mm (plain floats).
+
+    Returns
+    -------
+    dict
+        ``count``, ``mean``, ``median``, ``min``, ``max``, ``p5``, ``p95``, ``cv``
+        (standard deviation over mean) and ``spread_5_95`` (``(p95 - p5) / median``).
+    """
+    L = mesh.edge_lengths()
+    if len(L) == 0:
+        return {"count": 0}
+    p5, med, p95 = np.percentile(L, [5, 50, 95])
+    return {"count": int(len(L)), "mean": float(L.mean()), "median": float(med),
+            "min": float(L.min()), "max": float(L.max()), "p5": float(p5), "p95": float(p95),
+            "cv": float(L.std() / L.mean()), "spread_5_95": float((p95 - p5) / med)}
+
+
+# --------------------------------------------------------------------------- cleaning
+
+
+def _clean(V: np.ndarray, F: np.ndarray, name: str):
+    o3d = open3d()
+    m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(V),
+                                  o3d.utility.Vector3iVector(F.astype(np.int32)))
+    report: dict[str, int] = {}
+    nv, nt = len(m.vertices), len(m.triangles)
+    m.remove_duplicated_vertices()
+    report["duplicated_vertices"] = nv - len(m.vertices)
+    nt1 = len(m.triangles)
+    m.remove_duplicated_triangles()
+    report["duplicated_triangles"] = nt1 - len(m.triangles)
+    nt1 = len(m.triangles)
+    m.remove_degenerate_triangles()
+    V = np.asarray(m.vertices)
+    F = np.asarray(m.triangles).astype(np.int64)
+    if len(F):
+        area2 = np.linalg.norm(_triangle_normals(V, F), axis=1)
+        E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+        scale = np.median(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)) ** 2
+        F = F[area2 > PREPROCESS_ZERO_AREA_FACTOR * scale]
+    report["degenerate_triangles"] = nt1 - len(F)
+    m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(V),
+                                  o3d.utility.Vector3iVector(F.astype(np.int32)))
+    nt1 = len(m.triangles)
+    m.remove_non_manifold_edges()
+    report["non_manifold_triangles"] = nt1 - len(m.triangles)
+    nv1 = len(m.vertices)
+    m.remove_unreferenced_vertices()
+    report["unreferenced_vertices"] = nv1 - len(m.vertices)
+    V = np.asarray(m.vertices).copy()
+    F = np.asarray(m.triangles).astype(np.int64)
+    if len(F) == 0:
+        raise PreprocessError(f"{name}: no triangles left after removing degenerate, "
+                              f"duplicated and non-manifold elements (input had {nt})")
+    # consistent orientation: every interior edge must carry two opposite half-edges
+    a = F.reshape(-1)
+    b = np.roll(F, -1, axis=1).reshape(-1)
+    directed = np.unique(a * len(V) + b, return_counts=True)[1]
+    report["reoriented"] = 0
+    if (directed > 1).any():
+        m.orient_triangles()
+        F = np.asarray(m.triangles).astype(np.int64)
+        report["reoriented"] = 1
+    return V, F, report
+
+
+def _main_component(V: np.ndarray, F: np.ndarray):
+    o3d = open3d()
+    m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(V),
+                                  o3d.utility.Vector3iVector(F.astype(np.int32)))
+    ids, counts, areas = m.cluster_connected_triangles()
+    ids, areas = np.asarray(ids), np.asarray(areas)
+    if len(areas) <= 1:
+        return V, F, 0, 0
+    best = int(np.argmax(areas))
+    keep = ids == best
+    V, F, _ = _compact(V, F[keep])
+    return V, F, int(len(areas) - 1), int((~keep).sum())
+
+
+# --------------------------------------------------------------------------- remeshing passes
+
+
+def _split_pass(V, F, max_len, flags=None, patch_only=False):
+    """Longest-edge bisection of edges longer than `max_len` (one independent round).
+
+    An edge is split when it is the longest edge (ties broken by edge index) of every
+    triangle on it, so that no triangle has two edges split in one round. With `patch_only`,
+    only edges with at least one flagged endpoint are considered.
+    """
+    n = len(V)
+    E, he2e, count = _edge_table(F, n)
+    L = np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)
+    allowed = count <= 2
+    if patch_only:
+        allowed &= flags[E[:, 0]] | flags[E[:, 1]]
+    rank = np.empty(len(E), dtype=np.int64)
+    rank[np.lexsort((np.arange(len(E)), L))] = np.arange(len(E))
+    rank = np.where(allowed, rank, -1)
+    te = he2e.reshape(-1, 3)
+    k = np.argmax(rank[te], axis=1)
+    designated = te[np.arange(len(F)), k]
+    votes = np.bincount(designated, minlength=len(E))
+    sel = allowed & (L > max_len) & (votes == count)
+    if not sel.any():
+        return V, F, flags, 0
+    new_id = np.full(len(E), -1, dtype=np.int64)
+    new_id[sel] = n + np.arange(int(sel.sum()))
+    tsel = sel[designated]
+    t = F[tsel]
+    kk = k[tsel]
+    r = np.arange(len(t))
+    a, b, c = t[r, kk], t[r, (kk + 1) % 3], t[r, (kk + 2) % 3]
+    m = new_id[designated[tsel]]
+    Fnew = np.concatenate([F[~tsel], np.stack([a, m, c], 1), np.stack([m, b, c], 1)])
+    Vnew = np.concatenate([V, 0.5 * (V[E[sel, 0]] + V[E[sel, 1]])])
+    if flags is not None:
+        flags = np.concatenate([flags, flags[E[sel, 0]] | flags[E[sel, 1]]])
+    return Vnew, Fnew, flags, int(sel.sum())
+
+
+def _split_all(V, F, max_len, flags=None, patch_only=False, max_rounds=60):
+    total = 0
+    for _ in range(max_rounds):
+        V, F, flags, k = _split_pass(V, F, max_len, flags, patch_only)
+        total += k
+        if k == 0:
+            break
+    return V, F, flags, total
+
+
+def _vertex_triangle_pairs(F, n):
+    """CSR incidence vertex -> triangles: (indptr, tri) with tri sorted by vertex."""
+    v = F.reshape(-1)
+    t = np.repeat(np.arange(len(F)), 3)
+    order = np.argsort(v, kind="stable")
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(v, minlength=n), out=indptr[1:])
+    return indptr, t[order]
+
+
+def _gather(indptr, values, rows):
+    """For each entry of `rows`, the CSR slice ``values[indptr[r]:indptr[r+1]]``, flattened.
+
+    Returns (owner, items): ``owner[i]`` is the position in `rows` of ``items[i]``.
+    """
+    starts = indptr[rows]
+    lens = indptr[rows + 1] - starts
+    owner = np.repeat(np.arange(len(rows)), lens)
+    offs = np.arange(int(lens.sum())) - np.repeat(np.cumsum(lens) - lens, lens)
+    return owner, values[np.repeat(starts, lens) + offs]
+
+
+def _collapse_pass(V, F, min_len, max_len):
+    """Collapse an independent set of edges shorter than `min_len`."""
+    n = len(V)
+    E, he2e, count = _edge_table(F, n)
+    L = np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)
+    bedge = count == 1
+    bvert = np.zeros(n, dtype=bool)
+    bvert[E[bedge].reshape(-1)] = True
+    cand = np.flatnonzero((L < min_len) & (count <= 2))
+    if len(cand) == 0:
+        return V, F, 0
+    a, b = E[cand, 0], E[cand, 1]
+    isb = bedge[cand]
+    ba, bb = bvert[a], bvert[b]
+    ok = ~(ba & bb & ~isb)
+    target = 0.5 * (V[a] + V[b])
+    only_a = ba & ~bb
+    only_b = bb & ~ba
+    target[only_a] = V[a[only_a]]
+    target[only_b] = V[b[only_b]]
+    A = _adjacency(E, n)
+    common = np.asarray(A[a].multiply(A[b]).sum(axis=1)).ravel()
+    ok &= common == np.where(isb, 1, 2)
+    # no new edge longer than max_len
+    for ends in (a, b):
+        owner, nbr = _gather(A.indptr, A.indices, ends)
+        d = np.linalg.norm(target[owner] - V[nbr], axis=1)
+        ok &= np.bincount(owner, weights=d > max_len, minlength=len(cand)) == 0
+    cand, a, b, target = cand[ok], a[ok], b[ok], target[ok]
+    if len(cand) == 0:
+        return V, F, 0
+    # independent set: closed one-rings of selected edges are disjoint
+    prio = np.full(n, np.iinfo(np.int64).max, dtype=np.int64)
+    order = np.lexsort((cand, L[cand]))
+    p = np.empty(len(cand), dtype=np.int64)
+    p[order] = np.arange(len(cand))
+    np.minimum.at(prio, a, p)
+    np.minimum.at(prio, b, p)
+    m2 = _row_min(A, prio)
+    sel = (p == m2[a]) & (p == m2[b])
+    a, b, target = a[sel], b[sel], target[sel]
+    # no triangle normal turns by more than the allowed angle (checked on the selected
+    # collapses only; a refused one waits for the next pass)
+    indptr, vt = _vertex_triangle_pairs(F, n)
+    cos_min = np.cos(np.radians(PREPROCESS_COLLAPSE_MAX_NORMAL_TURN))
+    ok = np.ones(len(a), dtype=bool)
+    for ends in (a, b):
+        owner, tri = _gather(indptr, vt, ends)
+        T = F[tri]
+        has_both = ((T == a[owner, None]) | (T == b[owner, None])).sum(axis=1) == 2
+        P = V[T]
+        old = np.cross(P[:, 1] - P[:, 0], P[:, 2] - P[:, 0])
+        moved = T == ends[owner, None]
+        P[moved] = target[owner[np.nonzero(moved)[0]]]
+        new = np.cross(P[:, 1] - P[:, 0], P[:, 2] - P[:, 0])
+        dot = np.einsum("ij,ij->i", old, new)
+        nn = np.linalg.norm(old, axis=1) * np.linalg.norm(new, axis=1)
+        bad = ~has_both & ((nn <= 0) | (dot < cos_min * nn))
+        ok &= np.bincount(owner, weights=bad, minlength=len(a)) == 0
+    a, b, target = a[ok], b[ok], target[ok]
+    if len(a) == 0:
+        return V, F, 0
+    V = V.copy()
+    V[a] = target
+    remap = np.arange(n)
+    remap[b] = a
+    F = remap[F]
+    keep = (F[:, 0] != F[:, 1]) & (F[:, 1] != F[:, 2]) & (F[:, 2] != F[:, 0])
+    V, F, _ = _compact(V, F[keep])
+    return V, F, int(len(a))
+
+
+def _flip_pass(V, F):
+    """Flip an independent set of interior edges that bring valences closer to 6 (4 on the
+    boundary) without folding the surface."""
+    n = len(V)
+    E, he2e, count = _edge_table(F, n)
+    bedge = count == 1
+    bvert = np.zeros(n, dtype=bool)
+    bvert[E[bedge].reshape(-1)] = True
+    val = np.bincount(E.reshape(-1), minlength=n)
+    target = np.where(bvert, 4, 6)
+    inner = np.flatnonzero(count == 2)
+    if len(inner) == 0:
+        return F, 0
+    # the two half-edges of each interior edge
+    order = np.argsort(he2e, kind="stable")
+    first = np.searchsorted(he2e[order], inner)
+    h1, h2 = order[first], order[first + 1]
+    t1, k1 = h1 // 3, h1 % 3
+    t2, k2 = h2 // 3, h2 % 3
+    a = F[t1, k1]
+    b = F[t1, (k1 + 1) % 3]
+    c = F[t1, (k1 + 2) % 3]
+    d = F[t2, (k2 + 2) % 3]
+    before = (np.abs(val[a] - target[a]) + np.abs(val[b] - target[b])
+              + np.abs(val[c] - target[c]) + np.abs(val[d] - target[d]))
+    after = (np.abs(val[a] - 1 - target[a]) + np.abs(val[b] - 1 - target[b])
+             + np.abs(val[c] + 1 - target[c]) + np.abs(val[d] + 1 - target[d]))
+    gain = before - after
+    ok = (gain > 0) & (val[a] > 3) & (val[b] > 3) & (c != d)
+    A = _adjacency(E, n)
+    ok &= np.asarray(A[c, d]).ravel() == 0
+    # geometry: the new triangles (a, d, c), (d, b, c) keep the orientation of the old pair
+    n1 = np.cross(V[d] - V[a], V[c] - V[a])
+    n2 = np.cross(V[b] - V[d], V[c] - V[d])
+    o1 = _triangle_normals(V, F[t1])
+    o2 = _triangle_normals(V, F[t2])
+    cos_min = np.cos(np.radians(PREPROCESS_FLIP_MAX_NORMAL_TURN))
+
+    def agree(x, y):
+        nn = np.linalg.norm(x, axis=1) * np.linalg.norm(y, axis=1)
+        return (nn > 0) & (np.einsum("ij,ij->i", x, y) >= cos_min * nn)
+
+    ok &= agree(n1, n2) & agree(n1, o1 + o2) & agree(n2, o1 + o2)
+    idx = np.flatnonzero(ok)
+    if len(idx) == 0:
+        return F, 0
+    # independent set: the four vertices of selected quads are disjoint
+    prio_e = np.empty(len(idx), dtype=np.int64)
+    prio_e[np.lexsort((idx, -gain[idx]))] = np.arange(len(idx))
+    prio = np.full(n, np.iinfo(np.int64).max, dtype=np.int64)
+    for v in (a, b, c, d):
+        np.minimum.at(prio, v[idx], prio_e)
+    sel = np.ones(len(idx), dtype=bool)
+    for v in (a, b, c, d):
+        sel &= prio[v[idx]] == prio_e
+    idx = idx[sel]
+    F = F.copy()
+    F[t1[idx]] = np.stack([a[idx], d[idx], c[idx]], 1)
+    F[t2[idx]] = np.stack([d[idx], b[idx], c[idx]], 1)
+    return F, int(len(idx))
+
+
+class _Projector:
+    """Closest points on a fixed reference triangle mesh (open3d ray-casting scene)."""
+
+    def __init__(self, V, F):
+        o3d = open3d()
+        self._o3d = o3d
+        self.scene = o3d.t.geometry.RaycastingScene()
+        self.scene.add_triangles(o3d.core.Tensor(V.astype(np.float32)),
+                                 o3d.core.Tensor(F.astype(np.uint32)))
+
+    def __call__(self, P):
+        q = self._o3d.core.Tensor(P.astype(np.float32))
+        res = self.scene.compute_closest_points(q)
+        return res["points"].numpy().astype(np.float64)
+
+
+def _relax(V, F, project=None):
+    """Tangential relaxation towards the one-ring centroid; boundary vertices stay."""
+    n = len(V)
+    E, _, count = _edge_table(F, n)
+    A = _adjacency(E, n)
+    bvert = np.zeros(n, dtype=bool)
+    bvert[E[count == 1].reshape(-1)] = True
+    deg = np.asarray(A.sum(axis=1)).ravel()
+    centroid = (A @ V) / np.maximum(deg, 1)[:, None]
+    N = _vertex_normals(V, F)
+    delta = centroid - V
+    delta -= np.einsum("ij,ij->i", delta, N)[:, None] * N
+    Vn = V + delta
+    Vn[bvert] = V[bvert]
+    if project is not None:
+        inner = ~bvert
+        # project the moved vertices back from their new position, with a guard against a
+        # projection that jumps to a distant sheet (use it only when it stays close)
+        P = project(Vn[inner])
+        jump = np.linalg.norm(P - Vn[inner], axis=1)
+        tol = 0.5 * np.linalg.norm(delta[inner], axis=1) + 1e-3 + 0.25 * np.median(
+            np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1))
+        Vi = Vn[inner]
+        Vi[jump <= tol] = P[jump <= tol]
+        Vn[inner] = Vi
+    return Vn
+
+
+def _remesh(V, F, target, iterations):
+    project = _Projector(V, F)
+    hi, lo = 4.0 / 3.0 * target, 4.0 / 5.0 * target
+    stats = {"splits": 0, "collapses": 0, "flips": 0}
+    for _ in range(iterations):
+        V, F, _, k = _split_all(V, F, hi)
+        stats["splits"] += k
+        for _ in range(4):
+            V, F, k = _collapse_pass(V, F, lo, hi)
+            stats["collapses"] += k
+            if k == 0:
+                break
+        for _ in range(3):
+            F, k = _flip_pass(V, F)
+            stats["flips"] += k
+            if k == 0:
+                break
+        V = _relax(V, F, project)
+    return V, F, stats
+
+
+# --------------------------------------------------------------------------- hole filling
+
+
+def _uniform_laplacian(F, n):
+    E, _, _ = _edge_table(F, n)
+    A = _adjacency(E, n)
+    deg = np.asarray(A.sum(axis=1)).ravel()
+    return (sp.diags(deg) - A).tocsr()
+
+
+def _fill_holes(V, F, target):
+    """Close every boundary loop but the longest with a refined, faired patch."""
+    loops = boundary_loops(F, len(V))
+    if len(loops) == 0:
+        return V, F, [], 0
+    lengths = [_loop_length(V, lp) for lp in loops]
+    outer = int(np.argmax(lengths))
+    holes = [lp for i, lp in enumerate(loops) if i != outer]
+    if not holes:
+        return V, F, [], len(loops[outer])
+    n = len(V)
+    centres = np.stack([V[lp].mean(axis=0) for lp in holes])
+    new_tris = []
+    for i, lp in enumerate(holes):
+        c = n + i
+        u, v = lp, np.roll(lp, -1)
+        new_tris.append(np.stack([v, u, np.full(len(lp), c)], 1))
+    V = np.concatenate([V, centres])
+    F = np.concatenate([F, *new_tris])
+    flags = np.zeros(len(V), dtype=bool)
+    flags[n:] = True
+    V, F, flags, _ = _split_all(V, F, 4.0 / 3.0 * target, flags, patch_only=True)
+    # fair the patch: bi-Laplace with the rest of the surface fixed
+    Lap = _uniform_laplacian(F, len(V))
+    B = (Lap.T @ Lap).tocsr()
+    P = np.flatnonzero(flags)
+    Q = np.flatnonzero(~flags)
+    rhs = -(B[P][:, Q] @ V[Q])
+    V = V.copy()
+    V[P] = spla.spsolve(B[P][:, P].tocsc(), rhs)
+    sizes = [int(len(lp)) for lp in holes]
+    return V, F, sizes, int(len(loops[outer]))
+
+
+# --------------------------------------------------------------------------- smoothing
+
+
+def _taubin(V, F, iterations, lam, mu):
+    n = len(V)
+    E, _, count = _edge_table(F, n)
+    A = _adjacency(E, n)
+    bedge = E[count == 1]
+    bvert = np.zeros(n, dtype=bool)
+    bvert[bedge.reshape(-1)] = True
+    # boundary vertices average over their boundary neighbours only (curve smoothing)
+    keep = ~bvert[np.repeat(np.arange(n), np.diff(A.indptr))]
+    Ai = sp.csr_matrix((A.data * keep, A.indices, A.indptr), shape=A.shape)
+    Ab = _adjacency(bedge, n) if len(bedge) else sp.csr_matrix((n, n))
+    W = (Ai + Ab).tocsr()
+    deg = np.asarray(W.sum(axis=1)).ravel()
+    W = sp.diags(1.0 / np.maximum(deg, 1)) @ W
+    for _ in range(iterations):
+        V = V + lam * (W @ V - V)
+        V = V + mu * (W @ V - V)
+    return V
+
+
+def _midpoint_subdivide(V, F):
+    n = len(V)
+    E, he2e, _ = _edge_table(F, n)
+    mid = n + he2e.reshape(-1, 3)
+    a, b, c = F[:, 0], F[:, 1], F[:, 2]
+    mab, mbc, mca = mid[:, 0], mid[:, 1], mid[:, 2]
+    F = np.concatenate([np.stack([a, mab, mca], 1), np.stack([mab, b, mbc], 1),
+                        np.stack([mca, mbc, c], 1), np.stack([mab, mbc, mca], 1)])
+    V = np.concatenate([V, 0.5 * (V[E[:, 0]] + V[E[:, 1]])])
+    return V, F
+
+
+# --------------------------------------------------------------------------- entry point
+
+
+def preprocess(mesh: Mesh, options: PreprocessOptions | None = None) -> tuple[Mesh, dict[str, Any]]:
+    """Pre-process a facial scan into a clean, hole-free, regular surface.
+
+    Parameters
+    ----------
+    mesh : Mesh
+        The scan, vertices in mm.
+    options : PreprocessOptions, optional
+        Which steps run; the defaults run all but refinement.
+
+    Returns
+    -------
+    mesh : Mesh
+        The pre-processed surface (same `name`; vertex data is dropped, since vertices change).
+    summary : dict
+        JSON-serialisable record: ``input`` (vertices, triangles, boundary loops),
+        ``cleaning`` (counts of removed elements), ``components_removed``,
+        ``component_triangles_removed``, ``holes_filled``, ``hole_sizes`` (boundary edges of
+        each filled loop), ``outer_boundary_edges``, ``target_edge_length`` (mm),
+        ``remeshing`` (splits, collapses, flips), ``edge_length_before`` /
+        ``edge_length_after`` (see `edge_length_stats`), ``vertices``, ``triangles``,
+        ``boundary_loops``, ``options``.
+
+    Raises
+    ------
+    PreprocessError
+        When the mesh has no triangles, nothing is left after cleaning, or options are invalid.
+    """
+    options = options or PreprocessOptions()
+    name = mesh.name
+    options.validate(f"{name}: preprocess options")
+    if mesh.n_triangles == 0:
+        raise PreprocessError(f"{name}: mesh has no triangles ({mesh.n_vertices} vertices)")
+    V = mesh.vertices.copy()
+    F = mesh.triangles.astype(np.int64)
+    summary: dict[str, Any] = {
+        "input": {"vertices": int(len(V)), "triangles": int(len(F)),
+                  "boundary_loops": len(boundary_loops(F, len(V)))},
+        "edge_length_before": edge_length_stats(mesh),
+    }
+    if options.clean:
+        V, F, summary["cleaning"] = _clean(V, F, name)
+    else:
+        V, F, _ = _compact(V, F)
+    removed, removed_tris = 0, 0
+    if options.keep_main_component:
+        V, F, removed, removed_tris = _main_component(V, F)
+    summary["components_removed"] = removed
+    summary["component_triangles_removed"] = removed_tris
+    if len(F) == 0:
+        raise PreprocessError(f"{name}: the mesh is empty after cleaning")
+    L0 = np.linalg.norm(V[F[:, 0]] - V[F[:, 1]], axis=1)
+    target = (float(options.target_edge_length) if options.target_edge_length is not None
+              else float(np.median(np.concatenate(
+                  [L0, np.linalg.norm(V[F[:, 1]] - V[F[:, 2]], axis=1)]))))
+    if not target > 0:
+        raise PreprocessError(f"{name}: all edges have zero length after cleaning")
+    summary["target_edge_length"] = target
+    sizes, outer = [], None
+    if options.fill_holes:
+        V, F, sizes, outer = _fill_holes(V, F, target)
+    summary["holes_filled"] = len(sizes)
+    summary["hole_sizes"] = sizes
+    summary["outer_boundary_edges"] = outer
+    rstats = {"splits": 0, "collapses": 0, "flips": 0}
+    if options.remesh and options.remesh_iterations > 0:
+        V, F, rstats = _remesh(V, F, target, int(options.remesh_iterations))
+    summary["remeshing"] = rstats
+    for _ in range(int(options.refine_levels)):
+        V, F = _midpoint_subdivide(V, F)
+    if options.smooth and options.smooth_iterations > 0:
+        V = _taubin(V, F, int(options.smooth_iterations), options.smooth_lambda,
+                    options.smooth_mu)
+    out = Mesh(V, F.astype(np.int32), {}, name)
+    summary["edge_length_after"] = edge_length_stats(out)
+    summary["vertices"] = out.n_vertices
+    summary["triangles"] = out.n_triangles
+    summary["boundary_loops"] = len(boundary_loops(out))
+    summary["options"] = dataclasses.asdict(options)
+    return out, summary
