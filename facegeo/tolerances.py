@@ -29,3 +29,26 @@ PREPROCESS_FLIP_MAX_NORMAL_TURN = 30.0
 #: Pre-processing: a triangle whose doubled area is below this times the squared median edge
 #: length counts as degenerate (zero area) and is removed.
 PREPROCESS_ZERO_AREA_FACTOR = 1e-10
+
+#: Nose tip: smoothing scale (mm) of the cap measure h = (x - x_smoothed) . n.
+NOSE_CAP_SCALE = 10.0
+
+#: Nose tip: candidates have h at least this fraction of the largest h.
+NOSE_CAP_FRACTION = 0.5
+
+#: Nose tip: a surface whose largest cap height h is below this (mm) has no nose.
+NOSE_MIN_CAP_HEIGHT = 2.0
+
+#: Nose tip: vertices closer than this (mm) to the outer boundary are not candidates.
+NOSE_BOUNDARY_MARGIN = 15.0
+
+#: Nose tip: two candidates farther apart than this (mm) whose protrusions differ by less than
+#: NOSE_AMBIGUITY_MARGIN (mm) make the tip ambiguous.
+NOSE_AMBIGUITY_SEPARATION = 20.0
+NOSE_AMBIGUITY_MARGIN = 3.0
+
+#: Nose tip: radius (mm) of the quadric fit that refines the tip below the vertex spacing.
+NOSE_REFINE_RADIUS = 6.0
+
+#: Symmetry plane: the face within this distance (mm) of the tip is mirrored and registered.
+SYMMETRY_RADIUS = 70.0
