@@ -435,7 +435,8 @@ def verification(distances: np.ndarray, scans: pd.DataFrame,
 
 
 def evaluate(distances: np.ndarray, scans: pd.DataFrame, gallery_expression: str = "neutral",
-             far_target: float = 0.001) -> tuple[dict[str, Any], pd.DataFrame, pd.DataFrame]:
+             far_target: float = 0.001
+             ) -> tuple[dict[str, Any], pd.DataFrame, pd.DataFrame, pd.DataFrame]:
     """Identification and verification of one distance matrix.
 
     Returns
@@ -448,6 +449,8 @@ def evaluate(distances: np.ndarray, scans: pd.DataFrame, gallery_expression: str
         ``rank``, ``rate``.
     roc : DataFrame
         ``threshold``, ``far``, ``vr``.
+    ranks : DataFrame
+        ``scan_id``, ``subject``, ``rank`` of every probe.
     """
     ident = identification(distances, scans, gallery_expression)
     verif = verification(distances, scans, far_target)
@@ -463,7 +466,7 @@ def evaluate(distances: np.ndarray, scans: pd.DataFrame, gallery_expression: str
         "n_impostor": verif["n_impostor"],
         "gallery_expression": str(gallery_expression),
     }
-    return summary, ident["cmc"], verif["roc"]
+    return summary, ident["cmc"], verif["roc"], ident["ranks"]
 
 
 # --------------------------------------------------------------------------- matrix stores

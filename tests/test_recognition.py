@@ -100,7 +100,7 @@ def test_perfect_separation():
     d = np.where(same, rng.uniform(0, 1, (32, 32)), rng.uniform(2, 3, (32, 32)))
     d = np.triu(d, 1)
     d = d + d.T
-    summary, cmc, roc = evaluate(d, table(list(subjects), list(expressions)))
+    summary, cmc, roc, _ = evaluate(d, table(list(subjects), list(expressions)))
     assert summary["rank1"] == 1.0
     assert summary["eer"] == 0.0
     assert summary["vr_at_far_0.001"] == 1.0
@@ -118,7 +118,7 @@ def test_random_matrix_eer_near_half():
     d = rng.uniform(size=(n, n))
     d = np.triu(d, 1)
     d = d + d.T
-    summary, cmc, roc = evaluate(d, table(list(subjects), list(expressions)))
+    summary, cmc, roc, _ = evaluate(d, table(list(subjects), list(expressions)))
     assert abs(summary["eer"] - 0.5) < 0.03
     # random identification: rank-1 about 1 / 100, CMC roughly linear in rank
     assert summary["rank1"] < 0.05

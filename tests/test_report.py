@@ -42,7 +42,7 @@ def run(tmp_path_factory):
         d = rng.uniform(0, 1, (12, 12)) + gap * ~same
         d = np.triu(d, 1)
         d = d + d.T
-        summary[name], cmcs[name], rocs[name] = evaluate(d, scans)
+        summary[name], cmcs[name], rocs[name], _ = evaluate(d, scans)
         mats[name] = d
     (tmp / "summary.json").write_text(json.dumps(summary))
     v, t = grid_mesh()

@@ -1,0 +1,32 @@
+# facegeo: from 3D face scans to a recognition report (Samir et al., IJCV 2009).
+#
+#   snakemake --cores all                          # default config: synthetic faces
+#   snakemake --cores all --configfile my.yaml     # e.g. dataset: {kind: folder, manifest: ...}
+#   snakemake --cores 2 --configfile config/smoke.yaml
+#   snakemake --profile workflow/profiles/slurm    # on a Slurm cluster
+#
+# Config holds experiment parameters only; workflow/schemas/config.schema.yaml documents every
+# key and its default.
+
+from snakemake.utils import min_version
+
+min_version("9.0")
+
+
+configfile: "config/config.yaml"
+
+
+report: "workflow/report/workflow.rst"
+
+
+include: "workflow/rules/common.smk"
+include: "workflow/rules/data.smk"
+include: "workflow/rules/baseline.smk"
+include: "workflow/rules/recognition.smk"
+include: "workflow/rules/report.smk"
+
+
+rule all:
+    input:
+        final_outputs,
+    default_target: True

@@ -1,0 +1,28 @@
+# Default run: facegeo's synthetic faces, 10 subjects x the paper's six expressions.
+# Every key (and its default) is documented in workflow/schemas/config.schema.yaml; a config
+# passed with --configfile is merged over this one, so it names only what it changes.
+
+dataset:
+  kind: synthetic
+  subjects: 10
+  expressions: [neutral, smile, frown, angry, squint, scared]
+  seed: 0
+
+curves:
+  levels: 20
+  points: 100
+  max_level: auto
+  distance: heat
+  extraction: isoline
+
+distance:
+  weights: {start: 1.0, velocity: 1.0, length: 1.0}
+  block_size: 20
+
+baseline:
+  method: point_to_plane
+  block_size: 20
+
+recognition:
+  gallery_expression: neutral
+  far_target: 0.001

@@ -1,0 +1,27 @@
+# Smoke test: 3 subjects x 3 expressions, few levels and points; end to end in a few minutes
+# on 2 cores (run by .ci/smoke).
+
+dataset:
+  kind: synthetic
+  subjects: 3
+  expressions: [neutral, smile, frown]
+  seed: 1
+
+curves:
+  levels: 6
+  points: 40
+
+geodesic:
+  T: 8
+  max_iter: 40
+
+distance:
+  block_size: 4
+
+baseline:
+  max_points: 1000
+  n_starts: 2
+  block_size: 4
+
+figures:
+  path_steps: 3

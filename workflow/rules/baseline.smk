@@ -1,0 +1,37 @@
+# The baseline distance: rigid ICP then symmetric mean closest-point distance between the
+# pre-processed meshes, in blocks of rows and columns (upper triangle), gathered into one
+# matrix store.
+
+
+rule baseline_block:
+    input:
+        meshes=input_baseline_block,
+    output:
+        block="results/baseline/blocks/{row}_{col}.npz",
+    params:
+        rows=params_block_rows,
+        cols=params_block_cols,
+        options=config["baseline"],
+    log:
+        "logs/baseline/{row}_{col}.log",
+    benchmark:
+        "benchmarks/baseline/{row}_{col}.tsv"
+    script:
+        "../scripts/baseline_block.py"
+
+
+rule baseline_gather:
+    input:
+        blocks=input_baseline_blocks,
+        scans="results/data/scans.csv",
+    output:
+        store=directory("results/baseline.zarr"),
+        csv="results/baseline.csv",
+    params:
+        options=config["baseline"],
+    log:
+        "logs/baseline_gather.log",
+    benchmark:
+        "benchmarks/baseline_gather.tsv"
+    script:
+        "../scripts/gather_matrix.py"

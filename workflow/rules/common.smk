@@ -1,0 +1,152 @@
+# Helpers shared by the rules: config validation, the scan table, blocks, input functions.
+#
+# The scan table is known only once the `data` checkpoint has run (generated data sets are
+# written by it; a user's manifest is validated and normalised by it), so every input
+# function that needs scan ids goes through `scans()`, which asks the checkpoint.
+
+import json
+import math
+
+import pandas as pd
+from snakemake.utils import validate
+
+validate(config, schema="../schemas/config.schema.yaml")
+
+DATASET = config["dataset"]
+
+# Scan ids and subject labels become file names and wildcard values; facegeo.dataset allows
+# exactly these scan ids, and the data rule rejects subject labels outside this pattern.
+ID_PATTERN = r"[A-Za-z0-9][A-Za-z0-9._-]*"
+
+
+wildcard_constraints:
+    scan=ID_PATTERN,
+    subject=ID_PATTERN,
+    row="[0-9]+",
+    col="[0-9]+",
+
+
+# ---------------------------------------------------------------------------- scan table
+
+
+def scans():
+    """The scan table (scan_id, subject, expression, path, ...) written by the data checkpoint."""
+    path = checkpoints.data.get().output.scans
+    return pd.read_csv(path, dtype={"scan_id": str, "subject": str, "expression": str,
+                                    "path": str}, keep_default_na=False)
+
+
+def scan_ids():
+    return scans()["scan_id"].tolist()
+
+
+def subjects():
+    return sorted(scans()["subject"].unique().tolist())
+
+
+def scan_row(scan):
+    table = scans()
+    row = table[table["scan_id"] == scan]
+    if row.empty:
+        raise ValueError(f"scan {scan!r} is not in the scan table {checkpoints.data.get().output.scans}")
+    return row.iloc[0]
+
+
+# ---------------------------------------------------------------------------- blocks
+
+
+def block_count(block_size):
+    return max(1, math.ceil(len(scans()) / int(block_size)))
+
+
+def block_pairs(block_size):
+    """Upper-triangle block indices (row <= col) covering the symmetric matrix."""
+    n = block_count(block_size)
+    return [(r, c) for r in range(n) for c in range(r, n)]
+
+
+def block_slice(index, block_size):
+    """Scan ids of one block of rows or columns."""
+    ids = scan_ids()
+    size = int(block_size)
+    return ids[int(index) * size: (int(index) + 1) * size]
+
+
+# ---------------------------------------------------------------------------- input functions
+
+
+def input_scan_file(wildcards):
+    return scan_row(wildcards.scan)["path"]
+
+
+def input_all_preprocessed(wildcards):
+    return expand("results/preprocessed/{scan}.ply", scan=scan_ids())
+
+
+def input_baseline_block(wildcards):
+    size = config["baseline"]["block_size"]
+    ids = sorted(set(block_slice(wildcards.row, size)) | set(block_slice(wildcards.col, size)))
+    return expand("results/preprocessed/{scan}.ply", scan=ids)
+
+
+def input_baseline_blocks(wildcards):
+    size = config["baseline"]["block_size"]
+    return [f"results/baseline/blocks/{r}_{c}.npz" for r, c in block_pairs(size)]
+
+
+def params_block_rows(wildcards):
+    return block_slice(wildcards.row, config["baseline"]["block_size"])
+
+
+def params_block_cols(wildcards):
+    return block_slice(wildcards.col, config["baseline"]["block_size"])
+
+
+# ---------------------------------------------------------------------------- outputs
+
+
+def final_outputs(wildcards):
+    """What `rule all` asks for."""
+    return [
+        "results/recognition/summary.json",
+        "results/report.html",
+        *input_report_figures(wildcards),
+    ]
+
+
+# ---------------------------------------------------------------------------- recognition
+
+# Each recognition method and the matrix store holding its (n, n) distances ("total").
+MATRIX_STORES = {
+    "icp": "results/baseline.zarr",
+}
+
+wildcard_constraints:
+    method="|".join(MATRIX_STORES),
+
+
+def input_recognition(wildcards):
+    inputs = {f"matrix_{name}": path for name, path in MATRIX_STORES.items()}
+    inputs["scans"] = "results/data/scans.csv"
+    return inputs
+
+
+def input_matrix_store(wildcards):
+    return MATRIX_STORES[wildcards.method]
+
+
+FIGURE_CAPTIONS = {
+    **{f"results/figures/distance_matrix_{m}.png":
+       f"Distance matrix ({m}), scans grouped by subject (cf. paper Fig. 13): dark is near."
+       for m in MATRIX_STORES},
+    "results/figures/cmc.png": "Identification: cumulative match characteristic per method.",
+    "results/figures/roc.png": "Verification: ROC per method (log FAR axis; dashed: FAR 0.001).",
+}
+
+
+def input_report_figures(wildcards):
+    return list(FIGURE_CAPTIONS)
+
+
+def report_captions(wildcards):
+    return dict(FIGURE_CAPTIONS)

@@ -1,0 +1,211 @@
+$schema: "http://json-schema.org/draft-07/schema#"
+description: >
+  Experiment parameters of the facegeo workflow. Every key has a default, so a config file
+  names only what it changes. Unknown keys are errors (a misspelt key would otherwise be
+  ignored silently).
+type: object
+additionalProperties: false
+default: {}
+properties:
+
+  dataset:
+    description: Which scans the pipeline runs on.
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      kind:
+        description: >
+          synthetic (facegeo's parametric faces), morphable (faces sampled from a
+          morphable-model file), or folder (a user's scan table).
+        type: string
+        enum: [synthetic, morphable, folder]
+        default: synthetic
+      subjects:
+        description: Number of subjects to generate (synthetic, morphable).
+        type: integer
+        minimum: 2
+        default: 10
+      expressions:
+        description: Expressions generated per subject (synthetic, morphable).
+        type: array
+        items: {type: string, pattern: "^[A-Za-z0-9][A-Za-z0-9_-]*$"}
+        minItems: 1
+        uniqueItems: true
+        default: [neutral, smile, frown, angry, squint, scared]
+      seed:
+        description: Seed of the generator (synthetic, morphable).
+        type: integer
+        minimum: 0
+        default: 0
+      model:
+        description: Morphable-model file (.npz, the ICT-FaceKit extract format); morphable only.
+        type: string
+      manifest:
+        description: >
+          A scan table (CSV/TSV with scan_id, subject, expression, path; see
+          facegeo.dataset); folder only.
+        type: string
+    allOf:
+      - if: {properties: {kind: {const: morphable}}}
+        then: {required: [model]}
+      - if: {properties: {kind: {const: folder}}}
+        then: {required: [manifest]}
+
+  preprocess:
+    description: Pre-processing steps (facegeo.preprocess.PreprocessOptions).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      clean: {type: boolean, default: true}
+      keep_main_component: {type: boolean, default: true}
+      fill_holes: {type: boolean, default: true}
+      remesh: {type: boolean, default: true}
+      target_edge_length:
+        description: Target edge length, mm; null uses the median edge length of the input.
+        type: [number, "null"]
+        exclusiveMinimum: 0
+        default: null
+      remesh_iterations: {type: integer, minimum: 0, default: 5}
+      refine_levels: {type: integer, minimum: 0, default: 0}
+      smooth: {type: boolean, default: true}
+      smooth_iterations: {type: integer, minimum: 0, default: 3}
+      smooth_lambda: {type: number, exclusiveMinimum: 0, default: 0.5}
+      smooth_mu: {type: number, exclusiveMaximum: 0, default: -0.53}
+
+  curves:
+    description: Level curves (facegeo.curves).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      levels:
+        description: Number of levels K.
+        type: integer
+        minimum: 1
+        default: 20
+      points:
+        description: Samples N per curve.
+        type: integer
+        minimum: 8
+        default: 100
+      max_level:
+        description: Largest level L, mm, or "auto" (a safe fraction of the largest level at which every level set is still one closed loop).
+        anyOf:
+          - {type: number, exclusiveMinimum: 0}
+          - {type: string, enum: [auto]}
+        default: auto
+      distance:
+        description: Surface-distance method.
+        type: string
+        enum: [heat, dijkstra, exact]
+        default: heat
+      extraction:
+        description: Curve extraction method.
+        type: string
+        enum: [isoline, strip]
+        default: isoline
+
+  geodesic:
+    description: Path straightening in the curve space C (facegeo.curve_space.GeodesicParams).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      T: {type: integer, minimum: 2, default: 20}
+      step: {type: number, exclusiveMinimum: 0, default: 1.0}
+      tol: {type: number, minimum: 0, default: 1.0e-8}
+      max_iter: {type: integer, minimum: 0, default: 100}
+      max_halvings: {type: integer, minimum: 0, default: 12}
+
+  distance:
+    description: The face-space distance and how its matrix is split into jobs.
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      weights:
+        description: Weights of the start-point, velocity (shape) and length terms.
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          start: {type: number, minimum: 0, default: 1.0}
+          velocity: {type: number, minimum: 0, default: 1.0}
+          length: {type: number, minimum: 0, default: 1.0}
+      block_size:
+        description: Rows (and columns) of the distance matrix per job.
+        type: integer
+        minimum: 1
+        default: 20
+
+  karcher:
+    description: Karcher means per subject (facegeo.karcher).
+    type: object
+    additionalProperties: true
+    default: {}
+
+  baseline:
+    description: Rigid ICP + symmetric closest-point distance (facegeo.baseline.BaselineParams).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      method:
+        type: string
+        enum: [point_to_plane, point_to_point]
+        default: point_to_plane
+      thresholds:
+        description: Maximum correspondence distance per ICP stage, coarse to fine, mm.
+        type: array
+        items: {type: number, exclusiveMinimum: 0}
+        minItems: 1
+        default: [10.0, 5.0, 2.5]
+      max_iterations: {type: integer, minimum: 1, default: 30}
+      max_points:
+        description: Vertices used by ICP (deterministic subsample); the distance uses all.
+        type: integer
+        minimum: 10
+        default: 4000
+      n_starts:
+        description: PCA initialisations refined by ICP.
+        type: integer
+        minimum: 1
+        maximum: 24
+        default: 3
+      seed: {type: integer, minimum: 0, default: 0}
+      block_size:
+        description: Rows (and columns) of the baseline matrix per job.
+        type: integer
+        minimum: 1
+        default: 20
+
+  recognition:
+    description: Recognition protocols (facegeo.recognition).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      gallery_expression:
+        description: Expression of the one gallery scan per subject.
+        type: string
+        default: neutral
+      far_target:
+        description: False-accept rate at which the verification rate is reported.
+        type: number
+        exclusiveMinimum: 0
+        exclusiveMaximum: 1
+        default: 0.001
+
+  figures:
+    description: What the figures show.
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      path_steps:
+        description: Surfaces drawn along each geodesic path (paper Figs. 8 to 11).
+        type: integer
+        minimum: 2
+        default: 5

@@ -1,0 +1,103 @@
+"""Glue shared by the workflow scripts: logging to the rule's log, naming the failing step,
+atomic writes of small outputs. All science lives in the facegeo package."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import re
+import sys
+import tempfile
+import traceback
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+ID_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*")
+
+
+def log_to(smk) -> None:
+    """Send this job's stdout and stderr to its log file (the rule's first log)."""
+    if smk.log:
+        Path(smk.log[0]).parent.mkdir(parents=True, exist_ok=True)
+        fh = open(smk.log[0], "w", buffering=1)
+        sys.stdout = sys.stderr = fh
+        os.environ.setdefault("TQDM_DISABLE", "1")
+
+
+@contextlib.contextmanager
+def step(name: str, what: str):
+    """Re-raise any error inside as ``RuntimeError("<what>: <name> failed: ...")``, logged."""
+    try:
+        yield
+    except Exception as exc:
+        traceback.print_exc()
+        raise RuntimeError(f"{what}: {name} failed: {type(exc).__name__}: {exc}") from exc
+
+
+def _tmp_beside(path: Path, suffix: str) -> str:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
+    os.close(fd)
+    return tmp
+
+
+def _replace(tmp: str, path: Path) -> None:
+    os.chmod(tmp, 0o644)
+    os.replace(tmp, path)
+
+
+def write_csv(path, frame: pd.DataFrame) -> None:
+    """Write a DataFrame as CSV (no index), atomically."""
+    path = Path(path)
+    tmp = _tmp_beside(path, ".csv")
+    try:
+        frame.to_csv(tmp, index=False, lineterminator="\n")
+        _replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def write_json(path, obj) -> None:
+    """Write JSON (sorted keys, numpy scalars converted), atomically."""
+    from facegeo.store import _jsonable
+
+    path = Path(path)
+    tmp = _tmp_beside(path, ".json")
+    try:
+        with open(tmp, "w") as fh:
+            json.dump(_jsonable(obj), fh, indent=2, sort_keys=False)
+            fh.write("\n")
+        _replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def save_npz(path, **arrays) -> None:
+    """np.savez (uncompressed), atomically."""
+    path = Path(path)
+    tmp = _tmp_beside(path, ".npz")
+    try:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, **arrays)
+        _replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def write_scan_table(path, table: pd.DataFrame, source: str) -> None:
+    """The workflow's scan table: the manifest's columns with absolute paths.
+
+    Subject labels name files (``results/means/{subject}.zarr``), so they must match the
+    scan-id pattern; the error names the manifest and the label.
+    """
+    bad = [s for s in table["subject"].astype(str).unique() if not ID_PATTERN.fullmatch(s)]
+    if bad:
+        raise ValueError(f"{source}: subject label {bad[0]!r} is not usable as a file name "
+                         f"(allowed: {ID_PATTERN.pattern})")
+    write_csv(path, table.reset_index(drop=True))

@@ -1,0 +1,20 @@
+"""figure: CMC and ROC of every method on shared axes."""
+
+import json
+from pathlib import Path
+
+import pandas as pd
+from _helpers import log_to, step
+
+log_to(snakemake)  # noqa: F821
+smk = snakemake  # noqa: F821
+
+from facegeo.figures import cmc_figure, roc_figure  # noqa: E402
+
+summary = json.loads(Path(smk.input.summary).read_text())
+cmc = pd.read_csv(smk.input.cmc)
+roc = pd.read_csv(smk.input.roc)
+with step("figure", "CMC and ROC"):
+    cmc_figure({m: g for m, g in cmc.groupby("method", sort=False)}, Path(smk.output.cmc_png))
+    roc_figure({m: g for m, g in roc.groupby("method", sort=False)}, Path(smk.output.roc_png),
+               eers={m: s["eer"] for m, s in summary.items() if "eer" in s})

@@ -1,0 +1,26 @@
+"""gather: blocks of a distance matrix -> one Zarr matrix store and a CSV of all pairs."""
+
+import numpy as np
+import pandas as pd
+from _helpers import log_to, step, write_csv
+
+log_to(snakemake)  # noqa: F821
+smk = snakemake  # noqa: F821
+
+from facegeo.recognition import assemble_symmetric, pairs_table, write_matrices  # noqa: E402
+
+scans = pd.read_csv(smk.input.scans, dtype=str, keep_default_na=False)
+ids = scans["scan_id"].tolist()
+names = None
+blocks = {}
+for path in smk.input.blocks:
+    with np.load(path) as z:
+        keys = [k for k in z.files if k not in ("rows", "cols")]
+        names = names or keys
+        for k in keys:
+            blocks.setdefault(k, []).append((z["rows"].tolist(), z["cols"].tolist(), z[k]))
+with step("gather", str(smk.output.store)):
+    matrices = {k: assemble_symmetric(blocks[k], ids) for k in names}
+    write_matrices(smk.output.store, matrices, scans, {"parameters": dict(smk.params.options)})
+    write_csv(smk.output.csv, pairs_table(matrices, scans))
+print(f"{len(ids)} scans, matrices {names}")
