@@ -1,0 +1,731 @@
+"""Facial curves: level curves of the surface distance from the nose tip (method.md sections 1-2).
+
+The mesh is in the canonical frame (nose tip at the origin, symmetry plane ``x = 0``, ``+y`` up,
+``+z`` out of the face) and ``distance`` is the surface distance from the tip at every vertex
+(`facegeo.surface_distance`). `extract_curves` returns a `facegeo.face.Face` with ``K`` levels
+``lambda_k = k L / K`` (k = 1..K), each curve resampled to ``N`` points.
+
+Extraction
+----------
+``"isoline"`` (ours, the default)
+    The exact level set of the piecewise-linear interpolant of ``distance``: on every triangle
+    edge with one end below ``lambda`` and one at or above it, the crossing point by linear
+    interpolation; each crossed triangle holds one segment between its two crossed edges;
+    segments are joined through their shared edge ids (a graph on crossed edges; a closed
+    level is one cycle, ordered by a depth-first traversal).
+``"strip"`` (the paper's)
+    The vertices with ``|distance - lambda| <= delta``, ordered by a Euclidean minimum spanning
+    tree (`scipy.sparse.csgraph.minimum_spanning_tree` on a k-nearest-neighbour graph). The
+    tree of a band-shaped point set is a long path around the band with short side branches:
+    its longest path (two tree traversals) runs once round the loop, from one side of the one
+    gap the tree leaves to the other. The loop is that path, closed from its last vertex to its
+    first; side-branch vertices are dropped. Then ``smoothing_iterations`` rounds of
+    ``p_i <- (p_{i-1} + p_i + p_{i+1}) / 3`` on the closed polygon.
+
+Conventions (both methods)
+--------------------------
+- Orientation: counter-clockwise seen from outside the face, i.e. from ``+z`` looking down the
+  outward normal at the tip: the curve's winding number around the ``z`` axis (projection on
+  the ``xy`` plane) is ``+1``; a curve found the other way round is reversed. A winding number
+  other than ``+-1`` is an error (the curve does not go round the tip).
+- Start point ``p``: where the (oriented) curve crosses the symmetry plane ``x = 0`` going in
+  the ``-x`` direction with ``y > 0`` (the forehead side); linear interpolation on the polyline.
+  With several such crossings, the one with the largest ``y``.
+- Uniform arc-length resampling to ``N`` points from ``p``; ``v_i`` = direction of the ``i``-th
+  edge of the resampled closed polygon (``q_{i+1} - q_i``, ``q_N = q_0``), ``l`` = that
+  polygon's length; ``v`` is projected onto C (`facegeo.curve_space.project_to_curves`).
+
+Valid levels
+------------
+A level set is one closed loop around the tip for every ``lambda`` below the first critical
+value ``lambda*`` of the piecewise-linear distance field (PL Morse theory): the smallest
+distance at a boundary vertex (the outer rim or an unfilled hole), at a non-manifold vertex,
+or at an interior vertex that is PL-critical (a local maximum, a saddle, or a local minimum
+other than the tip). `critical_level` computes ``lambda*`` exactly; a `max_level` at or beyond it
+raises `LevelCurveError` naming the first broken level, the reason and where it breaks, with
+``suggested_max_level = safety * lambda*`` (`largest_valid_level`);
+``max_level="auto"`` uses that value.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import (connected_components, depth_first_order, dijkstra,
+                                  minimum_spanning_tree)
+from scipy.spatial import cKDTree
+
+from facegeo.curve_space import project_to_curves
+from facegeo.errors import LevelCurveError
+from facegeo.face import Face
+from facegeo.mesh import Mesh
+
+#: Extraction methods, the default first.
+EXTRACTIONS = ("isoline", "strip")
+
+#: Default number of levels K and samples per curve N.
+DEFAULT_N_LEVELS = 20
+DEFAULT_N_SAMPLES = 100
+
+#: ``max_level="auto"`` and error messages suggest this fraction of the critical level.
+AUTO_LEVEL_SAFETY = 0.95
+
+#: Strip method defaults: half-width as a fraction of the mean edge length, neighbours in the
+#: kNN graph, smoothing rounds.
+STRIP_HALF_WIDTH_FACTOR = 0.6
+STRIP_NEIGHBOURS = 10
+STRIP_SMOOTHING_ITERATIONS = 5
+
+
+# --------------------------------------------------------------------------------------------
+# mesh topology, computed once per mesh
+
+@dataclass
+class MeshTopology:
+    """Edge structure of a triangle mesh used by level-set extraction.
+
+    Attributes
+    ----------
+    edges : (E, 2) int64
+        Unique undirected edges, ``edges[:, 0] < edges[:, 1]``.
+    triangle_edges : (m, 3) int64
+        ``triangle_edges[t, j]`` is the id of edge ``(T[t, j], T[t, (j + 1) % 3])``.
+    edge_triangles : (E,) int64
+        How many triangles hold each edge (1: boundary, 2: interior, more: non-manifold).
+    boundary_vertex : (n,) bool
+        Vertex on a boundary edge.
+    nonmanifold_vertex : (n,) bool
+        Vertex on a non-manifold edge, or whose triangles form more than one fan.
+    boundary_loop : (n,) int64
+        For boundary vertices, the id of their boundary component (``-1`` elsewhere).
+    outer_loop : int
+        Id of the outer rim: the boundary component farthest (mean distance) from the origin.
+    """
+
+    edges: np.ndarray
+    triangle_edges: np.ndarray
+    edge_triangles: np.ndarray
+    boundary_vertex: np.ndarray
+    nonmanifold_vertex: np.ndarray
+    boundary_loop: np.ndarray
+    outer_loop: int
+
+    @classmethod
+    def of(cls, mesh: Mesh) -> "MeshTopology":
+        t = mesh.triangles.astype(np.int64)
+        n, m = mesh.n_vertices, len(t)
+        half = np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]])  # (3m, 2), j-major
+        half_sorted = np.sort(half, axis=1)
+        edges, inverse, counts = np.unique(half_sorted, axis=0, return_inverse=True,
+                                           return_counts=True)
+        inverse = inverse.reshape(-1)
+        triangle_edges = inverse.reshape(3, m).T.copy()
+        boundary = counts == 1
+        boundary_vertex = np.zeros(n, dtype=bool)
+        boundary_vertex[edges[boundary].ravel()] = True
+        nonmanifold = np.zeros(n, dtype=bool)
+        nonmanifold[edges[counts > 2].ravel()] = True
+        # Fans: corners (t, j) of one vertex joined across the interior edges holding it.
+        corner = lambda tri, j: tri * 3 + j  # noqa: E731
+        order = np.argsort(inverse, kind="stable")
+        e_sorted = inverse[order]
+        first = np.r_[True, e_sorted[1:] != e_sorted[:-1]]
+        starts = np.flatnonzero(first)
+        pair_ok = (counts[e_sorted[starts]] == 2)
+        h1 = order[starts[pair_ok]]
+        h2 = order[starts[pair_ok] + 1]
+        # half-edge index h = j * m + tri; its endpoints are corners j and (j + 1) % 3 of tri.
+        tri1, j1 = h1 % m, h1 // m
+        tri2, j2 = h2 % m, h2 // m
+        a1 = t[tri1, j1]
+        a2 = t[tri2, j2]
+        # Match corners holding the same vertex in both triangles.
+        same = a1 == a2
+        ca1 = corner(tri1, j1)
+        cb1 = corner(tri1, (j1 + 1) % 3)
+        ca2 = np.where(same, corner(tri2, j2), corner(tri2, (j2 + 1) % 3))
+        cb2 = np.where(same, corner(tri2, (j2 + 1) % 3), corner(tri2, j2))
+        rows = np.concatenate([ca1, cb1])
+        cols = np.concatenate([ca2, cb2])
+        graph = sp.coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(3 * m, 3 * m))
+        _, fan = connected_components(graph, directed=False)
+        corner_vertex = t.reshape(-1)
+        pairs = np.unique(np.stack([corner_vertex, fan], axis=1), axis=0)
+        fans = np.bincount(pairs[:, 0], minlength=n)
+        nonmanifold |= fans > 1
+        # Boundary components.
+        bedges = edges[boundary]
+        boundary_loop = np.full(n, -1, dtype=np.int64)
+        outer = -1
+        if len(bedges):
+            g = sp.coo_matrix((np.ones(len(bedges)), (bedges[:, 0], bedges[:, 1])), shape=(n, n))
+            _, labels = connected_components(g, directed=False)
+            bverts = np.flatnonzero(boundary_vertex)
+            _, comp = np.unique(labels[bverts], return_inverse=True)
+            boundary_loop[bverts] = comp
+            radius = np.linalg.norm(mesh.vertices[bverts], axis=1)
+            mean_radius = np.bincount(comp, radius) / np.bincount(comp)
+            outer = int(np.argmax(mean_radius))
+        return cls(edges, triangle_edges, counts, boundary_vertex, nonmanifold, boundary_loop,
+                   outer)
+
+
+def _check_distance(mesh: Mesh, distance: Any) -> np.ndarray:
+    d = np.asarray(distance, dtype=np.float64)
+    if d.shape != (mesh.n_vertices,):
+        raise LevelCurveError(
+            f"{mesh.name}: distance must have shape ({mesh.n_vertices},), got {d.shape}")
+    if not np.all(np.isfinite(d)):
+        raise LevelCurveError(
+            f"{mesh.name}: distance has {int((~np.isfinite(d)).sum())} non-finite values "
+            f"(a disconnected mesh?)")
+    if mesh.n_triangles == 0:
+        raise LevelCurveError(f"{mesh.name}: mesh has no triangles")
+    return d
+
+
+# --------------------------------------------------------------------------------------------
+# the largest valid level
+
+@dataclass
+class CriticalLevel:
+    """The first critical value of the distance field and where it occurs.
+
+    Attributes
+    ----------
+    level : float, mm
+        ``lambda*``: every level below it is one closed loop around the tip.
+    vertex : int
+        The vertex where it occurs.
+    kind : str
+        ``"outer boundary"``, ``"hole"``, ``"non-manifold vertex"``, ``"local maximum"``,
+        ``"saddle"``, ``"local minimum"`` or ``"tip on boundary"``.
+    point : (3,) float, mm
+    """
+
+    level: float
+    vertex: int
+    kind: str
+    point: np.ndarray
+
+    def describe(self) -> str:
+        where = f"({self.point[0]:.1f}, {self.point[1]:.1f}, {self.point[2]:.1f}) mm"
+        text = {
+            "outer boundary": f"the level set reaches the mesh's outer boundary at {where}",
+            "hole": f"the level set reaches the boundary of a hole in the mesh at {where}",
+            "non-manifold vertex": f"the level set reaches a non-manifold vertex at {where}",
+            "local maximum": (f"the distance has a local maximum at {where}: an extra closed "
+                              f"loop appears around it (a bump or fold)"),
+            "saddle": (f"the distance has a saddle at {where}: the level set splits or "
+                       f"merges into extra loops"),
+            "local minimum": (f"the distance has a second local minimum at {where}: an extra "
+                              f"loop appears around it"),
+            "tip on boundary": f"the nose tip lies on the mesh boundary at {where}",
+        }[self.kind]
+        return f"{text} (vertex {self.vertex}, distance {self.level:.3f} mm)"
+
+
+def critical_level(mesh: Mesh, distance: Any, topology: MeshTopology | None = None
+                   ) -> CriticalLevel:
+    """The smallest critical value of the piecewise-linear distance field.
+
+    Every level ``0 < lambda < lambda*`` of the distance is one closed loop around its minimum
+    (the tip); at ``lambda*`` the level set first touches a boundary (the outer rim or an
+    unfilled hole), a non-manifold vertex, or changes topology at a PL-critical interior vertex.
+    Ties between vertex values are broken by vertex index (simulation of simplicity).
+
+    Parameters
+    ----------
+    mesh : Mesh
+    distance : (n,) float, mm
+        Surface distance from the tip at every vertex.
+    topology : MeshTopology, optional
+        Precomputed ``MeshTopology.of(mesh)``.
+
+    Returns
+    -------
+    CriticalLevel
+    """
+    d = _check_distance(mesh, distance)
+    topo = topology or MeshTopology.of(mesh)
+    n = mesh.n_vertices
+    t = mesh.triangles.astype(np.int64)
+    rank = np.empty(n, dtype=np.int64)
+    rank[np.lexsort((np.arange(n), d))] = np.arange(n)
+    tip = int(np.argmin(rank))
+    e = topo.edges
+    lower_first = rank[e[:, 0]] < rank[e[:, 1]]
+    upper_end = np.where(lower_first, e[:, 1], e[:, 0])
+    n_lower = np.bincount(upper_end, minlength=n)
+    degree = np.bincount(e.ravel(), minlength=n)
+    lower_link_edges = np.zeros(n, dtype=np.int64)
+    for j in range(3):
+        v, a, b = t[:, j], t[:, (j + 1) % 3], t[:, (j + 2) % 3]
+        both = (rank[a] < rank[v]) & (rank[b] < rank[v])
+        lower_link_edges += np.bincount(v[both], minlength=n)
+    used = degree > 0
+    interior = used & ~topo.boundary_vertex & ~topo.nonmanifold_vertex
+    kind = np.full(n, "", dtype=object)
+    is_min = interior & (n_lower == 0)
+    is_max = interior & (n_lower == degree)
+    components = n_lower - lower_link_edges
+    is_saddle = interior & ~is_min & ~is_max & (components != 1)
+    kind[is_min] = "local minimum"
+    kind[is_max] = "local maximum"
+    kind[is_saddle] = "saddle"
+    kind[topo.nonmanifold_vertex & used] = "non-manifold vertex"
+    bv = topo.boundary_vertex & ~topo.nonmanifold_vertex
+    outer = bv & (topo.boundary_loop == topo.outer_loop)
+    kind[outer] = "outer boundary"
+    kind[bv & ~outer] = "hole"
+    critical = kind != ""
+    if kind[tip] == "local minimum":
+        critical[tip] = False
+    elif kind[tip] in ("outer boundary", "hole"):
+        kind[tip] = "tip on boundary"
+    idx = np.flatnonzero(critical)
+    if len(idx) == 0:  # cannot happen on a finite mesh (the maximum is critical); be safe
+        j = int(np.argmax(rank))
+        return CriticalLevel(float(d[j]), j, "local maximum", mesh.vertices[j].copy())
+    j = int(idx[np.argmin(rank[idx])])
+    return CriticalLevel(float(d[j]), j, str(kind[j]), mesh.vertices[j].copy())
+
+
+def largest_valid_level(mesh: Mesh, distance: Any, safety: float = AUTO_LEVEL_SAFETY,
+                        topology: MeshTopology | None = None) -> float:
+    """The largest maximum level ``L`` we suggest: ``safety * lambda*`` (`critical_level`).
+
+    Parameters
+    ----------
+    mesh : Mesh
+    distance : (n,) float, mm
+    safety : float in (0, 1]
+        Fraction of the critical level (curves right at ``lambda*`` touch the boundary).
+
+    Returns
+    -------
+    float, mm
+    """
+    if not 0 < safety <= 1:
+        raise LevelCurveError(f"safety must lie in (0, 1], got {safety!r}")
+    return safety * critical_level(mesh, distance, topology).level
+
+
+# --------------------------------------------------------------------------------------------
+# one level: the exact isoline
+
+def isoline(mesh: Mesh, distance: Any, level: float, topology: MeshTopology | None = None
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """The level set ``{distance = level}`` of the PL field, as one ordered closed polygon.
+
+    Parameters
+    ----------
+    mesh : Mesh
+    distance : (n,) float, mm
+    level : float, mm
+    topology : MeshTopology, optional
+
+    Returns
+    -------
+    points : (m, 3) float, mm
+        Polygon vertices (crossing points on mesh edges), in cyclic order, not repeated.
+    triangles : (m,) int
+        ``triangles[i]`` holds the segment ``points[i] -> points[(i + 1) % m]``.
+
+    Raises
+    ------
+    LevelCurveError
+        The level set is empty, reaches the mesh boundary, crosses a non-manifold edge, or has
+        more than one loop.
+    """
+    d = _check_distance(mesh, distance)
+    topo = topology or MeshTopology.of(mesh)
+    lam = float(level)
+    name = f"{mesh.name}: level {lam:.3f} mm"
+    t = mesh.triangles.astype(np.int64)
+    above = d >= lam
+    a_t = above[t]
+    count = a_t.sum(axis=1)
+    crossed_tri = np.flatnonzero((count == 1) | (count == 2))
+    if len(crossed_tri) == 0:
+        where = "above" if above.all() else "below"
+        raise LevelCurveError(f"{name}: the level set is empty (all vertices are {where} it)",
+                              level=lam)
+    a_c = a_t[crossed_tri]
+    edge_crossed = a_c != np.roll(a_c, -1, axis=1)  # edge j: corners j, j+1
+    # Exactly two crossed edges per crossed triangle.
+    te = topo.triangle_edges[crossed_tri]
+    seg = te[edge_crossed].reshape(-1, 2)
+    nodes, inv = np.unique(seg, return_inverse=True)
+    inv = inv.reshape(-1, 2)
+    k = len(nodes)
+    deg = np.bincount(inv.ravel(), minlength=k)
+    e = topo.edges[nodes]
+    da, db = d[e[:, 0]], d[e[:, 1]]
+    frac = (lam - da) / (db - da)
+    pts = mesh.vertices[e[:, 0]] + frac[:, None] * (mesh.vertices[e[:, 1]] - mesh.vertices[e[:, 0]])
+    if (deg > 2).any():
+        j = int(np.flatnonzero(deg > 2)[0])
+        raise LevelCurveError(
+            f"{name}: the level set crosses a non-manifold edge at {_fmt(pts[j])} mm", level=lam)
+    graph = sp.coo_matrix((crossed_tri + 1, (inv[:, 0], inv[:, 1])), shape=(k, k)).tocsr()
+    graph = graph + graph.T
+    n_comp, labels = connected_components(graph, directed=False)
+    open_nodes = np.flatnonzero(deg == 1)
+    if len(open_nodes):
+        j = int(open_nodes[0])
+        where = "a hole in the mesh"
+        ends = topo.edges[nodes[open_nodes]]
+        if topo.outer_loop >= 0 and topo.boundary_loop[ends[0, 0]] == topo.outer_loop:
+            where = "the mesh's outer boundary"
+        raise LevelCurveError(
+            f"{name}: the isoline is not closed: it reaches {where} at {_fmt(pts[j])} mm "
+            f"({len(open_nodes)} boundary crossings)", level=lam)
+    if n_comp > 1:
+        sizes = np.bincount(labels)
+        centres = [_fmt(pts[labels == c].mean(axis=0)) for c in np.argsort(-sizes)[:4]]
+        raise LevelCurveError(
+            f"{name}: the level set has {n_comp} closed loops, not one (loops centred at "
+            f"{', '.join(centres)} mm): a hole, a bump or a fold", level=lam)
+    order = depth_first_order(graph, 0, directed=False, return_predecessors=False)
+    nxt = np.roll(order, -1)
+    tri = np.asarray(graph[order, nxt]).ravel() - 1
+    return pts[order], tri
+
+
+def _fmt(p: np.ndarray) -> str:
+    return f"({p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f})"
+
+
+# --------------------------------------------------------------------------------------------
+# one level: the paper's strip
+
+def strip_curve(mesh: Mesh, distance: Any, level: float, half_width: float,
+                n_neighbours: int = STRIP_NEIGHBOURS,
+                smoothing_iterations: int = STRIP_SMOOTHING_ITERATIONS) -> np.ndarray:
+    """The paper's level curve: a vertex strip ordered by a Euclidean MST, smoothed.
+
+    Parameters
+    ----------
+    mesh : Mesh
+    distance : (n,) float, mm
+    level : float, mm
+    half_width : float, mm
+        ``delta``: vertices with ``|distance - level| <= delta`` form the strip.
+    n_neighbours : int
+        Neighbours per vertex in the kNN graph under the minimum spanning tree.
+    smoothing_iterations : int
+        Rounds of ``p_i <- (p_{i-1} + p_i + p_{i+1}) / 3``.
+
+    Returns
+    -------
+    (m, 3) float, mm
+        The closed polygon in cyclic order (not repeated).
+
+    Raises
+    ------
+    LevelCurveError
+        Too few strip vertices, or the strip falls apart (increase `half_width`).
+    """
+    d = _check_distance(mesh, distance)
+    lam = float(level)
+    name = f"{mesh.name}: level {lam:.3f} mm"
+    sel = np.flatnonzero(np.abs(d - lam) <= half_width)
+    if len(sel) < 4:
+        raise LevelCurveError(
+            f"{name}: only {len(sel)} vertices lie within {half_width:.3g} mm of the level; "
+            f"increase strip_half_width", level=lam)
+    x = mesh.vertices[sel]
+    kk = min(n_neighbours + 1, len(sel))
+    dist, nb = cKDTree(x).query(x, k=kk)
+    rows = np.repeat(np.arange(len(sel)), kk - 1)
+    w = dist[:, 1:].ravel()
+    cols = nb[:, 1:].ravel()
+    w = np.maximum(w, 1e-12)  # coincident points: keep the edge (zero weight means none)
+    knn = sp.coo_matrix((w, (rows, cols)), shape=(len(sel), len(sel))).tocsr()
+    knn = knn.maximum(knn.T)
+    n_comp, labels = connected_components(knn, directed=False)
+    if n_comp > 1:
+        raise LevelCurveError(
+            f"{name}: the strip of half-width {half_width:.3g} mm falls into {n_comp} pieces "
+            f"in the {n_neighbours}-nearest-neighbour graph; increase strip_half_width",
+            level=lam)
+    tree = minimum_spanning_tree(knn)
+    tree = tree + tree.T
+    d0 = dijkstra(tree, directed=False, indices=0)
+    a = int(np.argmax(d0))
+    da, pred = dijkstra(tree, directed=False, indices=a, return_predecessors=True)
+    b = int(np.argmax(da))
+    path = [b]
+    while path[-1] != a:
+        path.append(int(pred[path[-1]]))
+    p = x[np.array(path[::-1])]
+    if len(p) < 4:
+        raise LevelCurveError(f"{name}: the strip's spanning tree is too short to form a loop",
+                              level=lam)
+    gap = np.linalg.norm(p[-1] - p[0])
+    span = float(da[b])
+    if gap > 0.25 * span:
+        raise LevelCurveError(
+            f"{name}: the strip's spanning tree does not go round a loop (its ends are "
+            f"{gap:.1f} mm apart over a path of {span:.1f} mm)", level=lam)
+    for _ in range(int(smoothing_iterations)):
+        p = (np.roll(p, 1, axis=0) + p + np.roll(p, -1, axis=0)) / 3.0
+    return p
+
+
+# --------------------------------------------------------------------------------------------
+# orientation, start point, resampling
+
+def winding_number(points: np.ndarray) -> int:
+    """Winding number of the closed polygon's ``xy`` projection around the ``z`` axis.
+
+    Parameters
+    ----------
+    points : (m, 3) float
+        Closed polygon (not repeated). ``+1``: counter-clockwise seen from ``+z``.
+    """
+    ang = np.arctan2(points[:, 1], points[:, 0])
+    step = np.diff(np.r_[ang, ang[:1]])
+    step = (step + np.pi) % (2 * np.pi) - np.pi
+    return int(np.rint(step.sum() / (2 * np.pi)))
+
+
+def orient_and_start(points: np.ndarray, name: str = "curve", level: float | None = None
+                     ) -> tuple[np.ndarray, int, float]:
+    """Orient a closed polygon counter-clockwise (seen from ``+z``) and find its start point.
+
+    Parameters
+    ----------
+    points : (m, 3) float, mm
+        Closed polygon (not repeated), around the ``z`` axis.
+
+    Returns
+    -------
+    points : (m, 3) float
+        The polygon, reversed if it ran clockwise.
+    segment : int
+        The start point lies on segment ``points[segment] -> points[(segment + 1) % m]`` of
+        the returned polygon,
+    fraction : float
+        at this fraction of its length.
+
+    Raises
+    ------
+    LevelCurveError
+        The polygon does not wind once around the ``z`` axis, or never crosses ``x = 0`` with
+        ``y > 0``.
+    """
+    w = winding_number(points)
+    if abs(w) != 1:
+        raise LevelCurveError(
+            f"{name}: the curve winds {w} times around the nose tip (z axis) seen from +z, not "
+            f"once; is the mesh in the canonical frame (tip at the origin, +z out of the face)?",
+            level=level)
+    if w < 0:
+        points = points[::-1]
+    x0, x1 = points[:, 0], np.roll(points[:, 0], -1)
+    down = (x0 > 0) & (x1 <= 0)  # crossing x = 0 in the -x direction
+    idx = np.flatnonzero(down)
+    frac = x0[idx] / (x0[idx] - x1[idx])
+    y = points[idx, 1] + frac * (np.roll(points[:, 1], -1)[idx] - points[idx, 1])
+    ok = y > 0
+    if not ok.any():
+        raise LevelCurveError(
+            f"{name}: the curve does not cross the symmetry plane x = 0 above the nose tip "
+            f"(y > 0)", level=level)
+    j = int(np.argmax(np.where(ok, y, -np.inf)))
+    return points, int(idx[j]), float(frac[j])
+
+
+def resample_closed(points: np.ndarray, segment: int, fraction: float, n: int
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Resample a closed polygon uniformly by arc length, starting inside a given segment.
+
+    Parameters
+    ----------
+    points : (m, 3) float
+        Closed polygon (not repeated).
+    segment, fraction :
+        Start point ``points[segment] + fraction * (points[segment + 1] - points[segment])``.
+    n : int
+        Number of samples.
+
+    Returns
+    -------
+    samples : (n, 3) float
+        ``samples[0]`` is the start point; arc length ``i * total / n`` along the polygon.
+    segments : (n,) int
+        The segment of `points` (index as in `points`) each sample lies on.
+    """
+    m = len(points)
+    nxt = np.roll(points, -1, axis=0)
+    start = points[segment] + fraction * (nxt[segment] - points[segment])
+    ring = (segment + 1 + np.arange(m)) % m
+    poly = np.vstack([start[None], points[ring], start[None]])  # m + 2 points, m + 1 segments
+    seg_ids = np.r_[segment, ring[:-1], segment]
+    lengths = np.linalg.norm(np.diff(poly, axis=0), axis=1)
+    cum = np.r_[0.0, np.cumsum(lengths)]
+    total = cum[-1]
+    target = total * np.arange(n) / n
+    k = np.clip(np.searchsorted(cum, target, side="right") - 1, 0, len(lengths) - 1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        f = np.where(lengths[k] > 0, (target - cum[k]) / lengths[k], 0.0)
+    samples = poly[k] + f[:, None] * (poly[k + 1] - poly[k])
+    return samples, seg_ids[k]
+
+
+# --------------------------------------------------------------------------------------------
+# the face
+
+def _resolve_max_level(mesh, d, topo, max_level, n_levels, safety) -> tuple[float, CriticalLevel]:
+    crit = critical_level(mesh, d, topo)
+    suggested = safety * crit.level
+    if isinstance(max_level, str):
+        if max_level != "auto":
+            raise LevelCurveError(f"max_level must be a number (mm) or 'auto', got {max_level!r}")
+        if not suggested > 0:
+            raise LevelCurveError(
+                f"{mesh.name}: no valid level: {crit.describe()}", level=0.0,
+                suggested_max_level=suggested)
+        return suggested, crit
+    try:
+        lam_max = float(max_level)
+    except (TypeError, ValueError):
+        raise LevelCurveError(
+            f"max_level must be a number (mm) or 'auto', got {max_level!r}") from None
+    if not (np.isfinite(lam_max) and lam_max > 0):
+        raise LevelCurveError(f"max_level must be a positive number (mm), got {max_level!r}")
+    if lam_max >= crit.level:
+        levels = lam_max * np.arange(1, n_levels + 1) / n_levels
+        k = int(np.argmax(levels >= crit.level))
+        raise LevelCurveError(
+            f"{mesh.name}: max_level {lam_max:.3f} mm is too large: level {k + 1} of {n_levels} "
+            f"({levels[k]:.3f} mm) and beyond are not single closed loops around the tip: "
+            f"{crit.describe()}; use max_level <= {suggested:.3f} mm or max_level='auto'",
+            level=float(levels[k]), suggested_max_level=float(suggested))
+    return lam_max, crit
+
+
+def extract_curves(mesh: Mesh, distance: Any, max_level: float | str, *,
+                   n_levels: int = DEFAULT_N_LEVELS, n_samples: int = DEFAULT_N_SAMPLES,
+                   method: str = "isoline", strip_half_width: float | None = None,
+                   smoothing_iterations: int = STRIP_SMOOTHING_ITERATIONS,
+                   safety: float = AUTO_LEVEL_SAFETY) -> Face:
+    """Facial curves ``(p, v, l)`` at ``K`` levels up to ``L`` (method.md section 2, steps 4-7).
+
+    Parameters
+    ----------
+    mesh : Mesh
+        In the canonical frame (nose tip at the origin, symmetry plane ``x = 0``, ``+y`` up,
+        ``+z`` out of the face), mm.
+    distance : (n,) float, mm
+        Surface distance from the nose tip at every vertex.
+    max_level : float (mm) or "auto"
+        ``L``. ``"auto"``: ``safety`` times the critical level (`largest_valid_level`).
+    n_levels : int
+        ``K``; levels ``lambda_k = k L / K``, ``k = 1..K``.
+    n_samples : int
+        ``N`` samples per curve.
+    method : {"isoline", "strip"}
+        Extraction (module docstring).
+    strip_half_width : float, mm, optional
+        Strip method's ``delta``; default `STRIP_HALF_WIDTH_FACTOR` times the mean edge length.
+    smoothing_iterations : int
+        Strip method's smoothing rounds.
+    safety : float in (0, 1]
+        Fraction of the critical level used by ``"auto"`` and suggested in errors.
+
+    Returns
+    -------
+    Face
+        ``levels (K,)``, ``start (K, 3)``, ``velocity (K, N, 3)`` (on C),
+        ``length (K,)``, ``points (K, N, 3)`` (the resampled curves); ``attrs`` records the
+        parameters (``extraction``, ``max_level``, ``max_level_auto``, ``critical_level``,
+        ``critical_kind``, ``n_levels``, ``n_samples``, and for the strip ``strip_half_width``,
+        ``smoothing_iterations``).
+
+    Raises
+    ------
+    LevelCurveError
+        A level is not one closed loop around the tip (message: which level, why, where;
+        ``suggested_max_level`` set), or a bad parameter.
+    """
+    if method not in EXTRACTIONS:
+        raise LevelCurveError(
+            f"unknown extraction method {method!r}; choose one of {', '.join(EXTRACTIONS)}")
+    for key, val, lo in (("n_levels", n_levels, 1), ("n_samples", n_samples, 3)):
+        if not isinstance(val, (int, np.integer)) or isinstance(val, bool) or val < lo:
+            raise LevelCurveError(f"{key} must be an integer >= {lo}, got {val!r}")
+    if not 0 < safety <= 1:
+        raise LevelCurveError(f"safety must lie in (0, 1], got {safety!r}")
+    d = _check_distance(mesh, distance)
+    topo = MeshTopology.of(mesh)
+    lam_max, crit = _resolve_max_level(mesh, d, topo, max_level, int(n_levels), safety)
+    levels = lam_max * np.arange(1, n_levels + 1) / n_levels
+    attrs: dict[str, Any] = {
+        "extraction": method, "max_level": float(lam_max),
+        "max_level_auto": isinstance(max_level, str), "critical_level": crit.level,
+        "critical_kind": crit.kind, "n_levels": int(n_levels), "n_samples": int(n_samples)}
+    if method == "strip":
+        if strip_half_width is None:
+            edge = np.linalg.norm(mesh.vertices[topo.edges[:, 0]] - mesh.vertices[topo.edges[:, 1]],
+                                  axis=1).mean()
+            strip_half_width = STRIP_HALF_WIDTH_FACTOR * float(edge)
+        if not (np.isfinite(strip_half_width) and strip_half_width > 0):
+            raise LevelCurveError(f"strip_half_width must be positive, got {strip_half_width!r}")
+        attrs["strip_half_width"] = float(strip_half_width)
+        attrs["smoothing_iterations"] = int(smoothing_iterations)
+    samples = np.empty((n_levels, n_samples, 3))
+    for k, lam in enumerate(levels):
+        name = f"{mesh.name}: level {k + 1} of {n_levels} ({lam:.3f} mm)"
+        if method == "isoline":
+            poly, _ = isoline(mesh, d, lam, topo)
+        else:
+            poly = strip_curve(mesh, d, lam, strip_half_width,
+                               smoothing_iterations=smoothing_iterations)
+        poly, seg, frac = orient_and_start(poly, name, float(lam))
+        samples[k], _ = resample_closed(poly, seg, frac, n_samples)
+    edges = np.roll(samples, -1, axis=1) - samples
+    edge_len = np.linalg.norm(edges, axis=2)
+    if (edge_len <= 0).any():
+        k = int(np.flatnonzero((edge_len <= 0).any(axis=1))[0])
+        raise LevelCurveError(
+            f"{mesh.name}: level {k + 1} ({levels[k]:.3f} mm) is too short to resample to "
+            f"{n_samples} points", level=float(levels[k]))
+    length = edge_len.sum(axis=1)
+    velocity = project_to_curves(edges / edge_len[..., None], name="velocity")
+    return Face(levels=levels, start=samples[:, 0].copy(), velocity=velocity, length=length,
+                points=samples, attrs=attrs)
+
+
+def isoline_samples(mesh: Mesh, distance: Any, level: float, n_samples: int,
+                    topology: MeshTopology | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """One oriented, started, resampled isoline with the triangle of every sample.
+
+    Parameters
+    ----------
+    mesh : Mesh
+    distance : (n,) float, mm
+    level : float, mm
+    n_samples : int
+
+    Returns
+    -------
+    samples : (N, 3) float, mm
+        As in `extract_curves` (``samples[0]`` is the start point).
+    triangles : (N,) int
+        The mesh triangle containing each sample (for barycentric evaluation).
+    """
+    poly, tri = isoline(mesh, distance, level, topology)
+    m = len(poly)
+    w = winding_number(poly)
+    if w < 0:  # mirror what orient_and_start does, keeping segment triangles aligned
+        poly = poly[::-1]
+        tri = tri[(m - 2 - np.arange(m)) % m]
+    oriented, seg, frac = orient_and_start(poly, f"{mesh.name}: level {level:.3f} mm", level)
+    samples, segs = resample_closed(oriented, seg, frac, n_samples)
+    return samples, tri[segs]
