@@ -119,8 +119,9 @@ class MeshTopology:
         n, m = mesh.n_vertices, len(t)
         half = np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]])  # (3m, 2), j-major
         half_sorted = np.sort(half, axis=1)
-        edges, inverse, counts = np.unique(half_sorted, axis=0, return_inverse=True,
-                                           return_counts=True)
+        keys, inverse, counts = np.unique(half_sorted[:, 0] * n + half_sorted[:, 1],
+                                          return_inverse=True, return_counts=True)
+        edges = np.stack([keys // n, keys % n], axis=1)
         inverse = inverse.reshape(-1)
         triangle_edges = inverse.reshape(3, m).T.copy()
         boundary = counts == 1
@@ -153,8 +154,8 @@ class MeshTopology:
         graph = sp.coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(3 * m, 3 * m))
         _, fan = connected_components(graph, directed=False)
         corner_vertex = t.reshape(-1)
-        pairs = np.unique(np.stack([corner_vertex, fan], axis=1), axis=0)
-        fans = np.bincount(pairs[:, 0], minlength=n)
+        pairs = np.unique(corner_vertex * (3 * m) + fan)
+        fans = np.bincount(pairs // (3 * m), minlength=n)
         nonmanifold |= fans > 1
         # Boundary components.
         bedges = edges[boundary]

@@ -57,7 +57,9 @@ _PYGEODESIC_INF = 1e99
 def _mesh_edges(triangles: np.ndarray) -> np.ndarray:
     e = np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]])
     e = np.sort(e.astype(np.int64), axis=1)
-    return np.unique(e, axis=0)
+    n = int(e.max()) + 1
+    keys = np.unique(e[:, 0] * n + e[:, 1])
+    return np.stack([keys // n, keys % n], axis=1)
 
 
 def _check_method(method: str) -> str:

@@ -205,11 +205,12 @@ def test_strip_agrees_with_isoline(cap, cap_face):
     g = extract_curves(mesh, d, 80.0, n_levels=10, n_samples=100, method="strip")
     assert g.attrs["extraction"] == "strip" and g.attrs["strip_half_width"] > 0
     assert (np.linalg.norm(g.velocity.sum(axis=1), axis=1) / 100 < 1e-9).all()
-    h = np.linalg.norm(np.ptp(mesh.vertices[MeshTopology.of(mesh).edges], axis=1), axis=1).mean()
+    topo = MeshTopology.of(mesh)
+    h = np.linalg.norm(np.ptp(mesh.vertices[topo.edges], axis=1), axis=1).mean()
     # the strip is a few edges wide and smoothing shortens it: rough agreement
     np.testing.assert_allclose(g.length[1:], cap_face.length[1:], rtol=0.02)
     assert abs(g.length[0] / cap_face.length[0] - 1) < 0.15
-    dense = [isoline(mesh, d, lam)[0] for lam in cap_face.levels]
+    dense = [isoline(mesh, d, lam, topo)[0] for lam in cap_face.levels]
     for k in range(10):
         gap = np.linalg.norm(g.points[k][:, None] - dense[k][None], axis=2).min(axis=1)
         assert gap.max() < 1.0 * h, (k, gap.max(), h)
