@@ -8,12 +8,16 @@
 # Config holds experiment parameters only; workflow/schemas/config.schema.yaml documents every
 # key and its default.
 
+import os
+
 from snakemake.utils import min_version
 
 min_version("9.0")
 
 
-configfile: "config/config.yaml"
+# The default config sits beside this file, so that `--directory` runs elsewhere still find it;
+# a --configfile is merged over it.
+configfile: os.path.join(workflow.basedir, "config", "config.yaml")
 
 
 report: "workflow/report/workflow.rst"

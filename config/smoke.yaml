@@ -6,6 +6,7 @@ dataset:
   subjects: 3
   expressions: [neutral, smile, frown]
   seed: 1
+  n_vertices: 5000
 
 curves:
   levels: 6

@@ -75,6 +75,11 @@ def block_slice(index, block_size):
 # ---------------------------------------------------------------------------- input functions
 
 
+def input_model(wildcards):
+    """The morphable-model file (morphable data sets), so that a new model reruns the data."""
+    return [DATASET["model"]] if DATASET["kind"] == "morphable" else []
+
+
 def input_scan_file(wildcards):
     return scan_row(wildcards.scan)["path"]
 

@@ -15,6 +15,23 @@ if DATASET["kind"] == "folder":
         script:
             "../scripts/data_folder.py"
 
+else:
+
+    checkpoint data:
+        input:
+            model=input_model,
+        output:
+            scans="results/data/scans.csv",
+            generated=directory("results/data/generated"),
+        params:
+            dataset=DATASET,
+        log:
+            "logs/data.log",
+        benchmark:
+            "benchmarks/data.tsv"
+        script:
+            "../scripts/data_generate.py"
+
 
 rule preprocess:
     input:

@@ -38,6 +38,16 @@ properties:
         type: integer
         minimum: 0
         default: 0
+      n_vertices:
+        description: Approximate vertex count of each generated clean face (synthetic).
+        type: integer
+        minimum: 100
+        default: 20000
+      n_modes:
+        description: Identity modes of the morphable model used (morphable; null = all).
+        type: [integer, "null"]
+        minimum: 1
+        default: null
       model:
         description: Morphable-model file (.npz, the ICT-FaceKit extract format); morphable only.
         type: string
