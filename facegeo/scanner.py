@@ -14,6 +14,9 @@ The module also holds the small topology helpers the generators and their tests 
 
 from __future__ import annotations
 
+import csv
+import os
+import tempfile
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
@@ -563,19 +566,20 @@ class GeneratedScan:
     result: ScanResult
 
 
-#: Columns of ``truth.csv``: the nose tip, then the pose (generator frame -> scan) as a
-#: row-major 3 x 4 matrix, then the numbers of holes and fragments actually made.
-TRUTH_COLUMNS = (["scan_id", "nose_x", "nose_y", "nose_z"]
-                 + [f"pose_{i}{j}" for i in range(3) for j in range(4)]
-                 + ["holes", "fragments"])
+#: Columns of ``poses.csv``: the pose (generator frame -> scan) as a row-major 3 x 4
+#: matrix, then the numbers of holes and fragments actually made.
+POSE_COLUMNS = (["scan_id"] + [f"pose_{i}{j}" for i in range(3) for j in range(4)]
+                + ["holes", "fragments"])
 
-MANIFEST_COLUMNS = ["scan_id", "subject", "expression", "path"]
+
+def _default_mode() -> int:
+    """Permissions of a newly created file under the current umask (mkstemp gives 0600)."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
 
 
 def _atomic_csv(path: Path, header: list[str], rows: list[list[str]]) -> None:
-    import csv
-    import os
-    import tempfile
 
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
@@ -584,22 +588,12 @@ def _atomic_csv(path: Path, header: list[str], rows: list[list[str]]) -> None:
             writer = csv.writer(fh, lineterminator="\n")
             writer.writerow(header)
             writer.writerows(rows)
+        os.chmod(tmp, _default_mode())
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
-
-
-def _write_manifest(path: Path, rows: list[dict[str, str]]) -> None:
-    try:
-        from facegeo.dataset import write_manifest
-    except ImportError:
-        write_manifest = None
-    if write_manifest is not None:
-        write_manifest(path, rows)
-    else:
-        _atomic_csv(path, MANIFEST_COLUMNS, [[r[c] for c in MANIFEST_COLUMNS] for r in rows])
 
 
 def write_scans(out, scans, total: int | None = None, desc: str = "scans",
@@ -608,10 +602,12 @@ def write_scans(out, scans, total: int | None = None, desc: str = "scans",
 
     Writes ``out/scans/<scan_id>.ply`` (binary PLY, `facegeo.io.write_mesh`), then
     ``out/manifest.csv`` (``scan_id,subject,expression,path``, path relative to the
-    manifest) and ``out/truth.csv`` (`TRUTH_COLUMNS`: true nose tip in scan coordinates,
-    mm; pose generator frame -> scan; holes and fragments made). Every file is written to
-    a temporary name and renamed; the tables are written last, so a data set with tables
-    is complete.
+    manifest; `facegeo.dataset.write_manifest`), ``out/truth.csv``
+    (``scan_id,nose_x,nose_y,nose_z``: the true nose tip in scan coordinates, mm;
+    `facegeo.dataset.write_truth`) and ``out/poses.csv`` (`POSE_COLUMNS`: the applied
+    pose, generator frame -> scan, and the holes and fragments made). Every file is
+    written to a temporary name and renamed; the tables are written last, so a data set
+    with tables is complete.
 
     Parameters
     ----------
@@ -628,23 +624,39 @@ def write_scans(out, scans, total: int | None = None, desc: str = "scans",
     list of dict
         The manifest rows.
     """
-    from pathlib import Path
-
+    from facegeo.dataset import write_manifest, write_truth
     from facegeo.io import write_mesh
     from facegeo.progress import progress
 
     out = Path(out)
     (out / "scans").mkdir(parents=True, exist_ok=True)
-    rows, truth = [], []
+    rows, truth, poses = [], [], []
     for item in progress(scans, desc=desc, total=total, enabled=show_progress):
         rel = f"scans/{item.scan_id}.ply"
         write_mesh(out / rel, item.result.mesh)
+        os.chmod(out / rel, _default_mode())
         rows.append({"scan_id": item.scan_id, "subject": item.subject,
                      "expression": item.expression, "path": rel})
         r = item.result
-        truth.append([item.scan_id, *(repr(float(x)) for x in r.nose_tip),
-                      *(repr(float(x)) for x in r.pose[:3, :4].ravel()),
+        tip = [float(x) for x in r.nose_tip]
+        truth.append({"scan_id": item.scan_id, "nose_x": tip[0], "nose_y": tip[1],
+                      "nose_z": tip[2]})
+        poses.append([item.scan_id, *(repr(float(x)) for x in r.pose[:3, :4].ravel()),
                       str(int(r.n_holes)), str(int(r.n_fragments))])
-    _write_manifest(out / "manifest.csv", rows)
-    _atomic_csv(out / "truth.csv", TRUTH_COLUMNS, truth)
+    write_manifest(out / "manifest.csv", rows)
+    write_truth(out / "truth.csv", truth)
+    _atomic_csv(out / "poses.csv", POSE_COLUMNS, poses)
+    for name in ("manifest.csv", "truth.csv"):
+        os.chmod(out / name, _default_mode())
     return rows
+
+
+def read_poses(path) -> dict[str, np.ndarray]:
+    """Read ``poses.csv``: scan id -> pose (4, 4), generator frame -> scan."""
+    out = {}
+    with open(path, newline="", encoding="utf-8") as fh:
+        for row in csv.DictReader(fh):
+            m = np.eye(4)
+            m[:3, :4] = np.array([float(row[c]) for c in POSE_COLUMNS[1:13]]).reshape(3, 4)
+            out[row["scan_id"]] = m
+    return out
