@@ -8,9 +8,12 @@ One interface, three methods:
     query is two back-substitutions). ``use_robust=True`` runs it on the intrinsic Delaunay
     triangulation of the mesh with intrinsic mollification, which keeps it accurate on
     irregular triangulations. The diffusion time is ``t = t_coef * h**2`` (``h``: mean edge
-    length). We use ``t_coef = 4`` by default (`HEAT_T_COEF`): on a randomly sampled
-    (irregular) sphere cap it gives a mean relative error about 3 times smaller than
-    potpourri3d's default ``t_coef = 1`` (see ``bench/surface_distance.py``).
+    length). We use ``t_coef = 3`` by default (`HEAT_T_COEF`), tuned on randomly sampled
+    (irregular) sphere caps of 10k to 100k vertices (``bench/surface_distance.py --sweep``):
+    mean relative error 0.85-0.9% (10k), 0.7% (40k, 100k) against 0.9-1.5% for potpourri3d's
+    default ``t_coef = 1``; the best coefficient grows with resolution (3 at 10k, 6-8 at 100k)
+    because a larger ``t`` averages out the triangle irregularity but smooths the distance near
+    the source.
 ``"dijkstra"``
     The paper's choice: ``scipy.sparse.csgraph.dijkstra`` on the edge graph weighted by edge
     length. It overestimates surface distance whatever the resolution (paths are confined to
@@ -41,7 +44,7 @@ from facegeo.mesh import Mesh
 METHODS = ("heat", "dijkstra", "exact")
 
 #: Default heat-method diffusion-time coefficient: ``t = HEAT_T_COEF * h**2``.
-HEAT_T_COEF = 4.0
+HEAT_T_COEF = 3.0
 
 #: A barycentric coordinate below this (after normalising) puts a source point on the edge
 #: opposite that vertex; above ``1 - SNAP_BARYCENTRIC`` on the vertex.
@@ -79,7 +82,7 @@ class SurfaceDistance:
     method : {"heat", "dijkstra", "exact"}
         See the module docstring. Default ``"heat"``.
     t_coef : float
-        Heat method only: diffusion time ``t = t_coef * h**2``. Default `HEAT_T_COEF` (4).
+        Heat method only: diffusion time ``t = t_coef * h**2``. Default `HEAT_T_COEF` (3).
     use_robust : bool
         Heat method only: intrinsic Delaunay triangulation and mollification (potpourri3d's
         ``use_robust``). Default True.

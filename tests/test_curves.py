@@ -194,8 +194,8 @@ def test_heat_distance_isolines_on_the_sphere(cap):
     d = SurfaceDistance(mesh, "heat").from_vertex(0)
     f = extract_curves(mesh, d, 100.0, n_levels=5, n_samples=100)
     err = np.abs(sphere_distance(f.points.reshape(-1, 3)).reshape(5, 100) - f.levels[:, None])
-    # heat (t_coef 4) on this 8000-vertex irregular cap: measured max error 3.8% of the level
-    # at 20 mm, 1.1-1.8% from 40 mm on
+    # heat (t_coef 3) on this 8000-vertex irregular cap: measured max error 4.1% of the level
+    # at 20 mm, 1.2-2.0% from 40 mm on (mean 2.3% at 20 mm, 0.9-1.4% beyond)
     assert (err.max(axis=1) < 0.05 * f.levels).all(), err.max(axis=1) / f.levels
     assert (err.max(axis=1)[1:] < 0.025 * f.levels[1:]).all(), err.max(axis=1) / f.levels
 

@@ -56,7 +56,7 @@ def solvers(cap):
 
 # Mean / max relative error over vertices >= 10 mm from the source, on this 8000-vertex
 # irregular cap (mean edge 2.6 mm). Measured (two sources): exact 0.012% / 0.024%, heat
-# (t_coef 4) 1.0-1.1% / 5-8% (the max sits next to the source), dijkstra 4.6-5.0% / 15-16%.
+# (t_coef 3) 0.9-1.1% / 5-8.5% (the max sits next to the source), dijkstra 4.6-5.0% / 15-16%.
 # The bounds leave a margin of about 1.5x.
 TOLERANCE = {"exact": (0.0002, 0.0004), "heat": (0.016, 0.12), "dijkstra": (0.075, 0.24)}
 
