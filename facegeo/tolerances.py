@@ -52,3 +52,17 @@ NOSE_REFINE_RADIUS = 6.0
 
 #: Symmetry plane: the face within this distance (mm) of the tip is mirrored and registered.
 SYMMETRY_RADIUS = 70.0
+
+#: Nose tip: radius (mm) of the quadric fit whose smaller principal curvature tells the nose
+#: (a cap) from the lips and the chin (ridges, broader caps).
+NOSE_CURVATURE_RADIUS = 12.0
+
+#: Nose tip: the nose is ambiguous when the best candidate farther than
+#: NOSE_AMBIGUITY_SEPARATION scores within this factor of it AND protrudes within
+#: NOSE_AMBIGUITY_MARGIN mm of it.
+NOSE_AMBIGUITY_RATIO = 1.15
+
+#: Canonical frame: +z is the smallest principal axis of the surface within this radius (mm)
+#: of the nose tip (measured on ICT faces: pitch -1 to +2 deg on average, sd 2 deg, between
+#: radii 100 and 80 mm).
+FRAME_RADIUS = 90.0
