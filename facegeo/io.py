@@ -44,6 +44,7 @@ Both are triangulated by `triangulate_range_grid`.
 from __future__ import annotations
 
 import gzip
+from io import BytesIO as _BytesIO
 import os
 import re
 import struct
@@ -128,9 +129,31 @@ def _read_bytes(path: Path) -> bytes:
 
 def _to_float(name: str, tokens, what: str) -> np.ndarray:
     try:
-        return np.asarray(tokens).astype(np.float64)
+        return np.array(tokens, dtype=np.float64)
     except ValueError as exc:
         raise _err(name, f"malformed number in {what} ({exc})") from None
+
+
+_WS = bytes.maketrans(b"\t\r\x0b\x0c", b"    ")
+
+
+def _parse_floats(name: str, chunk: bytes, what: str) -> np.ndarray:
+    """All whitespace-separated numbers in `chunk`, as float64 (pandas' C parser:
+    about 5 x faster than numpy's string conversion, and exact)."""
+    import pandas as pd
+
+    if not chunk.strip():
+        return np.empty(0, np.float64)
+    lines = chunk.translate(_WS).replace(b" ", b"\n")
+    try:
+        frame = pd.read_csv(_BytesIO(lines), header=None, dtype=np.float64, engine="c",
+                            keep_default_na=False, na_values=["nan", "NaN", "NAN", "-nan"],
+                            quoting=3, skip_blank_lines=True)
+    except (ValueError, pd.errors.ParserError) as exc:
+        raise _err(name, f"malformed number in {what} ({str(exc).strip()})") from None
+    if frame.shape[1] != 1:
+        raise _err(name, f"malformed number in {what} (a value contains a comma)")
+    return frame.iloc[:, 0].to_numpy(dtype=np.float64)
 
 
 def _to_index(name: str, values: np.ndarray, what: str) -> np.ndarray:
@@ -354,8 +377,9 @@ def _ply_binary(name: str, data: bytes, pos: int, el: _PlyElement, endian: str):
     return out, pos
 
 
-def _ply_ascii(name: str, tokens: list, t: int, el: _PlyElement):
-    """Parse one ASCII element starting at token `t`; returns ({prop: array}, new t)."""
+def _ply_ascii(name: str, vals: np.ndarray, t: int, el: _PlyElement):
+    """Parse one ASCII element from the body's numbers `vals`, starting at index `t`;
+    returns ({prop: array}, new t). Lists come as (counts, flat)."""
     out: dict[str, object] = {}
     what = f"element '{el.name}'"
     if not el.props or el.count == 0:
@@ -363,59 +387,57 @@ def _ply_ascii(name: str, tokens: list, t: int, el: _PlyElement):
             out[p.name] = ((np.empty(0, np.int64), np.empty(0)) if p.count_dtype
                            else np.empty(0))
         return out, t
-    ntok = len(tokens)
-    # Width of the first record.
-    width, k = 0, t
-    for p in el.props:
-        if k >= ntok:
+    nval = len(vals)
+
+    def list_length(k: int) -> int:
+        if k >= nval:
             raise _err(name, f"truncated: the file ends inside {what}")
-        if p.count_dtype is None:
-            k += 1
-        else:
-            n = _to_float(name, tokens[k], what)
-            k += 1 + int(n)
+        n = vals[k]
+        if not (np.isfinite(n) and n >= 0 and n == int(n)):
+            raise _err(name, f"malformed list length {n} in {what}")
+        return int(n)
+
+    k = t
+    for p in el.props:  # width of the first record
+        k += 1 if p.count_dtype is None else 1 + list_length(k)
     width = k - t
     need = width * el.count
-    if t + need <= ntok:
-        arr = _to_float(name, tokens[t: t + need], what).reshape(el.count, width)
-        col, ok = 0, True
-        cols: dict[str, object] = {}
+    if t + need <= nval:
+        arr = vals[t: t + need].reshape(el.count, width)
+        col, cols = 0, {}
         for p in el.props:
             if p.count_dtype is None:
                 cols[p.name] = arr[:, col]
                 col += 1
-            else:
-                n = int(arr[0, col])
-                if not np.all(arr[:, col] == n):
-                    ok = False
-                    break
-                cols[p.name] = (np.full(el.count, n, np.int64), arr[:, col + 1: col + 1 + n].ravel())
-                col += 1 + n
-        if ok:
+                continue
+            n = int(arr[0, col])
+            if not np.all(arr[:, col] == n):
+                break
+            cols[p.name] = (np.full(el.count, n, np.int64), arr[:, col + 1: col + 1 + n].ravel())
+            col += 1 + n
+        else:
             return cols, t + need
+    # Variable list lengths: walk the records.
     scal = {p.name: [] for p in el.props if p.count_dtype is None}
     lists = {p.name: ([], []) for p in el.props if p.count_dtype is not None}
-    try:
-        for _ in range(el.count):
-            for p in el.props:
-                if p.count_dtype is None:
-                    scal[p.name].append(tokens[t])
-                    t += 1
-                else:
-                    n = int(tokens[t])
-                    if t + 1 + n > ntok:
-                        raise IndexError
-                    lists[p.name][0].append(n)
-                    lists[p.name][1].extend(tokens[t + 1: t + 1 + n])
-                    t += 1 + n
-    except IndexError:
-        raise _err(name, f"truncated: the file ends inside {what}") from None
-    except ValueError:
-        raise _err(name, f"malformed list length in {what}") from None
-    for k2, v in scal.items():
-        out[k2] = _to_float(name, v, what)
-    for k2, (c, f) in lists.items():
-        out[k2] = (np.asarray(c, np.int64), _to_float(name, f, what))
+    for _ in range(el.count):
+        for p in el.props:
+            if p.count_dtype is None:
+                if t >= nval:
+                    raise _err(name, f"truncated: the file ends inside {what}")
+                scal[p.name].append(vals[t])
+                t += 1
+            else:
+                n = list_length(t)
+                if t + 1 + n > nval:
+                    raise _err(name, f"truncated: the file ends inside {what}")
+                lists[p.name][0].append(n)
+                lists[p.name][1].append(vals[t + 1: t + 1 + n])
+                t += 1 + n
+    for key, v in scal.items():
+        out[key] = np.asarray(v, np.float64)
+    for key, (c, f) in lists.items():
+        out[key] = (np.asarray(c, np.int64), np.concatenate(f) if f else np.empty(0))
     return out, t
 
 
@@ -423,10 +445,10 @@ def _read_ply(name: str, data: bytes, allow_empty: bool) -> Mesh:
     fmt, elements, pos = _ply_header(name, data)
     parsed: dict[str, dict[str, object]] = {}
     if fmt == "ascii":
-        tokens = data[pos:].split()
+        vals = _parse_floats(name, data[pos:], "the PLY body")
         t = 0
         for el in elements:
-            parsed[el.name], t = _ply_ascii(name, tokens, t, el)
+            parsed[el.name], t = _ply_ascii(name, vals, t, el)
     else:
         endian = "<" if fmt == "binary_little_endian" else ">"
         for el in elements:
@@ -465,86 +487,166 @@ def _read_ply(name: str, data: bytes, allow_empty: bool) -> Mesh:
 
 # --------------------------------------------------------------------------- OBJ
 
+def _read_obj_fast(name: str, text: str, allow_empty: bool) -> Mesh | None:
+    """OBJ without per-line Python work, for tidy files (single spaces, positive
+    indices, 3 or 6 numbers per vertex). Returns None to defer to the careful reader."""
+    lines = text.splitlines()
+    vsel = [ln[2:] for ln in lines if ln.startswith("v ")]
+    fsel = [ln[2:] for ln in lines if ln.startswith("f ")]
+    nvn = sum(1 for ln in lines if ln.startswith("vn "))
+    # No tabs and no indented lines: then the prefix selections above are exact.
+    if not vsel or "\t" in text or "\n " in text or text.startswith(" "):
+        return None
+    nv = len(vsel)
+    try:
+        vals = _parse_floats(name, "\n".join(vsel).encode(), "vertex coordinates")
+    except MeshReadError:
+        return None
+    if len(vals) not in (3 * nv, 6 * nv):
+        return None
+    vals = vals.reshape(nv, -1)
+    vertex_data: dict[str, np.ndarray] = {}
+    if vals.shape[1] == 6:
+        vertex_data["colors"] = _colors(vals[:, 3:], False)
+    fchunk = "\n".join(fsel)
+    if "  " in fchunk or " \n" in fchunk or "-" in fchunk or fchunk.endswith(" "):
+        return None
+    counts = np.fromiter((ln.count(" ") + 1 for ln in fsel), np.int64, len(fsel))
+    try:
+        iv = _parse_floats(name, re.sub(r"/\S*", "", fchunk).encode(), "faces")
+    except MeshReadError:
+        return None
+    if len(iv) != counts.sum() or (counts.size and counts.min() < 3):
+        return None
+    cv = iv.astype(np.int64) - 1
+    if np.any(cv != iv - 1) or (cv.size and (cv.min() < 0 or cv.max() >= nv)):
+        return None
+    if nvn and "/" in fchunk:
+        try:
+            inn = _parse_floats(name, re.sub(r"[^ \n/]*/[^ \n/]*/", "", fchunk).encode(), "normal indices")
+        except MeshReadError:
+            return None
+        if len(inn) != len(cv):
+            return None
+        cn = inn.astype(np.int64) - 1
+        if cn.size and (cn.min() < 0 or cn.max() >= nvn):
+            return None
+        vn = _parse_floats(name, "\n".join(ln[3:] for ln in lines if ln.startswith("vn ")
+                                           ).encode(), "vertex normals")
+        if len(vn) != 3 * nvn:
+            return None
+        assigned = np.full(nv, -1, np.int64)
+        assigned[cv] = cn
+        if np.all(assigned[cv] == cn) and np.all(assigned >= 0):
+            vertex_data["normals"] = vn.reshape(nvn, 3)[assigned]
+    elif nvn == nv and not cv.size:
+        return None
+    return _finish(name, vals[:, :3], _fan(counts, cv), vertex_data, allow_empty)
+
+
 def _read_obj(name: str, data: bytes, allow_empty: bool) -> Mesh:
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError:
         raise _err(name, "not a text OBJ file (invalid UTF-8)") from None
-    verts: list[list[str]] = []
-    normals: list[list[str]] = []
-    counts: list[int] = []
-    corner_v: list[int] = []
-    corner_n: list[int] = []
-    for lineno, raw in enumerate(text.splitlines(), 1):
-        parts = raw.split()
-        if not parts or parts[0].startswith("#"):
-            continue
-        key = parts[0]
-        if key == "v":
-            if len(parts) < 4:
-                raise _err(name, f"line {lineno}: a vertex needs 3 coordinates: {raw.strip()!r}")
-            verts.append(parts[1:7] if len(parts) == 7 else parts[1:4])
-        elif key == "vn":
-            if len(parts) < 4:
-                raise _err(name, f"line {lineno}: a normal needs 3 components: {raw.strip()!r}")
-            normals.append(parts[1:4])
-        elif key == "f":
-            if len(parts) < 4:
-                raise _err(name, f"line {lineno}: face has {len(parts) - 1} vertices "
-                           "(a face needs at least 3)")
-            nv, nn = len(verts), len(normals)
-            for tok in parts[1:]:
-                fields = tok.split("/")
-                try:
-                    i = int(fields[0])
-                    j = int(fields[2]) if len(fields) > 2 and fields[2] else 0
-                except ValueError:
-                    raise _err(name, f"line {lineno}: malformed face corner {tok!r}") from None
-                if i == 0:
-                    raise _err(name, f"line {lineno}: vertex index 0 (OBJ indices start at 1)")
-                iv = nv + i if i < 0 else i - 1
-                if not 0 <= iv < nv:
-                    raise _err(name, f"line {lineno}: face refers to vertex {i}, but only {nv} "
-                               "vertices are defined before it")
-                corner_v.append(iv)
-                corner_n.append((nn + j if j < 0 else j - 1) if j else -1)
-            counts.append(len(parts) - 1)
-    if not verts:
+    fast = _read_obj_fast(name, text, allow_empty)
+    if fast is not None:
+        return fast
+    parts = [line.split() for line in text.splitlines()]
+    keys = np.array([p[0] if p else "" for p in parts])
+    v_lines = np.flatnonzero(keys == "v")
+    vn_lines = np.flatnonzero(keys == "vn")
+    f_lines = np.flatnonzero(keys == "f")
+    if not len(v_lines):
         raise _err(name, "OBJ file has no vertices ('v' lines)")
-    rows = [r[:3] for r in verts]
-    vertices = _to_float(name, rows, "vertex coordinates")
+    v_parts = [parts[i] for i in v_lines]
+    widths = np.fromiter(map(len, v_parts), np.int64, len(v_parts))
+    if widths.min() < 4:
+        i = int(v_lines[np.argmax(widths < 4)])
+        raise _err(name, f"line {i + 1}: a vertex needs 3 coordinates: {' '.join(parts[i])!r}")
+    vertices = _to_float(name, [p[1:4] for p in v_parts], "vertex coordinates")
     vertex_data: dict[str, np.ndarray] = {}
-    if all(len(r) == 6 for r in verts):
-        vertex_data["colors"] = _colors(_to_float(name, [r[3:] for r in verts], "vertex colours"),
-                                        False)
-    cv = np.asarray(corner_v, np.int64)
-    cn = np.asarray(corner_n, np.int64)
-    if normals and cv.size and np.all(cn >= 0) and cn.max() < len(normals):
-        vn = _to_float(name, normals, "vertex normals")
-        assigned = np.full(len(vertices), -1, np.int64)
-        assigned[cv] = cn
-        consistent = np.all(assigned[cv] == cn)
-        if consistent and np.all(assigned >= 0):
-            vertex_data["normals"] = vn[assigned]
-    elif normals and len(normals) == len(verts) and not cv.size:
-        vertex_data["normals"] = _to_float(name, normals, "vertex normals")
-    triangles = _fan(np.asarray(counts, np.int64), cv)
-    return _finish(name, vertices, triangles, vertex_data, allow_empty)
+    if np.all(widths == 7):  # 'v x y z r g b' (colour extension)
+        vertex_data["colors"] = _colors(
+            _to_float(name, [p[4:7] for p in v_parts], "vertex colours"), False)
+    f_parts = [parts[i] for i in f_lines]
+    counts = np.fromiter((len(p) - 1 for p in f_parts), np.int64, len(f_parts))
+    if counts.size and counts.min() < 3:
+        j = int(np.argmax(counts < 3))
+        raise _err(name, f"line {f_lines[j] + 1}: face has {int(counts[j])} vertices "
+                   "(a face needs at least 3)")
+    corners = [c for p in f_parts for c in p[1:]]
+    slashed = any("/" in p[1] for p in f_parts)
+    fields = [c.split("/") for c in corners] if slashed else None
+    corner_line = np.repeat(f_lines, counts)
+    try:
+        iv = np.array([f[0] for f in fields] if slashed else corners, dtype=np.int64)
+        inn = (np.array([f[2] if len(f) > 2 and f[2] else 0 for f in fields], dtype=np.int64)
+               if slashed else np.zeros(len(corners), np.int64))
+    except ValueError:
+        bad = next(i for i, c in enumerate(corners)
+                   if not re.fullmatch(r"-?\d+(/-?\d*){0,2}", c))
+        raise _err(name, f"line {corner_line[bad] + 1}: malformed face corner "
+                   f"{corners[bad]!r}") from None
+    # OBJ indices start at 1; negative ones count back from the last vertex so far.
+    nv_before = np.searchsorted(v_lines, corner_line)
+    if (iv == 0).any():
+        bad = int(np.argmax(iv == 0))
+        raise _err(name, f"line {corner_line[bad] + 1}: vertex index 0 (OBJ indices start at 1)")
+    cv = np.where(iv < 0, nv_before + iv, iv - 1)
+    out = np.where(iv < 0, cv < 0, cv >= len(vertices))
+    if out.any():
+        bad = int(np.argmax(out))
+        limit = (f"only {int(nv_before[bad])} vertices are defined before it" if iv[bad] < 0
+                 else f"the file has only {len(vertices)} vertices")
+        raise _err(name, f"line {corner_line[bad] + 1}: face refers to vertex {int(iv[bad])}, "
+                   f"but {limit}")
+    if len(vn_lines) and cv.size and np.all(inn != 0):
+        nn_before = np.searchsorted(vn_lines, corner_line)
+        cn = np.where(inn < 0, nn_before + inn, inn - 1)
+        if np.all((cn >= 0) & (cn < nn_before)):
+            vn = _to_float(name, [parts[i][1:4] for i in vn_lines], "vertex normals")
+            assigned = np.full(len(vertices), -1, np.int64)
+            assigned[cv] = cn
+            if np.all(assigned[cv] == cn) and np.all(assigned >= 0):
+                vertex_data["normals"] = vn[assigned]
+    elif len(vn_lines) == len(v_lines) and not cv.size:
+        vertex_data["normals"] = _to_float(name, [parts[i][1:4] for i in vn_lines],
+                                           "vertex normals")
+    return _finish(name, vertices, _fan(counts, cv), vertex_data, allow_empty)
 
 
 # --------------------------------------------------------------------------- OFF
+
+def _uniform_block(name: str, block: list[str], what: str) -> np.ndarray | None:
+    """Lines holding the same count of numbers as one (len(block), w) float64 array;
+    None when the lines differ in length or hold anything but numbers (the caller
+    then parses line by line, for a precise message)."""
+    import pandas as pd
+
+    if not block:
+        return None
+    try:
+        frame = pd.read_csv(_BytesIO("\n".join(block).encode()), sep=r"\s+", header=None,
+                            dtype=np.float64, engine="c", keep_default_na=False,
+                            na_values=["nan", "NaN", "NAN", "-nan"], quoting=3,
+                            skip_blank_lines=True)
+    except (ValueError, pd.errors.ParserError):
+        return None
+    arr = frame.to_numpy(dtype=np.float64)
+    return arr if arr.shape[0] == len(block) else None
+
 
 def _read_off(name: str, data: bytes, allow_empty: bool) -> Mesh:
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError:
         raise _err(name, "not a text OFF file (binary OFF is not supported)") from None
-    lines = []
-    for raw in text.splitlines():
-        s = raw.split("#", 1)[0].split()
-        if s:
-            lines.append(s)
-    head = lines[0]
+    raw = text.splitlines()
+    if "#" in text:
+        raw = [ln.split("#", 1)[0] for ln in raw]
+    lines = [ln for ln in raw if ln.strip()]
+    head = lines[0].split()
     m = re.fullmatch(r"(ST)?(C)?(N)?(4)?(n)?OFF", head[0])
     if m is None:
         raise _err(name, f"not an OFF file (first keyword {head[0]!r})")
@@ -557,7 +659,7 @@ def _read_off(name: str, data: bytes, allow_empty: bool) -> Mesh:
     if not rest:
         if len(lines) < 2:
             raise _err(name, "truncated: no vertex/face counts after the OFF keyword")
-        rest, k = lines[1], 2
+        rest, k = lines[1].split(), 2
     try:
         nv, nf = int(rest[0]), int(rest[1])
         if nv < 0 or nf < 0:
@@ -568,36 +670,45 @@ def _read_off(name: str, data: bytes, allow_empty: bool) -> Mesh:
     if len(body) < nv + nf:
         raise _err(name, f"truncated: the header announces {nv} vertices and {nf} faces, but "
                    f"the file has only {len(body)} data lines")
-    vlines = body[:nv]
-    width = 3 + (3 if m.group(3) else 0)
-    short = [i for i, r in enumerate(vlines) if len(r) < width]
-    if short:
-        raise _err(name, f"vertex {short[0]} has {len(vlines[short[0]])} values, expected at "
-                   f"least {width}")
-    vals = _to_float(name, [r[:width] for r in vlines], "vertex coordinates").reshape(nv, width)
+    width = 3 + (3 if m.group(3) else 0) + (3 if m.group(2) else 0)
+    vblock, fblock = body[:nv], body[nv: nv + nf]
+    arr = _uniform_block(name, vblock, "vertex lines")
+    if arr is not None and arr.shape[1] >= width:
+        vals = arr[:, :width]
+    else:
+        vlines = [ln.split() for ln in vblock]
+        vw = np.fromiter(map(len, vlines), np.int64, nv)
+        if nv and vw.min() < width:
+            i = int(np.argmax(vw < width))
+            raise _err(name, f"vertex {i} has {int(vw[i])} values, expected at least {width}")
+        vals = _to_float(name, [r[:width] for r in vlines], "vertex lines").reshape(nv, width)
     vertex_data: dict[str, np.ndarray] = {}
     if m.group(3):
         vertex_data["normals"] = vals[:, 3:6]
     if m.group(2):
-        try:
-            cols = [r[width: width + 3] for r in vlines]
-            rgb = _to_float(name, cols, "vertex colours").reshape(nv, 3)
-            integer = all("." not in c for r in cols for c in r)
-            vertex_data["colors"] = _colors(rgb, integer)
-        except (ValueError, MeshReadError):
-            raise _err(name, "COFF vertices need 3 colour values after the coordinates") from None
-    counts = np.empty(nf, np.int64)
-    flat: list[str] = []
-    for i, r in enumerate(body[nv: nv + nf]):
-        try:
-            c = int(r[0])
-        except ValueError:
-            raise _err(name, f"face {i}: malformed vertex count {r[0]!r}") from None
-        if len(r) < 1 + c:
-            raise _err(name, f"face {i} announces {c} vertices but lists {len(r) - 1}")
-        counts[i] = c
-        flat.extend(r[1: 1 + c])
-    idx = _to_index(name, _to_float(name, flat, "faces"), "faces")
+        integer = all("." not in c for ln in vblock[:50] for c in ln.split()[width - 3: width])
+        vertex_data["colors"] = _colors(vals[:, width - 3: width], integer)
+    idx = None
+    arr = _uniform_block(name, fblock, "faces")
+    if arr is not None:
+        counts = _to_index(name, arr[:, 0], "face vertex counts")
+        c0 = int(counts[0])
+        if np.all(counts == c0) and 1 + c0 <= arr.shape[1]:
+            idx = _to_index(name, arr[:, 1: 1 + c0].ravel(), "faces")
+    if idx is None:
+        counts = np.empty(nf, np.int64)
+        flat: list[str] = []
+        for i, ln in enumerate(fblock):
+            r = ln.split()
+            try:
+                c = int(r[0])
+            except ValueError:
+                raise _err(name, f"face {i}: malformed vertex count {r[0]!r}") from None
+            if len(r) < 1 + c:
+                raise _err(name, f"face {i} announces {c} vertices but lists {len(r) - 1}")
+            counts[i] = c
+            flat.extend(r[1: 1 + c])
+        idx = _to_index(name, _to_float(name, flat, "faces"), "faces")
     _check_polygons(name, counts, idx, nv)
     return _finish(name, vals[:, :3], _fan(counts, idx), vertex_data, allow_empty)
 
@@ -612,7 +723,8 @@ def _merge_exact(name: str, corners: np.ndarray, allow_empty: bool) -> Mesh:
         raise _err(name, f"triangle {i // 3} has non-finite coordinates (NaN or inf): "
                    f"{tuple(float(v) for v in flat[i])}")
     flat = flat + 0.0  # -0.0 and 0.0 become the same key
-    _, first, inverse = np.unique(flat, axis=0, return_index=True, return_inverse=True)
+    keys = np.ascontiguousarray(flat).view(np.dtype((np.void, 24))).ravel()
+    _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
     order = np.argsort(first)  # number the vertices by first appearance
     rank = np.empty_like(order)
     rank[order] = np.arange(len(order))
@@ -701,19 +813,19 @@ class _Cursor:
             arr = np.frombuffer(self.data, dtype=">" + dtype, count=count, offset=self.pos)
             self.pos += size
             return arr.astype(dtype)
-        tokens: list[bytes] = []
-        while len(tokens) < count:
+        start, found = self.pos, 0
+        while found < count:
             if self.pos >= len(self.data):
                 raise _err(self.name, f"truncated: {what} needs {count} values, the file "
-                           f"ends after {len(tokens)}")
+                           f"ends after {found}")
             end = self.data.find(b"\n", self.pos)
             end = len(self.data) if end < 0 else end
-            tokens.extend(self.data[self.pos: end].split())
+            found += len(self.data[self.pos: end].split())
             self.pos = end + 1
-        if len(tokens) != count:
-            raise _err(self.name, f"malformed: {what} has {len(tokens)} values on its lines, "
+        if found != count:
+            raise _err(self.name, f"malformed: {what} has {found} values on its lines, "
                        f"expected {count}")
-        return _to_float(self.name, tokens, what)
+        return _parse_floats(self.name, self.data[start: self.pos], what)
 
 
 def _vtk_cells(cur: _Cursor, n_cells: int, size: int, keyword: str):
@@ -917,14 +1029,14 @@ def _read_abs(name: str, data: bytes) -> RangeImage:
     rows, cols = int(m_r.group(1)), int(m_c.group(1))
     if rows < 1 or cols < 1:
         raise _err(name, f"range image of {rows} x {cols} pixels")
-    tokens = lines[3].split()
+    vals = _parse_floats(name, lines[3].encode("ascii"), "the pixel grids")
     need = 4 * rows * cols
-    if len(tokens) < need:
+    if len(vals) < need:
         raise _err(name, f"truncated: {rows} x {cols} pixels need 4 x {rows * cols} = {need} "
-                   f"values (flag, X, Y, Z), found {len(tokens)}")
-    if len(tokens) > need:
-        raise _err(name, f"malformed: {len(tokens)} values after the header, expected {need}")
-    vals = _to_float(name, tokens, "the pixel grids").reshape(4, rows, cols)
+                   f"values (flag, X, Y, Z), found {len(vals)}")
+    if len(vals) > need:
+        raise _err(name, f"malformed: {len(vals)} values after the header, expected {need}")
+    vals = vals.reshape(4, rows, cols)
     valid = vals[0] != 0
     return RangeImage(np.moveaxis(vals[1:], 0, -1), valid, None, name)
 

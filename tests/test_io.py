@@ -575,3 +575,31 @@ def test_no_triangles(tmp_path):
 
 def test_all_errors_are_facegeo_errors():
     assert issubclass(MeshReadError, FacegeoError) and issubclass(MeshError, FacegeoError)
+
+
+def test_obj_tidy_and_careful_parsers_agree(tmp_path, sphere):
+    """Tidy OBJ files take a vectorised path; indented ones the line-by-line one."""
+    v, t, m = sphere
+    tidy = tmp_path / "tidy.obj"
+    o3d.io.write_triangle_mesh(str(tidy), m)
+    text = tidy.read_text()
+    messy = tmp_path / "messy.obj"
+    messy.write_text("\n".join("  " + ln for ln in text.splitlines()) + "\n")
+    a, b = read_mesh(tidy), read_mesh(messy)
+    np.testing.assert_array_equal(a.vertices, b.vertices)
+    np.testing.assert_array_equal(a.triangles, b.triangles)
+    np.testing.assert_array_equal(a.vertex_data["normals"], b.vertex_data["normals"])
+    (tmp_path / "bad.obj").write_text("  " + _tri_text("obj", i=3).replace("\n", "\n  "))
+    with pytest.raises(MeshReadError, match=r"bad\.obj: line 4: face refers to vertex 4, but "
+                                            r"the file has only 3 vertices"):
+        read_mesh(tmp_path / "bad.obj")
+
+
+def test_off_mixed_face_sizes(tmp_path):
+    (tmp_path / "m.off").write_text(
+        "OFF\n5 2 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n2 0 0\n4 0 1 2 3\n3 1 4 2\n")
+    mesh = read_mesh(tmp_path / "m.off")
+    assert mesh.triangles.tolist() == [[0, 1, 2], [0, 2, 3], [1, 4, 2]]
+    (tmp_path / "r.off").write_text("OFF\n3 1 0\n0 0 0\n1 0\n0 1 0\n3 0 1 2\n")
+    with pytest.raises(MeshReadError, match=r"r\.off: vertex 1 has 2 values, expected at least 3"):
+        read_mesh(tmp_path / "r.off")
