@@ -87,7 +87,7 @@ IDENTITY_PARAMETERS: dict[str, tuple[float, float, str]] = {
     "face_height": (1.0, 0.06, "vertical scale of the mouth and chin positions"),
     "forehead_slope": (12.0, 7.0, "backward slope of the forehead, degrees"),
     "brow_ridge": (4.0, 2.0, "height of the brow ridge, mm"),
-    "eye_depth": (10.0, 3.0, "depth of the eye sockets, mm"),
+    "eye_depth": (12.0, 2.5, "depth of the eye sockets, mm"),
     "eye_spacing": (32.0, 2.0, "half the distance between the eye centres, mm"),
     "nose_length": (48.0, 5.0, "height of the nasion above the nose tip, mm"),
     "nose_width": (17.0, 1.5, "half-width across the alae, mm"),
@@ -112,7 +112,7 @@ class Identity:
     face_height: float = 1.0
     forehead_slope: float = 12.0
     brow_ridge: float = 4.0
-    eye_depth: float = 10.0
+    eye_depth: float = 12.0
     eye_spacing: float = 32.0
     nose_length: float = 48.0
     nose_width: float = 17.0
@@ -212,7 +212,7 @@ def _height(p: Identity, xi, y):
         h += 7.0 * _g(xi, y, k * (p.nose_width - 5.0), L["y_sub"] + 5.0, 5.0, 4.5)   # alae
         # Eye sockets: concavity with the bulge of the closed eyelid inside.
         h += -p.eye_depth * _g(xi, y, k * e, ye, 13.0, 9.0)
-        h += 0.45 * p.eye_depth * _g(xi, y, k * e, ye, 7.0, 5.0)
+        h += 0.3 * p.eye_depth * _g(xi, y, k * e, ye, 6.5, 4.5)
         # Cheeks and cheekbones.
         h += p.cheek_fullness * _g(xi, y, k * 42.0, L["y_cheek"], 16.0, 14.0)
         h += 0.6 * p.cheek_fullness * _g(xi, y, k * 52.0, ye - 15.0, 12.0, 9.0)
