@@ -319,3 +319,34 @@ def test_bad_inputs(cap):
     with pytest.raises(LevelCurveError, match="empty"):
         isoline(mesh, d, 1e4)
     assert issubclass(LevelCurveError, FacegeoError)
+
+
+def test_synthetic_face_curves():
+    synth = pytest.importorskip("facegeo.synth")
+    mesh, tip, _ = synth.synth_face(synth.Identity(), n_vertices=12000)
+    face = Mesh(mesh.vertices - tip, mesh.triangles, name="synth")  # already aligned
+    d = SurfaceDistance(face).from_point(np.zeros(3))
+    crit = critical_level(face, d)
+    assert crit.kind == "outer boundary"
+    f = extract_curves(face, d, "auto", n_levels=12, n_samples=120)
+    assert f.max_level == pytest.approx(0.95 * crit.level)
+    assert (np.linalg.norm(f.velocity.sum(axis=1), axis=1) / 120 < 1e-9).all()
+    assert np.abs(f.start[:, 0]).max() < 1e-9 and (f.start[:, 1] > 0).all()
+    assert all(winding_number(p) == 1 for p in f.points)
+    assert np.all(np.diff(f.length) > 0)
+    # on the mesh and on the PL level
+    topo = MeshTopology.of(face)
+    for lam in f.levels[::3]:
+        pts, tri = isoline_samples(face, d, lam, 120, topo)
+        value, off, _ = barycentric_eval(face, d, pts, tri)
+        assert off.max() < 1e-9
+        np.testing.assert_allclose(value, lam, rtol=1e-9)
+    # the face is mirror-symmetric about x = 0: mirrored and reversed from the same start,
+    # each curve falls back on itself (up to the asymmetry of the random sampling)
+    mirrored = f.points[:, (-np.arange(120)) % 120] * [-1.0, 1.0, 1.0]
+    gap = np.linalg.norm(mirrored - f.points, axis=2).max(axis=1)
+    assert (gap < 0.5).all(), gap  # mm; measured 0.07-0.29 mm (mean edge 2.4 mm)
+    # the paper's strip agrees roughly beyond the first levels (a few edges from the tip;
+    # measured: 8% short at the first level, within 1.7% from the third on)
+    g = extract_curves(face, d, f.max_level, n_levels=12, n_samples=120, method="strip")
+    np.testing.assert_allclose(g.length[2:], f.length[2:], rtol=0.03)
