@@ -258,9 +258,10 @@ class SurfaceDistance:
 
         The point is inserted into the mesh as a vertex (splitting its triangle into three, or
         its edge and the triangles on both sides in two each), the distance is solved from it on
-        that mesh (for ``heat`` and ``exact`` this is a new set-up, as long as the
+        that mesh (a new set-up on the augmented mesh, costing about as much as the
         constructor's) and returned at the original vertices. A point within
-        `SNAP_BARYCENTRIC` of a vertex uses that vertex and the precomputed solver.
+        `SNAP_BARYCENTRIC` (barycentric) of a vertex uses that vertex and the precomputed
+        solver.
 
         Parameters
         ----------
