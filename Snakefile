@@ -30,6 +30,10 @@ include: "workflow/rules/recognition.smk"
 include: "workflow/rules/report.smk"
 
 
+localrules:
+    all,
+
+
 rule all:
     input:
         final_outputs,

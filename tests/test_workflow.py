@@ -71,3 +71,51 @@ def test_smoke_workflow(tmp_path):
                        text=True, timeout=900, env=env)
     assert r.returncode == 0, r.stdout + r.stderr
     assert "smoke: OK" in r.stdout
+
+
+def test_slurm_profile_dryrun(tmp_path):
+    r = snakemake(tmp_path, "-n", "--profile", str(ROOT / "workflow" / "profiles" / "slurm"))
+    assert r.returncode == 0, r.stdout + r.stderr
+
+
+def tiny_folder_dataset(tmp_path):
+    """Two subjects x two expressions of a face-sized height field, as PLY + manifest."""
+    sys.path.insert(0, str(ROOT / "tests"))
+    from test_baseline import face_like, moved
+
+    from facegeo.dataset import write_manifest
+    from facegeo.io import write_mesh
+
+    rows = []
+    for s, nose in enumerate((25.0, 33.0)):
+        for e, expression in enumerate(("neutral", "smile")):
+            scan = f"p{s}_{expression}"
+            mesh = moved(face_like(nose=nose + 2 * e, nx=24, ny=28, seed=10 * s + e, jitter=1.0),
+                         10 * s + e)
+            write_mesh(tmp_path / "data" / "scans" / f"{scan}.ply", mesh)
+            rows.append({"scan_id": scan, "subject": f"p{s}", "expression": expression,
+                         "path": f"scans/{scan}.ply"})
+    write_manifest(tmp_path / "data" / "manifest.csv", rows)
+    cfg = tmp_path / "my.yaml"
+    cfg.write_text(f"dataset: {{kind: folder, manifest: {tmp_path / 'data' / 'manifest.csv'}}}\n"
+                   "baseline: {max_points: 500, n_starts: 1, block_size: 4}\n")
+    return cfg
+
+
+@SLOW
+def test_local_cluster_profile_runs_every_job_from_its_own_script(tmp_path):
+    cfg = tiny_folder_dataset(tmp_path)
+    profile = ROOT / "workflow" / "profiles" / "local-cluster"
+    r = snakemake(tmp_path, "--profile", str(profile), "--configfile", str(cfg), timeout=900)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert (tmp_path / "results" / "report.html").is_file()
+    lines = (tmp_path / ".snakemake" / "local-cluster" / "submissions.tsv").read_text().splitlines()
+    scripts = [line.split("\t")[2] for line in lines]
+    pids = [line.split("\t")[1] for line in lines]
+    # every job but the local `all` went through submit.sh, each as its own process
+    n_jobs = int([ln for ln in r.stderr.splitlines() if "steps (100%) done" in ln][-1].split()[2])
+    assert len(scripts) == n_jobs - 1
+    assert len(set(pids)) == len(pids) and str(os.getpid()) not in pids
+    assert all("snakejob." in Path(s).name for s in scripts)
+    assert {Path(s).name.split(".")[1] for s in scripts} >= {"data", "preprocess", "baseline_block",
+                                                              "recognition", "report"}
