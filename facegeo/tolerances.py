@@ -66,3 +66,7 @@ NOSE_AMBIGUITY_RATIO = 1.15
 #: of the nose tip (measured on ICT faces: pitch -1 to +2 deg on average, sd 2 deg, between
 #: radii 100 and 80 mm).
 FRAME_RADIUS = 90.0
+
+#: Canonical frame: the up direction is undecided when the convexity contrast between the two
+#: sides of the profile through the tip is below this (mm of cap height).
+UP_MIN_CONTRAST = 0.3
