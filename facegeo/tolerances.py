@@ -70,3 +70,10 @@ FRAME_RADIUS = 90.0
 #: Canonical frame: the up direction is undecided when the convexity contrast between the two
 #: sides of the profile through the tip is below this (mm of cap height).
 UP_MIN_CONTRAST = 0.3
+
+#: Canonical frame: the profile through the tip is followed this far (mm) each way, resampled
+#: every UP_PROFILE_STEP mm; the side that turns least is the nose bridge (up). The direction is
+#: undecided when the two sides' turning differs by less than UP_MIN_TURNING_CONTRAST radians.
+UP_PROFILE_LENGTH = 30.0
+UP_PROFILE_STEP = 2.5
+UP_MIN_TURNING_CONTRAST = 0.2
