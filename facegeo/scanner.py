@@ -380,10 +380,8 @@ def _trim_rim(vertices, triangles, nose_tip, depth_max, rng):
     if not loops:
         return triangles
     # Distance from the outer boundary along the edges of the mesh.
-    e = Mesh(vertices, triangles).edges()
-    length = np.linalg.norm(vertices[e[:, 0]] - vertices[e[:, 1]], axis=1)
+    graph, _ = _edge_graph(vertices, triangles)
     nv = len(vertices)
-    graph = coo_matrix((length, (e[:, 0], e[:, 1])), shape=(nv, nv)).tocsr()
     vdist = dijkstra(graph, directed=False, indices=loops[0], min_only=True,
                      limit=2.0 * depth_max + 1.0)
     dist = vdist[triangles].mean(axis=1)
@@ -406,6 +404,30 @@ def _trim_rim(vertices, triangles, nose_tip, depth_max, rng):
     return triangles[~remove]
 
 
+def _edge_graph(vertices, triangles):
+    """Sparse symmetric graph of the mesh edges weighted by length (mm)."""
+    e = Mesh(vertices, triangles).edges()
+    length = np.linalg.norm(vertices[e[:, 0]] - vertices[e[:, 1]], axis=1)
+    nv = len(vertices)
+    return coo_matrix((length, (e[:, 0], e[:, 1])), shape=(nv, nv)).tocsr(), float(np.median(length))
+
+
+def _geodesic_disc(vertices, triangles, graph, seed, radius):
+    """Mask of the triangles within `radius` (mm, along the edges) of the centroid of
+    triangle `seed`: one edge-connected patch containing the seed triangle."""
+    corners = triangles[seed]
+    centre = vertices[corners].mean(axis=0)
+    d = dijkstra(graph, directed=False, indices=corners, limit=radius + 1e-9)
+    d = (d + np.linalg.norm(vertices[corners] - centre, axis=1)[:, None]).min(axis=0)
+    inside = d[triangles].mean(axis=1) <= radius
+    inside[seed] = True
+    idx = np.flatnonzero(inside)
+    labels = _triangle_components(triangles[idx])
+    mask = np.zeros(len(triangles), dtype=bool)
+    mask[idx[labels == labels[np.searchsorted(idx, seed)]]] = True
+    return mask
+
+
 def _cut_holes(vertices, triangles, nose_tip, settings, rng):
     """Remove small discs of triangles away from the nose tip, the boundary and each other."""
     count = int(settings.holes)
@@ -420,8 +442,9 @@ def _cut_holes(vertices, triangles, nose_tip, settings, rng):
     else:
         bdist = np.full(len(centroids), np.inf)
     ndist = np.linalg.norm(centroids - nose_tip, axis=1)
-    margin = 4.0
-    centres, radii = [], []
+    graph, spacing = _edge_graph(vertices, triangles)
+    margin = max(4.0, 3.0 * spacing)
+    centres, radii, seeds = [], [], []
     for d, p in zip(diam, pick):
         r = 0.5 * d
         ok = (bdist > r + margin) & (ndist > settings.keep_clear + r)
@@ -430,13 +453,14 @@ def _cut_holes(vertices, triangles, nose_tip, settings, rng):
         idx = np.flatnonzero(ok)
         if len(idx) == 0:
             continue
-        centres.append(centroids[idx[min(int(p * len(idx)), len(idx) - 1)]])
+        seeds.append(idx[min(int(p * len(idx)), len(idx) - 1)])
+        centres.append(centroids[seeds[-1]])
         radii.append(r)
     if not centres:
         return triangles, 0
     remove = np.zeros(len(triangles), dtype=bool)
-    for c, r in zip(centres, radii):
-        remove |= np.linalg.norm(centroids - c, axis=1) <= r
+    for seed, r in zip(seeds, radii):
+        remove |= _geodesic_disc(vertices, triangles, graph, seed, r)
     return triangles[~remove], len(centres)
 
 
@@ -456,11 +480,11 @@ def _make_fragments(vertices, triangles, nose_tip, settings, rng):
         return [], []
     normals = _triangle_normals(vertices, triangles)
     tree = cKDTree(vertices)
+    graph, _ = _edge_graph(vertices, triangles)
     frag_v, frag_t = [], []
     for i in range(count):
         seed = ok[min(int(pick[i] * len(ok)), len(ok) - 1)]
-        near = np.linalg.norm(centroids - centroids[seed], axis=1) <= radius[i]
-        near[seed] = True
+        near = _geodesic_disc(vertices, triangles, graph, seed, radius[i])
         v, t, _ = _compact(vertices, triangles[near])
         n = normals[near].sum(axis=0)
         n /= np.linalg.norm(n)
