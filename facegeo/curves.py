@@ -37,13 +37,18 @@ Conventions (both methods)
 
 Valid levels
 ------------
-A level set is one closed loop around the tip for every ``lambda`` below the first critical
-value ``lambda*`` of the piecewise-linear distance field (PL Morse theory): the smallest
-distance at a boundary vertex (the outer rim or an unfilled hole), at a non-manifold vertex,
-or at an interior vertex that is PL-critical (a local maximum, a saddle, or a local minimum
-other than the tip). `critical_level` computes ``lambda*`` exactly; a `max_level` at or beyond it
-raises `LevelCurveError` naming the first broken level, the reason and where it breaks, with
-``suggested_max_level = safety * lambda*`` (`largest_valid_level`);
+The curve at ``lambda`` is the loop of the level set that goes round the tip (winding once
+around the ``z`` axis). The level set may hold other, small loops that do not go round the
+tip: islands that the front from the tip has not reached yet, which appear at a saddle of the
+distance and vanish at a local maximum. They are real (fronts that flow round the nose meet
+behind the alae; on ICT faces the first saddle lies at 23 to 28 mm, in the alar crease) and
+are dropped: the paper's curve is the one around the tip. A level is broken when the level set
+reaches the mesh boundary (the outer rim or an unfilled hole) or a non-manifold vertex: the
+loop around the tip is then not closed, or not the same curve. `critical_level` computes the
+first such value ``lambda*`` exactly (PL Morse theory; ``interior=True`` also counts the
+interior critical points: saddles, local maxima, extra minima); a `max_level` at or beyond
+``lambda*`` raises `LevelCurveError` naming the first broken level, the reason and where it
+breaks, with ``suggested_max_level = safety * lambda*`` (`largest_valid_level`);
 ``max_level="auto"`` uses that value.
 """
 
@@ -229,14 +234,16 @@ class CriticalLevel:
         return f"{text} (vertex {self.vertex}, distance {self.level:.3f} mm)"
 
 
-def critical_level(mesh: Mesh, distance: Any, topology: MeshTopology | None = None
-                   ) -> CriticalLevel:
+def critical_level(mesh: Mesh, distance: Any, topology: MeshTopology | None = None,
+                   interior: bool = False) -> CriticalLevel:
     """The smallest critical value of the piecewise-linear distance field.
 
-    Every level ``0 < lambda < lambda*`` of the distance is one closed loop around its minimum
-    (the tip); at ``lambda*`` the level set first touches a boundary (the outer rim or an
-    unfilled hole), a non-manifold vertex, or changes topology at a PL-critical interior vertex.
-    Ties between vertex values are broken by vertex index (simulation of simplicity).
+    For ``0 < lambda < lambda*`` the level set holds one closed loop around its minimum (the
+    tip), plus possibly islands that do not go round it; at ``lambda*`` the level set first
+    touches a boundary (the outer rim or an unfilled hole) or a non-manifold vertex. With
+    `interior`, PL-critical interior vertices (saddles, local maxima, extra local minima) count
+    too: below that value the level set is exactly one loop. Ties between vertex values are
+    broken by vertex index (simulation of simplicity).
 
     Parameters
     ----------
@@ -245,6 +252,8 @@ def critical_level(mesh: Mesh, distance: Any, topology: MeshTopology | None = No
         Surface distance from the tip at every vertex.
     topology : MeshTopology, optional
         Precomputed ``MeshTopology.of(mesh)``.
+    interior : bool
+        Also count interior critical points (where islands appear).
 
     Returns
     -------
@@ -268,22 +277,23 @@ def critical_level(mesh: Mesh, distance: Any, topology: MeshTopology | None = No
         both = (rank[a] < rank[v]) & (rank[b] < rank[v])
         lower_link_edges += np.bincount(v[both], minlength=n)
     used = degree > 0
-    interior = used & ~topo.boundary_vertex & ~topo.nonmanifold_vertex
+    inside = used & ~topo.boundary_vertex & ~topo.nonmanifold_vertex
     kind = np.full(n, "", dtype=object)
-    is_min = interior & (n_lower == 0)
-    is_max = interior & (n_lower == degree)
+    is_min = inside & (n_lower == 0)
+    is_max = inside & (n_lower == degree)
     components = n_lower - lower_link_edges
-    is_saddle = interior & ~is_min & ~is_max & (components != 1)
-    kind[is_min] = "local minimum"
-    kind[is_max] = "local maximum"
-    kind[is_saddle] = "saddle"
+    is_saddle = inside & ~is_min & ~is_max & (components != 1)
+    if interior:
+        kind[is_min] = "local minimum"
+        kind[is_max] = "local maximum"
+        kind[is_saddle] = "saddle"
     kind[topo.nonmanifold_vertex & used] = "non-manifold vertex"
     bv = topo.boundary_vertex & ~topo.nonmanifold_vertex
     outer = bv & (topo.boundary_loop == topo.outer_loop)
     kind[outer] = "outer boundary"
     kind[bv & ~outer] = "hole"
     critical = kind != ""
-    if kind[tip] == "local minimum":
+    if kind[tip] == "local minimum" or (not interior and kind[tip] == ""):
         critical[tip] = False
     elif kind[tip] in ("outer boundary", "hole"):
         kind[tip] = "tip on boundary"
@@ -340,7 +350,8 @@ def isoline(mesh: Mesh, distance: Any, level: float, topology: MeshTopology | No
     ------
     LevelCurveError
         The level set is empty, reaches the mesh boundary, crosses a non-manifold edge, or has
-        more than one loop.
+        not exactly one loop that winds once around the ``z`` axis (the tip's normal in the
+        canonical frame). Other loops (islands) are dropped.
     """
     d = _check_distance(mesh, distance)
     topo = topology or MeshTopology.of(mesh)
@@ -385,13 +396,20 @@ def isoline(mesh: Mesh, distance: Any, level: float, topology: MeshTopology | No
         raise LevelCurveError(
             f"{name}: the isoline is not closed: it reaches {where} at {_fmt(pts[j])} mm "
             f"({len(open_nodes)} boundary crossings)", level=lam)
+    loops = [depth_first_order(graph, int(np.flatnonzero(labels == c)[0]), directed=False,
+                               return_predecessors=False) for c in range(n_comp)]
     if n_comp > 1:
-        sizes = np.bincount(labels)
-        centres = [_fmt(pts[labels == c].mean(axis=0)) for c in np.argsort(-sizes)[:4]]
-        raise LevelCurveError(
-            f"{name}: the level set has {n_comp} closed loops, not one (loops centred at "
-            f"{', '.join(centres)} mm): a hole, a bump or a fold", level=lam)
-    order = depth_first_order(graph, 0, directed=False, return_predecessors=False)
+        around = [c for c in range(n_comp) if abs(winding_number(pts[loops[c]])) == 1]
+        if len(around) != 1:
+            sizes = np.bincount(labels)
+            centres = [_fmt(pts[labels == c].mean(axis=0)) for c in np.argsort(-sizes)[:4]]
+            raise LevelCurveError(
+                f"{name}: the level set has {n_comp} closed loops, of which {len(around)} go "
+                f"round the tip, not one (loops centred at {', '.join(centres)} mm): a hole, "
+                f"a bump or a fold", level=lam)
+        order = loops[around[0]]
+    else:
+        order = loops[0]
     nxt = np.roll(order, -1)
     tri = np.asarray(graph[order, nxt]).ravel() - 1
     return pts[order], tri
@@ -450,10 +468,17 @@ def strip_curve(mesh: Mesh, distance: Any, level: float, half_width: float,
     knn = knn.maximum(knn.T)
     n_comp, labels = connected_components(knn, directed=False)
     if n_comp > 1:
-        raise LevelCurveError(
-            f"{name}: the strip of half-width {half_width:.3g} mm falls into {n_comp} pieces "
-            f"in the {n_neighbours}-nearest-neighbour graph; increase strip_half_width",
-            level=lam)
+        # keep the piece that goes round the tip (no angular gap of a quarter turn around z);
+        # the others are islands of the level set, as in `isoline`
+        around = [c for c in range(n_comp) if _max_angular_gap(x[labels == c]) < 0.5 * np.pi]
+        if len(around) != 1:
+            raise LevelCurveError(
+                f"{name}: the strip of half-width {half_width:.3g} mm falls into {n_comp} "
+                f"pieces in the {n_neighbours}-nearest-neighbour graph, {len(around)} of them "
+                f"round the tip; increase strip_half_width", level=lam)
+        keep = labels == around[0]
+        x = x[keep]
+        knn = knn[keep][:, keep]
     tree = minimum_spanning_tree(knn)
     tree = tree + tree.T
     d0 = dijkstra(tree, directed=False, indices=0)
@@ -476,6 +501,12 @@ def strip_curve(mesh: Mesh, distance: Any, level: float, half_width: float,
     for _ in range(int(smoothing_iterations)):
         p = (np.roll(p, 1, axis=0) + p + np.roll(p, -1, axis=0)) / 3.0
     return p
+
+
+def _max_angular_gap(points: np.ndarray) -> float:
+    """Largest gap, radians, between the angles of `points` around the ``z`` axis."""
+    ang = np.sort(np.arctan2(points[:, 1], points[:, 0]))
+    return float(np.max(np.diff(np.r_[ang, ang[0] + 2 * np.pi])))
 
 
 # --------------------------------------------------------------------------------------------

@@ -266,19 +266,31 @@ def test_hole_breaks_the_level():
 
 def test_critical_level_is_exact_for_a_saddle():
     """A field with a bump: the growing disc flows round it and closes behind it (a saddle);
-    above the saddle the level set has two loops, one round the bump's maximum."""
+    above the saddle the level set has two loops, one round the bump's maximum (an island,
+    dropped) and the curve round the tip (kept)."""
     mesh = disc(6000, 60.0, seed=6)
     xy = mesh.vertices[:, :2]
     d = np.linalg.norm(xy, axis=1) + 8.0 * np.exp(-((xy - [25.0, 0]) ** 2).sum(1) / 18.0)
-    crit = critical_level(mesh, d)
+    crit = critical_level(mesh, d, interior=True)
     assert crit.kind == "saddle" and 25.0 < crit.point[0] < 40.0 and crit.level < 40.0
-    isoline(mesh, d, crit.level * (1 - 1e-9))
-    with pytest.raises(LevelCurveError, match="2 closed loops"):
-        isoline(mesh, d, crit.level * (1 + 1e-9))
-    with pytest.raises(LevelCurveError, match="saddle"):
-        extract_curves(mesh, d, 45.0)
-    # every level below the critical one extracts as one loop
+    # interior critical points do not break levels: only the rim at 60 mm does
+    assert critical_level(mesh, d).kind == "outer boundary"
     topo = MeshTopology.of(mesh)
+    below, _ = isoline(mesh, d, crit.level * (1 - 1e-9), topo)
+    above, _ = isoline(mesh, d, crit.level * (1 + 1e-6), topo)
+    assert winding_number(below) in (1, -1) and winding_number(above) in (1, -1)
+    # the kept loop goes round the tip; the island round the bump's maximum is not in it
+    assert np.linalg.norm(above[:, :2] - [25.0, 0.0], axis=1).min() > 1.0
+    lam = 0.5 * (crit.level + 45.0)
+    ring, _ = isoline(mesh, d, lam, topo)
+    r = np.linalg.norm(ring[:, :2], axis=1)
+    far = np.linalg.norm(ring[:, :2] - [25.0, 0], axis=1) > 15.0
+    np.testing.assert_allclose(r[far], lam, rtol=0.02)   # d = |xy| away from the bump
+    f = extract_curves(mesh, d, 45.0, n_levels=9)
+    assert all(winding_number(p) == 1 for p in f.points)
+    g = extract_curves(mesh, d, 45.0, n_levels=9, method="strip")
+    np.testing.assert_allclose(g.length[-3:], f.length[-3:], rtol=0.05)
+    # every level below the critical one extracts as one loop
     for lam in np.linspace(1.0, crit.level * 0.999, 40):
         pts, _ = isoline(mesh, d, lam, topo)
         assert winding_number(pts) in (1, -1)
