@@ -77,3 +77,12 @@ UP_MIN_CONTRAST = 0.3
 UP_PROFILE_LENGTH = 30.0
 UP_PROFILE_STEP = 2.5
 UP_MIN_TURNING_CONTRAST = 0.2
+
+#: Path straightening in C stops a curve pair when the squared gradient norm
+#: sum_tau <w_tau, w_tau> / T falls below this (rad^2); lengths are then within about 1e-5
+#: relative of a run 100 times tighter on facial curves.
+CURVE_GEODESIC_TOL = 1e-6
+
+#: The tighter stopping tolerance used when the straightened path's initial velocity (the
+#: inverse exponential, for Karcher means and deformation fields) is wanted, not only its length.
+CURVE_LOG_TOL = 1e-10
