@@ -12,22 +12,43 @@ Conventions
   (radians times ``sqrt(2 pi)`` scale: a rigid rotation of every sample by ``theta`` has norm
   ``theta sqrt(2 pi)``).
 - ``T_v C = {f : f_i . v_i = 0, sum_i f_i = 0}``.
+
+Path straightening (`geodesic`) follows method.md section 3 with these choices (ours):
+
+- Energy and length are measured with pointwise great-circle angles:
+  ``E = (T / 2) sum_tau ||angle(phi_{tau-1}, phi_tau)||^2``, ``d = sum_tau ||angle||``.
+- Velocities are ``-T log_{phi_tau}(phi_{tau-1})`` (the projected chord of method.md, with
+  length ``theta`` instead of ``sin theta``).
+- The transport ``P_tau`` first transports each sample exactly along its great circle, then
+  projects onto ``T C`` and rescales; and the covariant integral ``u`` is accumulated from the
+  velocity's jumps between consecutive steps (the L2 gradient of the discrete energy) rather
+  than from the velocities themselves. In R^n both give the same ``w`` exactly; on C the
+  method's literal form has a fixed point a little off the critical point of the discrete
+  energy (on facial curves it stalled up to 0.07% long, with ``-w`` no longer a descent
+  direction), ours stops exactly where the discrete gradient vanishes.
+- Each pair stops on its own: squared gradient norm below ``tol``, or no halved step lowers
+  the energy, or ``max_iter``.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, fields, replace
+from typing import Any
 
 import numpy as np
 
 from facegeo.errors import GeometryError
-from facegeo.tolerances import CLOSURE_TOL, ON_CURVE_CHECK_TOL
+from facegeo.tolerances import (CLOSURE_TOL, CURVE_GEODESIC_TOL, CURVE_LOG_TOL,
+                                 ON_CURVE_CHECK_TOL)
 
 TWO_PI = 2.0 * math.pi
 
 __all__ = [
-    "inner", "norm", "project_pointwise", "project_tangent", "project_to_curves",
-    "sphere_exp", "sphere_log", "sphere_angle", "parallel_transport", "check_curves",
+    "GeodesicParams", "CurveGeodesic", "inner", "norm", "project_pointwise", "project_tangent",
+    "project_to_curves", "sphere_exp", "sphere_log", "sphere_angle", "parallel_transport",
+    "exp_map", "log_map", "shooting_vector", "geodesic", "distance", "path_length",
+    "path_energy", "check_curves",
 ]
 
 
@@ -226,24 +247,37 @@ def sphere_log(x, y) -> np.ndarray:
     return scale * d
 
 
-def parallel_transport(f, v_to) -> np.ndarray:
-    """Approximate parallel transport: project `f` onto ``T_{v_to} C`` and rescale it to the
-    norm it had (method.md section 3, step 2 of path straightening).
+def parallel_transport(f, v_to, v_from=None) -> np.ndarray:
+    """Approximate parallel transport of tangent vectors of C (method.md section 3).
+
+    With `v_from`, each sample is first transported exactly along its great circle on S^2
+    from ``v_from_i`` to ``v_to_i`` (``f - (v_to . f) / (1 + v_from . v_to) (v_from + v_to)``);
+    then the field is projected onto ``T_{v_to} C`` and rescaled to the norm it had. Without
+    `v_from` only the projection and rescaling are done (method.md's ``P_tau``).
 
     Parameters
     ----------
     f : (..., N, 3) float
-        A tangent vector (at a nearby curve).
+        Tangent vectors at `v_from`.
     v_to : (..., N, 3) float
-        The curve to transport to.
+        The curves to transport to.
+    v_from : (..., N, 3) float, optional
+        The curves `f` is tangent at (not antipodal to `v_to` at any sample).
 
     Returns
     -------
     (..., N, 3) float
-        A vector of ``T_{v_to} C`` with the norm of `f` (0 where the projection vanishes).
+        Vectors of ``T_{v_to} C`` with the norm of `f` (0 where the projection vanishes).
     """
     f = _as_curves(f, "f")
-    g = project_tangent(v_to, f)
+    v_to = np.asarray(v_to, dtype=np.float64)
+    g = f
+    if v_from is not None:
+        x = np.asarray(v_from, dtype=np.float64)
+        c = np.sum(x * v_to, axis=-1, keepdims=True)
+        k = np.sum(v_to * f, axis=-1, keepdims=True) / np.maximum(1.0 + c, 1e-12)
+        g = f - k * (x + v_to)
+    g = project_tangent(v_to, g)
     n0 = norm(f)
     n1 = norm(g)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -332,3 +366,366 @@ def project_to_curves(v, tol: float = CLOSURE_TOL, max_iter: int = 100,
                             f"(curve {np.unravel_index(bad, shape[:-2]) if shape[:-2] else ()}:"
                             f" {err[bad]:.3g})")
     return flat.reshape(shape)
+
+
+# --------------------------------------------------------------------------------------------
+# paths, geodesics
+
+def path_length(path) -> np.ndarray:
+    """Length of discrete paths ``sum_tau || angle(phi_{tau-1}, phi_tau) ||`` (pointwise
+    great-circle angles, L2 norm over ``s``).
+
+    Parameters
+    ----------
+    path : (..., T + 1, N, 3) float
+        Paths in C.
+
+    Returns
+    -------
+    (...,) float
+        Lengths (radians times ``sqrt(2 pi)`` scale, see the module notes).
+    """
+    path = _as_curves(path, "path")
+    ang = sphere_angle(path[..., :-1, :, :], path[..., 1:, :, :])
+    n = path.shape[-2]
+    return np.sqrt(np.sum(ang * ang, axis=-1) * (TWO_PI / n)).sum(axis=-1)
+
+
+def path_energy(path) -> np.ndarray:
+    """Energy ``(T / 2) sum_tau || angle(phi_{tau-1}, phi_tau) ||^2`` of discrete paths
+    (the discretisation of ``E = 1/2 int <phi', phi'> dt``; ``E >= length^2 / 2`` with equality
+    at constant speed), (...,) float, for `path` of shape (..., T + 1, N, 3)."""
+    path = _as_curves(path, "path")
+    t_steps = path.shape[-3] - 1
+    ang = sphere_angle(path[..., :-1, :, :], path[..., 1:, :, :])
+    n = path.shape[-2]
+    return 0.5 * t_steps * (np.sum(ang * ang, axis=(-1, -2)) * (TWO_PI / n))
+
+
+@dataclass(frozen=True)
+class GeodesicParams:
+    """Parameters of path straightening (method.md section 3); config sets them.
+
+    Attributes
+    ----------
+    T : int
+        Number of steps of the discrete path (``T + 1`` curves).
+    step : float
+        Gradient step ``epsilon`` (1 is exact in flat space: one step straightens a path
+        in R^n); halved, pair by pair, whenever a step would make the energy rise (the
+        halved step is kept for that pair's later iterations).
+    tol : float
+        Stop a pair when ``sum_tau <w_tau, w_tau> / T <= tol`` (squared gradient norm, rad^2).
+    max_iter : int
+        Most straightening iterations per pair.
+    max_halvings : int
+        Most halvings of the step in one iteration; when no step lowers the energy the pair
+        stops ("the energy stopped falling").
+    projection_tol : float
+        Closure tolerance ``|sum v| / N`` of the projection onto C of the interior curves.
+    projection_max_iter : int
+        Most Newton steps of that projection.
+    """
+
+    T: int = 20
+    step: float = 1.0
+    tol: float = CURVE_GEODESIC_TOL
+    max_iter: int = 100
+    max_halvings: int = 12
+    projection_tol: float = CLOSURE_TOL
+    projection_max_iter: int = 50
+
+    def __post_init__(self) -> None:
+        if int(self.T) != self.T or self.T < 2:
+            raise GeometryError(f"geodesic parameter T must be an integer >= 2, got {self.T}")
+        if not (self.step > 0 and math.isfinite(self.step)):
+            raise GeometryError(f"geodesic parameter step must be positive, got {self.step}")
+        if not (self.tol >= 0):
+            raise GeometryError(f"geodesic parameter tol must be >= 0, got {self.tol}")
+        if int(self.max_iter) != self.max_iter or self.max_iter < 0:
+            raise GeometryError(f"geodesic parameter max_iter must be an integer >= 0, "
+                                f"got {self.max_iter}")
+        if int(self.max_halvings) != self.max_halvings or self.max_halvings < 0:
+            raise GeometryError(f"geodesic parameter max_halvings must be an integer >= 0, "
+                                f"got {self.max_halvings}")
+        if not (self.projection_tol > 0):
+            raise GeometryError(f"geodesic parameter projection_tol must be positive, "
+                                f"got {self.projection_tol}")
+
+    @classmethod
+    def from_mapping(cls, mapping: dict[str, Any] | None = None, **overrides) -> "GeodesicParams":
+        """Build from a config mapping (unknown keys raise GeometryError); ``None`` values
+        and missing keys take the defaults."""
+        data = dict(mapping or {})
+        data.update({k: v for k, v in overrides.items() if v is not None})
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise GeometryError(f"unknown geodesic parameters {unknown}; known: {sorted(names)}")
+        return cls(**{k: v for k, v in data.items() if v is not None})
+
+
+def _resolve(params: GeodesicParams | dict | None, **overrides) -> GeodesicParams:
+    if params is None:
+        params = GeodesicParams()
+    elif isinstance(params, dict):
+        params = GeodesicParams.from_mapping(params)
+    elif not isinstance(params, GeodesicParams):
+        raise GeometryError(f"params must be a GeodesicParams or a dict, got {type(params)}")
+    over = {k: v for k, v in overrides.items() if v is not None}
+    return replace(params, **over) if over else params
+
+
+#: CurveGeodesic.status codes
+STATUS_NAMES = {0: "gradient below tolerance", 1: "energy stopped falling",
+                2: "iteration cap reached", 3: "projection onto C failed"}
+
+
+@dataclass
+class CurveGeodesic:
+    """Result of `geodesic` for a batch of curve pairs with leading shape ``(...)``.
+
+    Attributes
+    ----------
+    length : (...,) float
+        Geodesic distance ``d_C`` (length of the straightened path, ``sum_tau ||angle||``).
+    path : (..., T + 1, N, 3) float or None
+        The straightened paths (None when not stored).
+    energy : (..., I + 1) float
+        Energy of the path at each accepted iteration (column 0: the start), NaN after the
+        pair stopped; ``I`` is the largest iteration count of the batch. Non-increasing.
+    gradient : (..., I + 1) float
+        Squared gradient norm ``sum_tau <w_tau, w_tau> / T`` at each iterate.
+    iterations : (...,) int
+        Accepted straightening iterations of each pair.
+    status : (...,) int
+        Why each pair stopped (`STATUS_NAMES`).
+    converged : (...,) bool
+        Stopped by a rule of method.md (gradient below tolerance, or energy no longer
+        falling), not by the iteration cap.
+    initial_length : (...,) float
+        Length of the (great-circle or given) starting path.
+    params : GeodesicParams
+    """
+
+    length: np.ndarray
+    path: np.ndarray | None
+    energy: np.ndarray
+    gradient: np.ndarray
+    iterations: np.ndarray
+    status: np.ndarray
+    converged: np.ndarray
+    initial_length: np.ndarray
+    params: GeodesicParams
+
+    def shooting_vector(self) -> np.ndarray:
+        """The inverse exponential ``log_{v0}(v1)``: initial velocity of the straightened
+        path, with norm equal to the geodesic length, (..., N, 3). Needs the path."""
+        if self.path is None:
+            raise GeometryError("shooting_vector needs the path: call geodesic with "
+                                "store_path=True")
+        return shooting_vector(self.path, self.length)
+
+
+def shooting_vector(path, length=None) -> np.ndarray:
+    """Initial velocity of discrete paths: ``T log_{phi_0}(phi_1)`` pointwise, projected onto
+    ``T_{phi_0} C`` and rescaled to norm `length` (default: the path's length).
+
+    Parameters
+    ----------
+    path : (..., T + 1, N, 3) float
+    length : (...,) float, optional
+
+    Returns
+    -------
+    (..., N, 3) float
+        A tangent vector at ``phi_0``; zero for a constant path.
+    """
+    path = _as_curves(path, "path")
+    if length is None:
+        length = path_length(path)
+    length = np.asarray(length, dtype=np.float64)
+    t_steps = path.shape[-3] - 1
+    v0 = path[..., 0, :, :]
+    f = project_tangent(v0, t_steps * sphere_log(v0, path[..., 1, :, :]))
+    nf = norm(f)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        scale = np.where(nf > 1e-300, length / np.where(nf > 1e-300, nf, 1.0), 0.0)
+    return f * scale[..., None, None]
+
+
+def geodesic(v0, v1, T: int | None = None, step: float | None = None, tol: float | None = None,
+             max_iter: int | None = None, *, params: GeodesicParams | dict | None = None,
+             initial_path=None, store_path: bool = True, names=("v0", "v1")) -> CurveGeodesic:
+    """Geodesics in C between curve pairs by path straightening (method.md section 3).
+
+    Each pair starts from the pointwise great-circle path (projected onto C; antipodal
+    samples take a perpendicular from their neighbours) or from `initial_path`, and iterates
+    until its own stopping rule fires: the squared gradient norm falls below `tol`, or no
+    step (halved up to ``max_halvings`` times) lowers the energy, or ``max_iter``. Accepted
+    iterations never raise the energy.
+
+    Parameters
+    ----------
+    v0, v1 : (..., N, 3) float
+        Curves on C (checked to ``ON_CURVE_CHECK_TOL``, then projected exactly).
+    T, step, tol, max_iter : optional
+        Override the fields of `params` (see `GeodesicParams`).
+    params : GeodesicParams or dict, optional
+    initial_path : (..., T + 1, N, 3) float, optional
+        Starting paths; their end curves must equal `v0` and `v1`, the interior curves are
+        projected onto C.
+    store_path : bool
+        Keep the paths (memory ``B (T + 1) N 3`` doubles); set False for distances only.
+    names : (str, str)
+        Array names for error messages.
+
+    Returns
+    -------
+    CurveGeodesic
+    """
+    from facegeo import _curve_kernels as kern
+
+    p = _resolve(params, T=T, step=step, tol=tol, max_iter=max_iter)
+    a = check_curves(v0, names[0])
+    b = check_curves(v1, names[1])
+    _same_shape(a, b, names[0], names[1])
+    lead = a.shape[:-2]
+    n = a.shape[-2]
+    a = project_to_curves(a, tol=p.projection_tol, name=names[0]).reshape(-1, n, 3)
+    b = project_to_curves(b, tol=p.projection_tol, name=names[1]).reshape(-1, n, 3)
+    count = a.shape[0]
+    t_steps = int(p.T)
+    use_init = initial_path is not None
+    if use_init:
+        init = _as_curves(initial_path, "initial_path")
+        if init.shape != lead + (t_steps + 1, n, 3):
+            raise GeometryError(f"initial_path must have shape {lead + (t_steps + 1, n, 3)}, "
+                                f"got {init.shape}")
+        init = init.reshape(count, t_steps + 1, n, 3).copy()
+        for end, ref, nm in ((0, a, names[0]), (t_steps, b, names[1])):
+            if np.abs(init[:, end] - ref).max(initial=0.0) > ON_CURVE_CHECK_TOL:
+                raise GeometryError(f"initial_path: its {'first' if end == 0 else 'last'} "
+                                    f"curves differ from {nm}")
+        init[:, 0] = a
+        init[:, t_steps] = b
+        init[:, 1:t_steps] = project_to_curves(init[:, 1:t_steps], tol=p.projection_tol,
+                                               name="initial_path")
+        paths = init
+    elif store_path:
+        paths = np.empty((count, t_steps + 1, n, 3))
+    else:
+        paths = np.empty((0, t_steps + 1, n, 3))
+    cols = int(p.max_iter) + 1
+    energies = np.empty((count, cols))
+    grads = np.empty((count, cols))
+    lengths = np.empty(count)
+    init_lengths = np.empty(count)
+    iters = np.zeros(count, dtype=np.int64)
+    status = np.zeros(count, dtype=np.int64)
+    if count:
+        kern.geodesic_batch(a, b, t_steps, float(p.step), float(p.step), 1.0, float(p.tol),
+                            int(p.max_iter),
+                            int(p.max_halvings), float(p.projection_tol),
+                            int(p.projection_max_iter), bool(store_path), use_init, paths,
+                            lengths, energies, grads, iters, status, init_lengths)
+    if (status == kern.STOP_PROJECTION).any():
+        bad = int(np.flatnonzero(status == kern.STOP_PROJECTION)[0])
+        raise GeometryError(f"geodesic: projection onto C failed along the path of pair "
+                            f"{np.unravel_index(bad, lead) if lead else ()}")
+    used = int(iters.max(initial=0)) + 1
+    return CurveGeodesic(
+        length=lengths.reshape(lead),
+        path=paths.reshape(lead + (t_steps + 1, n, 3)) if store_path else None,
+        energy=energies[:, :used].reshape(lead + (used,)),
+        gradient=grads[:, :used].reshape(lead + (used,)),
+        iterations=iters.reshape(lead),
+        status=status.reshape(lead),
+        converged=(status <= kern.STOP_ENERGY).reshape(lead),
+        initial_length=init_lengths.reshape(lead),
+        params=p)
+
+
+def distance(v0, v1, T: int | None = None, step: float | None = None, tol: float | None = None,
+             max_iter: int | None = None, *, params: GeodesicParams | dict | None = None
+             ) -> np.ndarray:
+    """Geodesic distances ``d_C(v0, v1)``, (...,) float, without keeping the paths.
+
+    Same parameters as `geodesic`.
+    """
+    return geodesic(v0, v1, T=T, step=step, tol=tol, max_iter=max_iter, params=params,
+                    store_path=False).length
+
+
+def log_map(v0, v1, T: int | None = None, step: float | None = None, tol: float | None = None,
+            max_iter: int | None = None, *, params: GeodesicParams | dict | None = None
+            ) -> np.ndarray:
+    """Inverse exponential map of C: the shooting vector from `v0` towards `v1`, (..., N, 3).
+
+    The initial velocity of the straightened path, of norm ``d_C(v0, v1)``. The path is
+    straightened to ``tol = CURVE_LOG_TOL`` unless `tol` (or ``params``) says otherwise: the
+    direction needs a tighter convergence than the length.
+    """
+    if tol is None and not (isinstance(params, dict) and "tol" in params):
+        tol = CURVE_LOG_TOL if not isinstance(params, GeodesicParams) else params.tol
+    return geodesic(v0, v1, T=T, step=step, tol=tol, max_iter=max_iter,
+                    params=params).shooting_vector()
+
+
+def _constrained_step(x: np.ndarray, a: np.ndarray, tol: float, max_iter: int = 60
+                      ) -> np.ndarray:
+    """``exp_x(a + sum_j c_j b_j(x))`` pointwise, with ``c`` (..., 3) chosen so that the
+    result is closed: one step of the discrete geodesic equation of C (the normal force of
+    the closure constraint acts along ``b_j`` at the base curve `x`, as in SHAKE)."""
+    ginv = np.linalg.inv(_gram(x))
+    c = np.zeros(x.shape[:-2] + (3,))
+    for _ in range(max_iter):
+        y = sphere_exp(x, a + project_pointwise(x, np.broadcast_to(c[..., None, :], x.shape)))
+        rho = y.mean(axis=-2)
+        if np.linalg.norm(rho, axis=-1).max(initial=0.0) <= tol:
+            return y
+        c = c - np.einsum("...jk,...k->...j", ginv, rho)
+    return project_to_curves(y, tol=tol, name="exp_map step")
+
+
+def exp_map(v, f, n_steps: int = 20, tol: float = CLOSURE_TOL) -> np.ndarray:
+    """Exponential map of C by small projected steps: the curve reached at time 1 along the
+    geodesic from `v` with initial velocity `f`.
+
+    Steps of the discrete geodesic equation of C: ``v_1 = exp_v(f / n + n_0)``, then each
+    sample continues along its great circle, ``v_{k+1} = exp_{v_k}(-log_{v_k}(v_{k-1}) + n_k)``,
+    where the normal correction ``n_k = sum_j c_j b_j(v_k)`` is solved for so that
+    ``v_{k+1}`` is closed. This is the same discretisation as the straightened paths of
+    `geodesic` (their fixed point satisfies it), so
+    ``exp_map(v0, log_map(v0, v1), n_steps=T)`` retraces the path to `v1`; it is
+    second-order accurate in ``1 / n_steps``.
+
+    Parameters
+    ----------
+    v : (..., N, 3) float
+        Curves on C.
+    f : (..., N, 3) float
+        Tangent vectors at `v` (projected onto ``T_v C`` first).
+    n_steps : int
+        Number of steps.
+    tol : float
+        Closure tolerance ``|sum v| / N`` of each step.
+
+    Returns
+    -------
+    (..., N, 3) float
+        Curves on C.
+    """
+    v = check_curves(v, "v")
+    f = _as_curves(f, "f")
+    _same_shape(v, f, "v", "f")
+    if int(n_steps) != n_steps or n_steps < 1:
+        raise GeometryError(f"exp_map: n_steps must be a positive integer, got {n_steps}")
+    v = project_to_curves(v, tol=tol)
+    f = project_tangent(v, f)
+    prev = v
+    cur = _constrained_step(v, f / n_steps, tol)
+    for _ in range(int(n_steps) - 1):
+        nxt = _constrained_step(cur, -sphere_log(cur, prev), tol)
+        prev, cur = cur, nxt
+    return cur

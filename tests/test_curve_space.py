@@ -162,3 +162,340 @@ def test_parallel_transport_keeps_norm():
     g = cs.parallel_transport(f, w)
     np.testing.assert_allclose(cs.norm(g), cs.norm(f), rtol=1e-12)
     np.testing.assert_allclose(g, cs.project_tangent(w, g), atol=1e-12)
+
+
+# --------------------------------------------------------------------------------------------
+# a plain reference implementation of path straightening (loops over samples, no numpy
+# vectorisation, no numba): the fast kernel is checked against it
+
+def _ref_dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _ref_inner(f, g):
+    return TWO_PI / len(f) * sum(_ref_dot(f[i], g[i]) for i in range(len(f)))
+
+
+def _ref_project_tangent(v, f):
+    n = len(v)
+    f = [[f[i][k] - _ref_dot(f[i], v[i]) * v[i][k] for k in range(3)] for i in range(n)]
+    a = [[(1.0 if j == k else 0.0) - sum(v[i][j] * v[i][k] for i in range(n)) / n
+          for k in range(3)] for j in range(3)]
+    rhs = [sum(f[i][j] for i in range(n)) / n for j in range(3)]
+    c = list(np.linalg.solve(np.array(a), np.array(rhs)))
+    return [[f[i][k] - (c[k] - _ref_dot(c, v[i]) * v[i][k]) for k in range(3)]
+            for i in range(n)]
+
+
+def _ref_transport(x, v, f):
+    n0 = _ref_inner(f, f)
+    g = []
+    for i in range(len(v)):
+        k = _ref_dot(v[i], f[i]) / (1.0 + _ref_dot(x[i], v[i]))
+        g.append([f[i][j] - k * (x[i][j] + v[i][j]) for j in range(3)])
+    g = _ref_project_tangent(v, g)
+    n1 = _ref_inner(g, g)
+    s = math.sqrt(n0 / n1) if n1 > 0 else 0.0
+    return [[s * c for c in gi] for gi in g]
+
+
+def _ref_exp(x, u):
+    a = math.sqrt(_ref_dot(u, u))
+    y = [math.cos(a) * x[k] + (math.sin(a) / a if a > 0 else 1.0) * u[k] for k in range(3)]
+    r = math.sqrt(_ref_dot(y, y))
+    return [c / r for c in y]
+
+
+def _ref_project_curve(v, tol=1e-12):
+    n = len(v)
+    for _ in range(100):
+        rho = [sum(v[i][k] for i in range(n)) / n for k in range(3)]
+        err = math.sqrt(_ref_dot(rho, rho))
+        if err <= tol:
+            return v
+        a = [[(1.0 if j == k else 0.0) - sum(v[i][j] * v[i][k] for i in range(n)) / n
+              for k in range(3)] for j in range(3)]
+        beta = list(-np.linalg.solve(np.array(a), np.array(rho)))
+        u = [[beta[k] - _ref_dot(beta, v[i]) * v[i][k] for k in range(3)] for i in range(n)]
+        alpha = 1.0
+        while True:
+            cand = [_ref_exp(v[i], [alpha * c for c in u[i]]) for i in range(n)]
+            r = [sum(cand[i][k] for i in range(n)) / n for k in range(3)]
+            if math.sqrt(_ref_dot(r, r)) < err:
+                break
+            alpha *= 0.5
+        v = cand
+    raise AssertionError("reference projection did not converge")
+
+
+def _ref_angle(x, y):
+    c = _ref_dot(x, y)
+    d = [y[k] - c * x[k] for k in range(3)]
+    return math.atan2(math.sqrt(_ref_dot(d, d)), c), d
+
+
+def _ref_energy(path):
+    t_steps = len(path) - 1
+    n = len(path[0])
+    sq = [sum(_ref_angle(path[t][i], path[t - 1][i])[0] ** 2 for i in range(n)) * TWO_PI / n
+          for t in range(1, t_steps + 1)]
+    return 0.5 * t_steps * sum(sq), sum(math.sqrt(q) for q in sq)
+
+
+def reference_geodesic(v0, v1, t_steps, step=1.0, tol=1e-6, max_iter=100, max_halvings=12):
+    """Plain path straightening, method.md section 3, one pair (no antipodal samples).
+
+    The covariant integral is written through the velocity's jumps, as in the fast kernel
+    (see facegeo._curve_kernels.straighten)."""
+    n = len(v0)
+    v0 = [list(map(float, x)) for x in v0]
+    v1 = [list(map(float, x)) for x in v1]
+    path = [v0]
+    for t in range(1, t_steps):
+        curve = []
+        for i in range(n):
+            theta, d = _ref_angle(v0[i], v1[i])
+            s = math.sqrt(_ref_dot(d, d))
+            a = t / t_steps * theta
+            e = [d[k] / s for k in range(3)] if s > 0 else [0.0, 0.0, 0.0]
+            y = [math.cos(a) * v0[i][k] + math.sin(a) * e[k] for k in range(3)]
+            r = math.sqrt(_ref_dot(y, y))
+            curve.append([c / r for c in y])
+        path.append(_ref_project_curve(curve))
+    path.append(v1)
+    energy, _ = _ref_energy(path)
+    energies = [energy]
+    eps = step
+    for _ in range(max_iter + 1):
+        vel = [None]
+        for t in range(1, t_steps + 1):
+            vt = []
+            for i in range(n):
+                theta, d = _ref_angle(path[t][i], path[t - 1][i])
+                s = math.sqrt(_ref_dot(d, d))
+                vt.append([-t_steps * theta / s * d[k] if s > 0 else 0.0 for k in range(3)])
+            vel.append(vt)  # the raw arrival velocity at phi_t
+        # jumps of the velocity: G_t = vel_in(t) - vel_out(t), vel_out(t) = vel_in(t + 1)
+        # transported back along each sample's great circle
+        jump = [None]
+        for t in range(1, t_steps):
+            back = []
+            for i in range(n):
+                x, y, f = path[t + 1][i], path[t][i], vel[t + 1][i]
+                k = _ref_dot(y, f) / (1.0 + _ref_dot(x, y))
+                back.append([f[j] - k * (x[j] + y[j]) for j in range(3)])
+            raw = [[vel[t][i][j] - back[i][j] for j in range(3)] for i in range(n)]
+            jump.append(_ref_project_tangent(path[t], raw))
+        big_v = [[0.0] * 3 for _ in range(n)]
+        u = [[[0.0] * 3 for _ in range(n)]]
+        for t in range(1, t_steps + 1):
+            if t >= 2:
+                big_v = _ref_transport(path[t - 1], path[t],
+                                       [[big_v[i][j] - jump[t - 1][i][j] for j in range(3)]
+                                        for i in range(n)])
+            tr = _ref_transport(path[t - 1], path[t], u[t - 1])
+            u.append([[tr[i][k] + big_v[i][k] / t_steps for k in range(3)] for i in range(n)])
+        ut = [None] * (t_steps + 1)
+        ut[t_steps] = u[t_steps]
+        for t in range(t_steps, 0, -1):
+            ut[t - 1] = _ref_transport(path[t], path[t - 1], ut[t])
+        w = [None] + [[[u[t][i][k] - t / t_steps * ut[t][i][k] for k in range(3)]
+                       for i in range(n)] for t in range(1, t_steps)]
+        g = sum(_ref_inner(w[t], w[t]) for t in range(1, t_steps)) / t_steps
+        if g <= tol or len(energies) > max_iter:
+            break
+        for _h in range(max_halvings + 1):
+            cand = [path[0]] + [
+                _ref_project_curve([_ref_exp(path[t][i], [-eps * c for c in w[t][i]])
+                                    for i in range(n)])
+                for t in range(1, t_steps)] + [path[-1]]
+            e_new, _ = _ref_energy(cand)
+            if e_new < energy:
+                break
+            eps *= 0.5
+        else:
+            break
+        path, energy = cand, e_new
+        energies.append(energy)
+    return _ref_energy(path)[1], np.array(path), np.array(energies)
+
+
+def test_fast_geodesic_matches_plain_reference():
+    rng = np.random.default_rng(10)
+    n, t_steps = 12, 6
+    v0 = random_curves(rng, (2,), n, amplitude=0.4)
+    v1 = random_curves(rng, (2,), n, amplitude=0.4)
+    fast = cs.geodesic(v0, v1, T=t_steps, tol=1e-12)
+    assert fast.iterations.min() >= 2  # the comparison exercises straightening
+    for b in range(2):
+        length, path, energies = reference_geodesic(v0[b], v1[b], t_steps, tol=1e-12)
+        assert fast.length[b] == pytest.approx(length, rel=1e-9)
+        np.testing.assert_allclose(fast.path[b], path, atol=1e-8)
+        k = fast.iterations[b]
+        assert k == len(energies) - 1
+        np.testing.assert_allclose(fast.energy[b, :k + 1], energies, rtol=1e-9)
+
+
+# --------------------------------------------------------------------------------------------
+# geodesics
+
+def perturbed_start(v0, v1, t_steps, rng, amplitude=0.3, modes=3):
+    """The great-circle path plus a field smooth in s times sin(pi t), projected onto C."""
+    n = v0.shape[0]
+    s = TWO_PI * np.arange(n) / n
+    path = cs.geodesic(v0, v1, T=t_steps, max_iter=0).path.copy()
+    field = np.zeros((n, 3))
+    for k in range(1, modes + 1):
+        field += np.cos(k * s)[:, None] * rng.normal(size=3) * amplitude / k
+        field += np.sin(k * s)[:, None] * rng.normal(size=3) * amplitude / k
+    t = np.arange(t_steps + 1) / t_steps
+    path = path + np.sin(np.pi * t)[:, None, None] * field[None]
+    path[1:-1] = cs.project_to_curves(path[1:-1])
+    return path
+
+
+@pytest.mark.parametrize("theta", [0.5, 1.0, 1.5, 2.0, 2.5])
+def test_analytic_circle_shift_from_perturbed_path(theta):
+    n, t_steps = 100, 20
+    rng = np.random.default_rng(int(theta * 10))
+    v0, v1 = circle(n), circle(n, theta)
+    start = perturbed_start(v0, v1, t_steps, rng)
+    exact = theta * math.sqrt(TWO_PI)
+    assert cs.path_length(start) > 1.02 * exact  # really perturbed
+    res = cs.geodesic(v0, v1, T=t_steps, initial_path=start)
+    assert res.converged
+    assert res.length == pytest.approx(exact, rel=1e-3)
+    # unperturbed, the great-circle start is already the geodesic
+    assert cs.distance(v0, v1) == pytest.approx(exact, rel=1e-12)
+
+
+def test_paths_stay_on_c_and_energy_never_rises():
+    rng = np.random.default_rng(11)
+    v0 = random_curves(rng, (3, 2), 60)
+    v1 = random_curves(rng, (3, 2), 60)
+    res = cs.geodesic(v0, v1)
+    assert res.path.shape == (3, 2, 21, 60, 3)
+    assert np.abs(np.linalg.norm(res.path, axis=-1) - 1).max() < 1e-12
+    assert closure(res.path).max() < 1e-9
+    assert res.iterations.max() >= 3
+    steps = np.diff(res.energy, axis=-1)
+    assert np.all(steps[np.isfinite(steps)] < 0)
+    # NaN exactly after each pair stopped
+    finite = np.isfinite(res.energy).sum(axis=-1)
+    np.testing.assert_array_equal(finite, res.iterations + 1)
+    assert res.converged.all()
+    # the length is that of the returned path, and no longer than the great-circle start
+    np.testing.assert_allclose(cs.path_length(res.path), res.length, rtol=1e-12)
+    assert np.all(res.length <= res.initial_length + 1e-12)
+    # the energy at convergence is length^2 / 2 (constant speed)
+    last = res.energy[..., 0].copy()
+    for idx in np.ndindex(res.length.shape):
+        last[idx] = res.energy[idx][res.iterations[idx]]
+    np.testing.assert_allclose(last, 0.5 * res.length ** 2, rtol=1e-3)
+
+
+def test_batched_equals_one_by_one():
+    rng = np.random.default_rng(12)
+    v0 = random_curves(rng, (4,), 40)
+    v1 = random_curves(rng, (4,), 40)
+    batch = cs.geodesic(v0, v1)
+    for b in range(4):
+        one = cs.geodesic(v0[b], v1[b])
+        assert one.length == batch.length[b]
+        np.testing.assert_array_equal(one.path, batch.path[b])
+    np.testing.assert_array_equal(cs.distance(v0, v1), batch.length)
+
+
+def test_symmetry_identity_triangle():
+    rng = np.random.default_rng(13)
+    a = random_curves(rng, (6,), 50)
+    b = random_curves(rng, (6,), 50)
+    c = random_curves(rng, (6,), 50)
+    dab = cs.distance(a, b)
+    np.testing.assert_allclose(cs.distance(b, a), dab, rtol=1e-6)
+    same = cs.geodesic(a, a)
+    np.testing.assert_array_equal(same.length, 0.0)
+    assert np.isfinite(same.path).all()
+    assert same.converged.all()
+    dbc = cs.distance(b, c)
+    dac = cs.distance(a, c)
+    assert np.all(dac <= dab + dbc)
+    assert np.all(dab <= dac + dbc)
+    assert np.all(dbc <= dab + dac)
+
+
+def test_all_samples_antipodal():
+    """v1 = -v0 for the circle: the shift by pi. Every sample is antipodal; the chosen
+    perpendicular (rotation about the circle's axis) gives the geodesic, length pi sqrt(2 pi)."""
+    n = 64
+    v0 = circle(n)
+    v1 = circle(n, math.pi)
+    assert cs.sphere_angle(v0, v1).min() > math.pi - 1e-12
+    res = cs.geodesic(v0, v1)
+    assert np.isfinite(res.path).all()
+    assert res.length == pytest.approx(math.pi * math.sqrt(TWO_PI), rel=1e-9)
+
+
+def test_some_samples_antipodal():
+    rng = np.random.default_rng(14)
+    n = 60
+    v0 = random_curves(rng, (), n, amplitude=0.3)
+    v1 = v0.copy()
+    v1[10:14] = -v0[10:14]  # four samples flipped, then re-closed (moves them a little)
+    v1 = cs.project_to_curves(v1)
+    v1[11] = -v0[11]        # and one exactly antipodal
+    v1 = cs.project_to_curves(v1, tol=1e-3)
+    v1[11] = -v0[11]
+    res = cs.geodesic(v0, cs.project_to_curves(v1))
+    assert np.isfinite(res.path).all() and np.isfinite(res.length)
+    assert closure(res.path).max() < 1e-9
+    steps = np.diff(res.energy)
+    assert np.all(steps[np.isfinite(steps)] < 0)
+
+
+def test_exp_log_round_trip():
+    rng = np.random.default_rng(15)
+    v0 = random_curves(rng, (4,), 60)
+    v1 = random_curves(rng, (4,), 60)
+    f = cs.log_map(v0, v1)
+    np.testing.assert_allclose(cs.norm(f), cs.distance(v0, v1), rtol=1e-4)
+    np.testing.assert_allclose(cs.project_tangent(v0, f), f, atol=1e-12)
+    landed = cs.exp_map(v0, f, n_steps=20)
+    assert cs.norm(landed - v1).max() < 1e-3
+    # a finer integration of the same initial velocity lands near the same curve
+    fine = cs.exp_map(v0, f, n_steps=100)
+    assert cs.norm(fine - v1).max() < 2e-2
+    # exp of 0 is the identity, exp stays on C
+    np.testing.assert_allclose(cs.exp_map(v0, 0 * f), v0, atol=1e-12)
+    assert closure(landed).max() < 1e-9
+
+
+def test_exp_map_follows_the_analytic_geodesic():
+    n = 80
+    v0 = circle(n)
+    f = np.cross(np.array([0.0, 0.0, 1.0]), v0) * 1.3  # rotation about z at 1.3 rad
+    np.testing.assert_allclose(cs.exp_map(v0, f, n_steps=10), circle(n, 1.3), atol=1e-12)
+
+
+def test_geodesic_rejects_bad_input():
+    rng = np.random.default_rng(16)
+    v = random_curves(rng, (2,), 30)
+    with pytest.raises(GeometryError, match="same shape"):
+        cs.geodesic(v, v[:1])
+    bad = v.copy()
+    bad[0, 0] *= 2
+    with pytest.raises(GeometryError, match="unit"):
+        cs.geodesic(bad, v, names=("velocity A", "velocity B"))
+    with pytest.raises(GeometryError, match="T must"):
+        cs.geodesic(v, v, T=1)
+    with pytest.raises(GeometryError, match="unknown"):
+        cs.GeodesicParams.from_mapping({"steps": 3})
+    with pytest.raises(GeometryError, match="initial_path"):
+        cs.geodesic(v, v, initial_path=np.zeros((2, 5, 30, 3)) + 1)
+
+
+def test_params_from_mapping():
+    p = cs.GeodesicParams.from_mapping({"T": 10, "tol": None}, step=0.5)
+    assert (p.T, p.step, p.tol) == (10, 0.5, cs.GeodesicParams().tol)
+    res = cs.geodesic(circle(20), circle(20, 0.3), params={"T": 8})
+    assert res.path.shape == (9, 20, 3)
