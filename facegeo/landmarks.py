@@ -162,11 +162,13 @@ def _check_mesh(mesh: Mesh) -> None:
 
 def _closest_on_mesh(V, F, points):
     o3d = open3d()
+    points = np.atleast_2d(points)
+    origin = points.mean(axis=0)       # open3d works in float32: keep coordinates small
     scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(V.astype(np.float32)),
+    scene.add_triangles(o3d.core.Tensor((V - origin).astype(np.float32)),
                         o3d.core.Tensor(F.astype(np.uint32)))
-    res = scene.compute_closest_points(o3d.core.Tensor(np.atleast_2d(points).astype(np.float32)))
-    return res["points"].numpy().astype(np.float64)
+    res = scene.compute_closest_points(o3d.core.Tensor((points - origin).astype(np.float32)))
+    return res["points"].numpy().astype(np.float64) + origin
 
 
 # --------------------------------------------------------------------------- nose tip

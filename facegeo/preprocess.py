@@ -522,14 +522,15 @@ class _Projector:
     def __init__(self, V, F):
         o3d = open3d()
         self._o3d = o3d
+        self.origin = V.mean(axis=0)   # open3d works in float32: keep coordinates small
         self.scene = o3d.t.geometry.RaycastingScene()
-        self.scene.add_triangles(o3d.core.Tensor(V.astype(np.float32)),
+        self.scene.add_triangles(o3d.core.Tensor((V - self.origin).astype(np.float32)),
                                  o3d.core.Tensor(F.astype(np.uint32)))
 
     def __call__(self, P):
-        q = self._o3d.core.Tensor(P.astype(np.float32))
+        q = self._o3d.core.Tensor((P - self.origin).astype(np.float32))
         res = self.scene.compute_closest_points(q)
-        return res["points"].numpy().astype(np.float64)
+        return res["points"].numpy().astype(np.float64) + self.origin
 
 
 def _relax(V, F, project=None):

@@ -1,0 +1,164 @@
+"""Tests of facegeo.preprocess on small synthetic meshes and on ICT faces."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from facegeo.errors import FacegeoError, PreprocessError
+from facegeo.mesh import Mesh
+from facegeo.preprocess import PreprocessOptions, boundary_loops, edge_length_stats, preprocess
+
+
+def grid(n=30, size=60.0, jitter=0.0, seed=0, z=None):
+    """A square sheet of 2 n^2 triangles over [0, size]^2, optionally jittered (irregular)."""
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0.0, size, n + 1)
+    X, Y = np.meshgrid(t, t, indexing="ij")
+    P = np.stack([X.ravel(), Y.ravel()], axis=1)
+    h = size / n
+    inner = (P > 0).all(axis=1) & (P < size).all(axis=1)
+    P[inner] += rng.uniform(-jitter, jitter, (int(inner.sum()), 2)) * h
+    Z = np.zeros(len(P)) if z is None else z(P[:, 0], P[:, 1])
+    idx = np.arange((n + 1) ** 2).reshape(n + 1, n + 1)
+    a, b, c, d = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
+    F = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+    return np.c_[P, Z], F
+
+
+def dome(x, y, cx=30.0, cy=30.0, r=25.0):
+    return 10.0 * np.exp(-((x - cx) ** 2 + (y - cy) ** 2) / (2 * r ** 2))
+
+
+def punch(V, F, centre, radius):
+    """Remove the triangles whose centroid lies within `radius` of `centre` (xy)."""
+    c = V[F].mean(axis=1)[:, :2]
+    return F[np.linalg.norm(c - centre, axis=1) > radius]
+
+
+def test_no_triangles_raises_naming_the_mesh():
+    mesh = Mesh(np.zeros((4, 3)), np.zeros((0, 3), dtype=np.int32), name="empty.ply")
+    with pytest.raises(PreprocessError, match="empty.ply.*no triangles"):
+        preprocess(mesh)
+
+
+def test_only_degenerate_triangles_raises():
+    V = np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0]], float)        # collinear
+    mesh = Mesh(V, [[0, 1, 2], [0, 0, 1]], name="needles.ply")
+    with pytest.raises(PreprocessError, match="needles.ply.*no triangles left"):
+        preprocess(mesh)
+
+
+def test_bad_options_raise():
+    V, F = grid(4)
+    with pytest.raises(PreprocessError, match="target_edge_length"):
+        preprocess(Mesh(V, F), PreprocessOptions(target_edge_length=-1.0))
+    assert issubclass(PreprocessError, FacegeoError)
+
+
+def test_keeps_main_component_and_fills_inner_holes_only():
+    V, F = grid(30, z=dome)
+    F = punch(V, F, (20.0, 30.0), 5.0)                         # two holes
+    F = punch(V, F, (42.0, 30.0), 4.0)
+    # a stray fragment floating above the sheet and a duplicated vertex
+    frag_v = np.array([[0, 0, 40], [3, 0, 40], [0, 3, 40], [3, 3, 40]], float)
+    frag_f = np.array([[0, 1, 2], [1, 3, 2]]) + len(V)
+    V2 = np.concatenate([V, frag_v, V[:1]])
+    F2 = np.concatenate([F, frag_f])
+    mesh = Mesh(V2, F2, name="sheet")
+    loops_before = boundary_loops(mesh)
+    assert len(loops_before) == 4                              # outer, 2 holes, fragment
+    out, summary = preprocess(mesh, PreprocessOptions(target_edge_length=2.0))
+    assert summary["components_removed"] == 1
+    assert summary["component_triangles_removed"] == 2
+    assert summary["holes_filled"] == 2
+    loops_after = boundary_loops(out)
+    assert len(loops_after) == 1                               # only the outer rim is left
+    # the outer rim is still where it was: a 60 x 60 square (perimeter 240 mm)
+    rim = out.vertices[loops_after[0]]
+    perim = np.linalg.norm(rim - np.roll(rim, -1, axis=0), axis=1).sum()
+    assert perim == pytest.approx(240.0, rel=0.02)
+    assert np.allclose(rim[:, :2].min(axis=0), 0.0, atol=0.3)
+    assert np.allclose(rim[:, :2].max(axis=0), 60.0, atol=0.3)
+    # no fragment vertex survives, and the patched surface follows the dome
+    assert out.vertices[:, 2].max() < 10.5
+    inside = np.linalg.norm(out.vertices[:, :2] - [20.0, 30.0], axis=1) < 3.0
+    assert inside.any()
+    assert np.abs(out.vertices[inside, 2] - dome(out.vertices[inside, 0],
+                                                 out.vertices[inside, 1])).max() < 0.3
+    json.dumps(summary)                                        # plain types only
+    for key in ("vertices", "triangles", "components_removed", "holes_filled",
+                "edge_length_before", "edge_length_after", "target_edge_length",
+                "boundary_loops", "options", "cleaning", "hole_sizes"):
+        assert key in summary
+    assert summary["vertices"] == out.n_vertices and summary["triangles"] == out.n_triangles
+
+
+def test_remeshing_narrows_the_edge_length_band():
+    V, F = grid(24, jitter=0.45, seed=3, z=dome)
+    mesh = Mesh(V, F, name="irregular")
+    before = edge_length_stats(mesh)
+    out, summary = preprocess(mesh, PreprocessOptions(target_edge_length=2.0, smooth=False))
+    after = summary["edge_length_after"]
+    assert summary["edge_length_before"] == before
+    assert after["cv"] < 0.6 * before["cv"]
+    assert after["spread_5_95"] < 0.6 * before["spread_5_95"]
+    assert 0.85 * 2.0 < after["median"] < 1.15 * 2.0
+    assert after["p5"] > 0.7 * 2.0 and after["p95"] < 1.34 * 2.0
+    # manifold, consistently oriented: every interior edge has two opposite half-edges
+    t = out.triangles.astype(np.int64)
+    directed = np.unique(t.reshape(-1) * out.n_vertices + np.roll(t, -1, axis=1).reshape(-1),
+                         return_counts=True)[1]
+    assert directed.max() == 1
+    # still on the input surface
+    assert np.abs(out.vertices[:, 2] - dome(out.vertices[:, 0], out.vertices[:, 1])).max() < 0.2
+
+
+def test_refinement_halves_edges_and_is_deterministic():
+    V, F = grid(10, z=dome)
+    mesh = Mesh(V, F)
+    opts = PreprocessOptions(target_edge_length=6.0, refine_levels=1, smooth=False)
+    a, sa = preprocess(mesh, opts)
+    b, sb = preprocess(mesh, opts)
+    assert np.array_equal(a.vertices, b.vertices) and np.array_equal(a.triangles, b.triangles)
+    assert sa == sb
+    assert sa["edge_length_after"]["median"] == pytest.approx(3.0, rel=0.2)
+
+
+def test_rigid_motion_gives_the_same_surface():
+    V, F = grid(20, jitter=0.3, seed=1, z=dome)
+    F = punch(V, F, (30.0, 30.0), 6.0)
+    R, _ = np.linalg.qr(np.random.default_rng(4).standard_normal((3, 3)))
+    R *= np.sign(np.linalg.det(R))
+    t = np.array([10.0, -50.0, 200.0])
+    opts = PreprocessOptions(target_edge_length=2.5)
+    a, _ = preprocess(Mesh(V, F), opts)
+    b, _ = preprocess(Mesh(V @ R.T + t, F), opts)
+    back = (b.vertices - t) @ R
+    # same surface: every vertex of one lies on the other (nearest-vertex distance bounded
+    # by the edge length, mean far below it)
+    from scipy.spatial import cKDTree
+    dist = cKDTree(a.vertices).query(back)[0]
+    assert abs(a.n_vertices - b.n_vertices) <= 0.02 * a.n_vertices
+    assert np.median(dist) < 0.05 and dist.max() < 2.5
+
+
+def test_ict_expressions_all_inner_loops_closed(ict_model_path):
+    data = np.load(ict_model_path)
+    names = list(data["expression_names"])
+    for expr in ("mouthSmile_L", "mouthFrown_L"):
+        V = data["neutral"].astype(np.float64) + data["expression_modes"][names.index(expr)]
+        if expr != "jawOpen":
+            V = V + data["expression_modes"][names.index(expr.replace("_L", "_R"))]
+        mesh = Mesh(V, data["triangles"], name=f"ict-{expr}")
+        assert len(boundary_loops(mesh)) == 4
+        out, summary = preprocess(mesh, PreprocessOptions(target_edge_length=3.0))
+        assert summary["holes_filled"] == 3
+        loops = boundary_loops(out)
+        assert len(loops) == 1, f"{expr}: {len(loops)} boundary loops left"
+        # the one left is the outer rim (it spans the whole face)
+        span = np.ptp(out.vertices[loops[0]], axis=0)
+        assert span[0] > 150 and span[1] > 200
+        assert summary["edge_length_after"]["cv"] < 0.5 * summary["edge_length_before"]["cv"]
