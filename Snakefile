@@ -25,6 +25,7 @@ report: "workflow/report/workflow.rst"
 
 include: "workflow/rules/common.smk"
 include: "workflow/rules/data.smk"
+include: "workflow/rules/curves.smk"
 include: "workflow/rules/baseline.smk"
 include: "workflow/rules/recognition.smk"
 include: "workflow/rules/report.smk"

@@ -11,7 +11,7 @@ dataset:
 curves:
   levels: 20
   points: 100
-  max_level: auto
+  max_level: 80.0   # mm, the same for every scan; "auto": the largest all scans allow
   distance: heat
   extraction: isoline
 

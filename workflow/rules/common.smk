@@ -88,6 +88,30 @@ def input_all_preprocessed(wildcards):
     return expand("results/preprocessed/{scan}.ply", scan=scan_ids())
 
 
+def input_all_frames(wildcards):
+    return expand("results/canonical/{scan}.json", scan=scan_ids())
+
+
+def input_all_curves(wildcards):
+    return expand("results/curves/{scan}.zarr", scan=scan_ids())
+
+
+def params_scan_row(wildcards):
+    """The scan's manifest row (scan_id, subject, expression, ...) as a plain dict."""
+    row = scan_row(wildcards.scan)
+    return {k: str(v) for k, v in row.items() if k in ("scan_id", "subject", "expression", "path")}
+
+
+def params_nose_tip(wildcards):
+    """A nose tip given in the manifest (scan coordinates, mm), or None to detect it."""
+    row = scan_row(wildcards.scan)
+    if all(k in row.index for k in ("nose_x", "nose_y", "nose_z")):
+        values = [row["nose_x"], row["nose_y"], row["nose_z"]]
+        if all(str(v).strip() not in ("", "nan") for v in values):
+            return [float(v) for v in values]
+    return None
+
+
 def input_baseline_block(wildcards):
     size = config["baseline"]["block_size"]
     ids = sorted(set(block_slice(wildcards.row, size)) | set(block_slice(wildcards.col, size)))
@@ -113,6 +137,7 @@ def params_block_cols(wildcards):
 def final_outputs(wildcards):
     """What `rule all` asks for."""
     return [
+        "results/faces.zarr",
         "results/recognition/summary.json",
         "results/report.html",
         *input_report_figures(wildcards),

@@ -101,11 +101,20 @@ properties:
         minimum: 8
         default: 100
       max_level:
-        description: Largest level L, mm, or "auto" (a safe fraction of the largest level at which every level set is still one closed loop).
+        description: >
+          Largest level L, mm, the same for every scan; or "auto": `safety` times the
+          smallest, over all scans, of the largest level at which every level set is still
+          one closed loop around the nose tip.
         anyOf:
           - {type: number, exclusiveMinimum: 0}
           - {type: string, enum: [auto]}
         default: auto
+      safety:
+        description: Fraction of the critical level used by max_level auto.
+        type: number
+        exclusiveMinimum: 0
+        maximum: 1
+        default: 0.95
       distance:
         description: Surface-distance method.
         type: string

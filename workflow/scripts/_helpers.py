@@ -101,3 +101,79 @@ def write_scan_table(path, table: pd.DataFrame, source: str) -> None:
         raise ValueError(f"{source}: subject label {bad[0]!r} is not usable as a file name "
                          f"(allowed: {ID_PATTERN.pattern})")
     write_csv(path, table.reset_index(drop=True))
+
+
+# ---------------------------------------------------------------------------- faces.zarr
+
+FACE_ARRAYS = ("levels", "start", "velocity", "length", "points")
+
+
+def write_faces(path, faces, scans: pd.DataFrame) -> None:
+    """Every scan's curve arrays stacked along a first axis, plus the scan table, atomically.
+
+    Layout (zarr v3, consolidated): ``levels (n, K)``, ``start (n, K, 3)``,
+    ``velocity (n, K, N, 3)``, ``length (n, K)``, ``points (n, K, N, 3)``, ``frame (n, 4, 4)``,
+    ``nose_tip (n, 3)``; attributes ``scan_id``, ``subject``, ``expression`` (lists, the
+    stacking order) and ``parameters`` (of the first store; all stores share them).
+    """
+    import shutil
+    import warnings
+
+    import zarr
+
+    from facegeo.store import _jsonable
+
+    path = Path(path)
+    arrays = {name: np.stack([getattr(f, name) for f in faces]) for name in FACE_ARRAYS
+              if all(getattr(f, name) is not None for f in faces)}
+    arrays["frame"] = np.stack([np.asarray(f.attrs["frame"], dtype=float) for f in faces])
+    arrays["nose_tip"] = np.stack([np.asarray(f.attrs["nose_tip"], dtype=float) for f in faces])
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+    tmp.chmod(0o755)
+    try:
+        group = zarr.open_group(str(tmp), mode="w", zarr_format=3)
+        for name, data in arrays.items():
+            arr = group.create_array(name, shape=data.shape, dtype="float64", chunks=data.shape,
+                                     compressors=None)
+            arr[...] = data
+        group.attrs.update(_jsonable({
+            "scan_id": scans["scan_id"].tolist(), "subject": scans["subject"].tolist(),
+            "expression": scans["expression"].tolist(),
+            "parameters": faces[0].attrs.get("parameters", {})}))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            zarr.consolidate_metadata(str(tmp))
+        if path.exists():
+            shutil.rmtree(path)
+        os.replace(tmp, path)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def read_faces(path, ids=None):
+    """Faces from ``faces.zarr`` (all, or those with the given scan ids, in that order)."""
+    import warnings
+
+    import zarr
+
+    from facegeo.face import Face
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        group = zarr.open_consolidated(str(path), mode="r", zarr_format=3)
+        attrs = dict(group.attrs)
+        order = attrs["scan_id"]
+        pos = {s: k for k, s in enumerate(order)}
+        idx = [pos[s] for s in (ids if ids is not None else order)]
+        data = {name: np.asarray(group[name][...])[idx] for name in group.array_keys()}
+    faces = []
+    for j, k in enumerate(idx):
+        faces.append(Face(levels=data["levels"][j], start=data["start"][j],
+                          velocity=data["velocity"][j], length=data["length"][j],
+                          points=data["points"][j] if "points" in data else None,
+                          attrs={"scan_id": order[k], "subject": attrs["subject"][k],
+                                 "expression": attrs["expression"][k],
+                                 "frame": data["frame"][j], "nose_tip": data["nose_tip"][j]}))
+    return faces

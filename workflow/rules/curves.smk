@@ -1,0 +1,76 @@
+# From a pre-processed scan to its facial curves (method.md section 2):
+#   frame      per scan: nose tip, symmetry plane, canonical frame; surface distance from the
+#              tip; the largest level at which every level set is still one closed loop
+#   max_level  one L for all scans (curves at level k must mean the same level on every face):
+#              the configured number, or with "auto" the smallest of the per-scan levels
+#   curves     per scan: K levels up to L, N samples each -> results/curves/{scan}.zarr
+#   gather     every store stacked into results/faces.zarr, with the scan table
+
+
+rule frame:
+    input:
+        mesh="results/preprocessed/{scan}.ply",
+    output:
+        mesh="results/canonical/{scan}.ply",
+        arrays="results/canonical/{scan}.npz",
+        summary="results/canonical/{scan}.json",
+    params:
+        nose_tip=params_nose_tip,
+        distance=config["curves"]["distance"],
+        safety=config["curves"]["safety"],
+    log:
+        "logs/frame/{scan}.log",
+    benchmark:
+        "benchmarks/frame/{scan}.tsv"
+    script:
+        "../scripts/frame.py"
+
+
+rule max_level:
+    input:
+        summaries=input_all_frames,
+    output:
+        json="results/canonical/max_level.json",
+    params:
+        max_level=config["curves"]["max_level"],
+    log:
+        "logs/max_level.log",
+    benchmark:
+        "benchmarks/max_level.tsv"
+    script:
+        "../scripts/max_level.py"
+
+
+rule curves:
+    input:
+        mesh="results/canonical/{scan}.ply",
+        arrays="results/canonical/{scan}.npz",
+        summary="results/canonical/{scan}.json",
+        preprocess="results/preprocessed/{scan}.json",
+        max_level="results/canonical/max_level.json",
+        source=input_scan_file,
+    output:
+        store=directory("results/curves/{scan}.zarr"),
+    params:
+        scan=params_scan_row,
+        curves=config["curves"],
+    log:
+        "logs/curves/{scan}.log",
+    benchmark:
+        "benchmarks/curves/{scan}.tsv"
+    script:
+        "../scripts/curves.py"
+
+
+rule gather_faces:
+    input:
+        stores=input_all_curves,
+        scans="results/data/scans.csv",
+    output:
+        store=directory("results/faces.zarr"),
+    log:
+        "logs/gather_faces.log",
+    benchmark:
+        "benchmarks/gather_faces.tsv"
+    script:
+        "../scripts/gather_faces.py"

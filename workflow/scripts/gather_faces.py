@@ -1,0 +1,22 @@
+"""gather_faces: every curve store stacked into results/faces.zarr with the scan table."""
+
+import pandas as pd
+from _helpers import log_to, step, write_faces
+
+log_to(snakemake)  # noqa: F821
+smk = snakemake  # noqa: F821
+
+from facegeo.store import read_face  # noqa: E402
+
+scans = pd.read_csv(smk.input.scans, dtype=str, keep_default_na=False)
+by_id = {}
+for path in smk.input.stores:
+    face = read_face(path)
+    by_id[face.attrs["scan_id"]] = face
+with step("gather", str(smk.output.store)):
+    faces = [by_id[s] for s in scans["scan_id"]]
+    shapes = {f.velocity.shape for f in faces}
+    if len(shapes) != 1:
+        raise ValueError(f"curve stores disagree in (K, N, 3): {sorted(shapes)}")
+    write_faces(smk.output.store, faces, scans)
+print(f"{len(faces)} faces, velocity {shapes.pop()}")
