@@ -165,12 +165,35 @@ def input_matrix_store(wildcards):
     return MATRIX_STORES[wildcards.method]
 
 
+def figure_scan():
+    """The scan shown in the per-scan figures (config figures.scan, else the first gallery scan)."""
+    chosen = config["figures"]["scan"]
+    table = scans()
+    if chosen is not None:
+        if chosen not in set(table["scan_id"]):
+            raise ValueError(f"config figures.scan: {chosen!r} is not a scan id of the data set")
+        return chosen
+    gallery = table[table["expression"] == config["recognition"]["gallery_expression"]]
+    return sorted((gallery if len(gallery) else table)["scan_id"])[0]
+
+
+def input_figure_scan(wildcards):
+    scan = figure_scan()
+    return {"raw": scan_row(scan)["path"], "preprocessed": f"results/preprocessed/{scan}.ply",
+            "canonical": f"results/canonical/{scan}.ply", "arrays": f"results/canonical/{scan}.npz",
+            "store": f"results/curves/{scan}.zarr"}
+
+
 FIGURE_CAPTIONS = {
     **{f"results/figures/distance_matrix_{m}.png":
        f"Distance matrix ({m}), scans grouped by subject (cf. paper Fig. 13): dark is near."
        for m in MATRIX_STORES},
     "results/figures/cmc.png": "Identification: cumulative match characteristic per method.",
     "results/figures/roc.png": "Verification: ROC per method (log FAR axis; dashed: FAR 0.001).",
+    "results/figures/curves.png": "Level curves of the surface distance from the nose tip on "
+                                  "one scan, canonical frame (cf. paper Fig. 4).",
+    "results/figures/preprocess.png": "One scan before and after pre-processing, seen in its "
+                                      "canonical frame (cf. paper Fig. 2).",
 }
 
 

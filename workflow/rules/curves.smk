@@ -74,3 +74,21 @@ rule gather_faces:
         "benchmarks/gather_faces.tsv"
     script:
         "../scripts/gather_faces.py"
+
+
+rule figure_scan:
+    input:
+        unpack(input_figure_scan),
+    output:
+        curves_png=report("results/figures/curves.png", caption="../report/curves.rst",
+                          category="Curves"),
+        curves_pdf="results/figures/curves.pdf",
+        preprocess_png=report("results/figures/preprocess.png",
+                              caption="../report/preprocess.rst", category="Curves"),
+        preprocess_pdf="results/figures/preprocess.pdf",
+    log:
+        "logs/figures/scan.log",
+    benchmark:
+        "benchmarks/figures/scan.tsv"
+    script:
+        "../scripts/figure_scan.py"

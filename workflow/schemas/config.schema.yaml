@@ -223,6 +223,12 @@ properties:
     additionalProperties: false
     default: {}
     properties:
+      scan:
+        description: >
+          Scan drawn with its curves and before/after pre-processing; null: the first scan
+          (by id) of the gallery expression.
+        type: [string, "null"]
+        default: null
       path_steps:
         description: Surfaces drawn along each geodesic path (paper Figs. 8 to 11).
         type: integer
