@@ -1,0 +1,490 @@
+"""The face space H: faces as indexed collections of closed curves (method.md section 4).
+
+A face is ``alpha(lambda) = (p_lambda, v_lambda, l_lambda)`` sampled at ``K`` levels
+(`facegeo.face.Face`). By Proposition 1 a geodesic in H is, level by level, a straight line
+in the start point ``p`` (mm), a straight line in the length ``l`` (mm) and a geodesic in C
+for the velocity ``v`` (radians, path straightening, `facegeo.curve_space`); so
+
+    d_H(a, b)^2 = sum_k dlambda (w_p |p_a - p_b|^2 + w_v d_C(v_a, v_b)^2 + w_l (l_a - l_b)^2),
+
+with ``dlambda = L / K``. The three terms carry different units (mm, rad, mm; the squared
+distance is in mm^3 for the start and length terms and mm rad^2 for the velocity term); the
+paper weighs them equally (``weights = (1, 1, 1)``), the weights are parameters here and every
+result records the ones used.
+
+Pure numpy: arrays in, arrays out. No I/O, mesh or workflow code.
+"""
+
+from __future__ import annotations
+
+import math
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, replace
+from typing import Sequence
+
+import numpy as np
+
+from facegeo import curve_space as cs
+from facegeo.curve_space import CurveGeodesic, GeodesicParams
+from facegeo.errors import GeometryError
+from facegeo.face import Face
+from facegeo.progress import progress
+from facegeo.tolerances import CURVE_LOG_TOL
+
+__all__ = [
+    "Face", "FaceGeodesic", "FaceDistance", "PairwiseDistances", "check_compatible",
+    "level_step", "geodesic", "distance", "pairwise_distances", "surfaces_along", "face_mesh",
+    "deformation_field", "DEFAULT_WEIGHTS",
+]
+
+#: The paper's choice: the three terms of the metric weighed equally.
+DEFAULT_WEIGHTS = (1.0, 1.0, 1.0)
+
+_LEVEL_RTOL = 1e-9
+
+
+def _face_name(face: Face, index: int | None = None) -> str:
+    attrs = face.attrs or {}
+    for key in ("scan_id", "name", "id"):
+        if key in attrs:
+            return f"face {attrs[key]!r}"
+    return f"face {index}" if index is not None else "face"
+
+
+def _weights(weights) -> tuple[float, float, float]:
+    try:
+        w = tuple(float(x) for x in weights)
+    except TypeError:
+        raise GeometryError(f"weights must be three numbers (start, velocity, length), "
+                            f"got {weights!r}") from None
+    if len(w) != 3 or not all(math.isfinite(x) and x >= 0 for x in w):
+        raise GeometryError(f"weights must be three finite numbers >= 0 (start, velocity, "
+                            f"length), got {weights!r}")
+    return w
+
+
+def check_compatible(a: Face, b: Face, name_a: str | None = None,
+                     name_b: str | None = None) -> None:
+    """Raise `GeometryError` unless `a` and `b` have the same levels, ``K`` and ``N``."""
+    na = name_a or _face_name(a)
+    nb = name_b or _face_name(b)
+    if a.velocity.shape != b.velocity.shape:
+        raise GeometryError(f"{na} and {nb} differ in shape: K x N = "
+                            f"{a.n_levels} x {a.n_samples} against {b.n_levels} x {b.n_samples}")
+    scale = max(abs(a.max_level), abs(b.max_level), 1e-300)
+    if not np.allclose(a.levels, b.levels, rtol=0, atol=_LEVEL_RTOL * scale):
+        k = int(np.argmax(np.abs(a.levels - b.levels)))
+        raise GeometryError(f"{na} and {nb} have different levels (level {k}: "
+                            f"{a.levels[k]:.6g} mm against {b.levels[k]:.6g} mm)")
+
+
+def level_step(face: Face) -> float:
+    """``dlambda = L / K``, mm: the weight of each level in the integrals over lambda."""
+    if face.n_levels == 0:
+        raise GeometryError(f"{_face_name(face)} has no levels")
+    step = face.max_level / face.n_levels
+    if not step > 0:
+        raise GeometryError(f"{_face_name(face)}: largest level must be positive, "
+                            f"got {face.max_level}")
+    return step
+
+
+def _params(params, tol_default: float, **overrides) -> GeodesicParams:
+    if params is None:
+        params = GeodesicParams(tol=tol_default)
+    elif isinstance(params, dict):
+        params = GeodesicParams.from_mapping(params)
+    elif not isinstance(params, GeodesicParams):
+        raise GeometryError(f"params must be a GeodesicParams or a dict, got {type(params)}")
+    over = {k: v for k, v in overrides.items() if v is not None}
+    return replace(params, **over) if over else params
+
+
+# --------------------------------------------------------------------------------------------
+# distances
+
+@dataclass(frozen=True)
+class FaceDistance:
+    """``d_H`` between two faces and its three parts.
+
+    Attributes
+    ----------
+    total : float
+        ``sqrt(w_p start^2 + w_v velocity^2 + w_l length^2)``.
+    start : float
+        ``sqrt(sum_k dlambda |p_a - p_b|^2)``, mm^(3/2) (start points in mm).
+    velocity : float
+        ``sqrt(sum_k dlambda d_C^2)``, mm^(1/2) rad (curve shapes in radians).
+    length : float
+        ``sqrt(sum_k dlambda (l_a - l_b)^2)``, mm^(3/2) (lengths in mm).
+    weights : (float, float, float)
+        ``(w_p, w_v, w_l)`` used for `total`.
+    curve_distances : (K,) float
+        ``d_C`` at each level, radians (``sqrt(2 pi)`` scale).
+    """
+
+    total: float
+    start: float
+    velocity: float
+    length: float
+    weights: tuple[float, float, float]
+    curve_distances: np.ndarray
+
+    def as_dict(self) -> dict:
+        """JSON-ready dict (units named)."""
+        return {"total": self.total, "start": self.start, "velocity": self.velocity,
+                "length": self.length, "weights": {"start": self.weights[0],
+                                                   "velocity": self.weights[1],
+                                                   "length": self.weights[2]},
+                "units": {"start": "mm", "velocity": "rad", "length": "mm",
+                          "level_step": "mm"},
+                "curve_distances": [float(x) for x in self.curve_distances]}
+
+
+def _combine(dl: float, dp2: np.ndarray, dc2: np.ndarray, dlen2: np.ndarray, weights):
+    """Sum over the last (level) axis; returns total, start, velocity, length parts."""
+    wp, wv, wl = weights
+    s2 = dl * dp2.sum(axis=-1)
+    v2 = dl * dc2.sum(axis=-1)
+    l2 = dl * dlen2.sum(axis=-1)
+    total = np.sqrt(wp * s2 + wv * v2 + wl * l2)
+    return total, np.sqrt(s2), np.sqrt(v2), np.sqrt(l2)
+
+
+def distance(a: Face, b: Face, weights=DEFAULT_WEIGHTS, *, params=None, T=None, tol=None,
+             max_iter=None) -> FaceDistance:
+    """Geodesic distance in H between two faces, with its three parts.
+
+    All ``K`` curve pairs are straightened in one batched call.
+
+    Parameters
+    ----------
+    a, b : Face
+        Faces with the same levels, ``K`` and ``N``.
+    weights : (w_p, w_v, w_l)
+        Weights of the start-point (mm), velocity (rad) and length (mm) terms.
+    params : GeodesicParams or dict, optional
+        Path-straightening parameters; `T`, `tol`, `max_iter` override single fields.
+
+    Returns
+    -------
+    FaceDistance
+
+    Raises
+    ------
+    GeometryError
+        When the faces have different levels, ``K`` or ``N``, or bad velocity arrays.
+    """
+    w = _weights(weights)
+    check_compatible(a, b)
+    p = _params(params, GeodesicParams().tol, T=T, tol=tol, max_iter=max_iter)
+    dc = cs.distance(a.velocity, b.velocity, params=p)
+    dl = level_step(a)
+    total, s, v, ln = _combine(dl, np.sum((a.start - b.start) ** 2, axis=-1), dc ** 2,
+                               (a.length - b.length) ** 2, w)
+    return FaceDistance(float(total), float(s), float(v), float(ln), w, dc)
+
+
+@dataclass(frozen=True)
+class PairwiseDistances:
+    """A block of the distance matrix: entry ``[r, c]`` is ``d_H(faces[rows[r]],
+    faces[cols[c]])``; the three parts as in `FaceDistance`.
+
+    Attributes
+    ----------
+    total, start, velocity, length : (R, C) float
+    rows, cols : (R,), (C,) int
+        Indices into the list of faces.
+    weights : (float, float, float)
+    params : GeodesicParams
+    """
+
+    total: np.ndarray
+    start: np.ndarray
+    velocity: np.ndarray
+    length: np.ndarray
+    rows: np.ndarray
+    cols: np.ndarray
+    weights: tuple[float, float, float]
+    params: GeodesicParams
+
+
+def pairwise_distances(faces: Sequence[Face], rows=None, cols=None, weights=DEFAULT_WEIGHTS,
+                       *, params=None, T=None, tol=None, max_iter=None,
+                       chunk: int = 4096, workers: int = 1,
+                       show_progress: bool | None = None) -> PairwiseDistances:
+    """Distances in H between all pairs of `faces`, or a block of rows and columns.
+
+    Every curve pair of the block (each unordered pair of faces once, the diagonal skipped,
+    times ``K`` levels) goes to the batched curve geodesic together, in chunks of `chunk`
+    curve pairs (a memory bound; with ``workers > 1`` chunks run in parallel threads, the
+    compiled kernel releases the GIL). Pairs stop individually, so chunking does not change
+    the result.
+
+    Parameters
+    ----------
+    faces : sequence of Face
+        All with the same levels, ``K`` and ``N``.
+    rows, cols : sequence of int, optional
+        Indices of the block (default: all faces).
+    weights : (w_p, w_v, w_l)
+    params : GeodesicParams or dict, optional
+    chunk : int
+        Curve pairs per kernel call.
+    workers : int
+        Threads.
+    show_progress : bool, optional
+        Progress bar over chunks (default: only on a terminal).
+
+    Returns
+    -------
+    PairwiseDistances
+    """
+    w = _weights(weights)
+    faces = list(faces)
+    if not faces:
+        raise GeometryError("pairwise_distances: no faces")
+    for i, f in enumerate(faces[1:], start=1):
+        check_compatible(faces[0], f, _face_name(faces[0], 0), _face_name(f, i))
+    n_faces = len(faces)
+    rows = np.arange(n_faces) if rows is None else np.asarray(rows, dtype=np.int64).ravel()
+    cols = np.arange(n_faces) if cols is None else np.asarray(cols, dtype=np.int64).ravel()
+    for name, idx in (("rows", rows), ("cols", cols)):
+        if idx.size and (idx.min() < 0 or idx.max() >= n_faces):
+            raise GeometryError(f"pairwise_distances: {name} must index the {n_faces} faces")
+    p = _params(params, GeodesicParams().tol, T=T, tol=tol, max_iter=max_iter)
+    if int(chunk) < 1 or int(workers) < 1:
+        raise GeometryError("pairwise_distances: chunk and workers must be >= 1")
+
+    # the unordered pairs needed
+    rr, cc = np.meshgrid(rows, cols, indexing="ij")
+    lo = np.minimum(rr, cc).ravel()
+    hi = np.maximum(rr, cc).ravel()
+    off = lo != hi
+    keys = np.unique(lo[off] * n_faces + hi[off])
+    pa, pb = keys // n_faces, keys % n_faces
+
+    vel = np.stack([f.velocity for f in faces])           # (F, K, N, 3)
+    start = np.stack([f.start for f in faces])            # (F, K, 3)
+    length = np.stack([f.length for f in faces])          # (F, K)
+    k_levels = vel.shape[1]
+    dc = np.zeros((len(keys), k_levels))
+    flat_a = np.repeat(pa, k_levels)
+    flat_k = np.tile(np.arange(k_levels), len(keys))
+    flat_b = np.repeat(pb, k_levels)
+    total_pairs = len(flat_a)
+    bounds = [(s, min(s + int(chunk), total_pairs)) for s in range(0, total_pairs, int(chunk))]
+
+    def run(bound):
+        s, e = bound
+        return cs.distance(vel[flat_a[s:e], flat_k[s:e]], vel[flat_b[s:e], flat_k[s:e]],
+                           params=p)
+
+    out = np.empty(total_pairs)
+    if workers == 1 or len(bounds) <= 1:
+        for bound in progress(bounds, desc="curve geodesics", enabled=show_progress):
+            out[bound[0]:bound[1]] = run(bound)
+    else:
+        with ThreadPoolExecutor(max_workers=int(workers)) as pool:
+            for bound, res in zip(bounds, progress(pool.map(run, bounds), desc="curve geodesics",
+                                                   total=len(bounds), enabled=show_progress)):
+                out[bound[0]:bound[1]] = res
+    dc = out.reshape(len(keys), k_levels)
+
+    dl = level_step(faces[0])
+    tot_u, s_u, v_u, l_u = _combine(
+        dl, np.sum((start[pa] - start[pb]) ** 2, axis=-1), dc ** 2,
+        (length[pa] - length[pb]) ** 2, w)
+    result = {name: np.zeros((len(rows), len(cols))) for name in ("total", "start", "velocity",
+                                                                  "length")}
+    if len(keys):
+        mask = rr != cc
+        index = np.searchsorted(keys, np.minimum(rr, cc) * n_faces + np.maximum(rr, cc))
+        for name, vals in (("total", tot_u), ("start", s_u), ("velocity", v_u),
+                           ("length", l_u)):
+            result[name][mask] = vals[index[mask]]
+    return PairwiseDistances(result["total"], result["start"], result["velocity"],
+                             result["length"], rows, cols, w, p)
+
+
+# --------------------------------------------------------------------------------------------
+# geodesics, surfaces, deformations
+
+@dataclass
+class FaceGeodesic:
+    """A geodesic in H between two faces (Proposition 1).
+
+    Attributes
+    ----------
+    a, b : Face
+        The end faces.
+    curves : CurveGeodesic
+        The ``K`` curve geodesics (path ``(K, T + 1, N, 3)``), one batched call.
+    """
+
+    a: Face
+    b: Face
+    curves: CurveGeodesic
+
+    @property
+    def T(self) -> int:
+        return int(self.curves.params.T)
+
+    @property
+    def times(self) -> np.ndarray:
+        """``(T + 1,)`` times of the path's samples, ``tau / T``."""
+        return np.arange(self.T + 1) / self.T
+
+    def at(self, t: float) -> Face:
+        """The face at time `t` in [0, 1]: ``p`` and ``l`` interpolated linearly, ``v`` from
+        the straightened path (between its samples: pointwise great circles, projected onto
+        C)."""
+        t = float(t)
+        if not 0.0 <= t <= 1.0:
+            raise GeometryError(f"geodesic time must lie in [0, 1], got {t}")
+        path = self.curves.path
+        x = t * self.T
+        i = min(int(math.floor(x)), self.T - 1)
+        frac = x - i
+        if frac <= 1e-12:
+            v = path[:, i]
+        elif frac >= 1.0 - 1e-12:
+            v = path[:, i + 1]
+        else:
+            v = cs.project_to_curves(cs.sphere_exp(path[:, i], frac * cs.sphere_log(
+                path[:, i], path[:, i + 1])))
+        start = (1.0 - t) * self.a.start + t * self.b.start
+        length = (1.0 - t) * self.a.length + t * self.b.length
+        face = Face(levels=self.a.levels.copy(), start=start, velocity=v, length=length,
+                    attrs={"geodesic_time": t})
+        face.points = face.curve_points()
+        return face
+
+    def distance(self, weights=DEFAULT_WEIGHTS) -> FaceDistance:
+        """``d_H`` from the straightened paths (see `distance`)."""
+        w = _weights(weights)
+        dl = level_step(self.a)
+        dc = self.curves.length
+        total, s, v, ln = _combine(dl, np.sum((self.a.start - self.b.start) ** 2, axis=-1),
+                                   dc ** 2, (self.a.length - self.b.length) ** 2, w)
+        return FaceDistance(float(total), float(s), float(v), float(ln), w, dc)
+
+    def energy(self, weights=DEFAULT_WEIGHTS) -> np.ndarray:
+        """Path energy in H at each straightening iteration, ``(I + 1,)``:
+        ``sum_k dlambda (w_p |dp|^2 / 2 + w_v E_C,k + w_l dl^2 / 2)``, where a level that
+        stopped keeps its final curve energy ``E_C,k``."""
+        w = _weights(weights)
+        e = self.curves.energy.copy()                     # (K, I + 1), NaN after stopping
+        for k in range(e.shape[0]):
+            last = int(self.curves.iterations[k])
+            e[k, last + 1:] = e[k, last]
+        dl = level_step(self.a)
+        fixed = 0.5 * (w[0] * np.sum((self.a.start - self.b.start) ** 2, axis=-1)
+                       + w[2] * (self.a.length - self.b.length) ** 2)
+        return dl * (np.sum(fixed) + w[1] * e.sum(axis=0))
+
+
+def geodesic(a: Face, b: Face, *, params=None, T=None, tol=None, max_iter=None) -> FaceGeodesic:
+    """The geodesic in H from face `a` to face `b` (Proposition 1).
+
+    Straight lines in ``p`` and ``l``; the ``K`` velocity curves straightened in one batched
+    call. The default stopping tolerance is ``CURVE_LOG_TOL`` (the paths and their initial
+    velocities are wanted, not only the lengths).
+
+    Parameters
+    ----------
+    a, b : Face
+        Faces with the same levels, ``K`` and ``N``.
+    params : GeodesicParams or dict, optional
+        `T`, `tol`, `max_iter` override single fields.
+
+    Returns
+    -------
+    FaceGeodesic
+    """
+    check_compatible(a, b)
+    p = _params(params, CURVE_LOG_TOL, T=T, tol=tol, max_iter=max_iter)
+    curves = cs.geodesic(a.velocity, b.velocity, params=p,
+                         names=(f"{_face_name(a)} velocity", f"{_face_name(b)} velocity"))
+    return FaceGeodesic(a, b, curves)
+
+
+def face_mesh(face: Face) -> tuple[np.ndarray, np.ndarray]:
+    """Triangulate a face's curves: a ``(lambda, s)`` grid plus a fan to the nose tip.
+
+    Vertex 0 is the nose tip (the origin); vertex ``1 + k N + i`` is sample ``i`` of level
+    ``k`` (`Face.curve_points`). Triangles are oriented so that the normals point out of the
+    face (the curves run counter-clockwise seen from outside).
+
+    Returns
+    -------
+    vertices : (1 + K N, 3) float, mm
+    triangles : (N + 2 (K - 1) N, 3) int32
+    """
+    pts = face.curve_points()
+    k_levels, n = pts.shape[:2]
+    vertices = np.concatenate([np.zeros((1, 3)), pts.reshape(-1, 3)])
+    i = np.arange(n)
+    j = (i + 1) % n
+    tris = [np.stack([np.zeros(n, dtype=np.int64), 1 + i, 1 + j], axis=1)]
+    for k in range(k_levels - 1):
+        inner_i, inner_j = 1 + k * n + i, 1 + k * n + j
+        outer_i, outer_j = inner_i + n, inner_j + n
+        tris.append(np.stack([inner_i, outer_i, outer_j], axis=1))
+        tris.append(np.stack([inner_i, outer_j, inner_j], axis=1))
+    return vertices, np.concatenate(tris).astype(np.int32)
+
+
+def surfaces_along(geo: FaceGeodesic, times=5) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Surfaces along a geodesic in H: at each time rebuild every curve and mesh them
+    (`face_mesh`: a ``(lambda, s)`` grid plus a fan to the nose tip).
+
+    Parameters
+    ----------
+    geo : FaceGeodesic
+    times : int or sequence of float
+        Times in [0, 1], or a count of equally spaced times from 0 to 1 (the paper shows 5).
+
+    Returns
+    -------
+    list of (vertices (1 + K N, 3) float mm, triangles (M, 3) int32)
+        One per time; all share the same triangles.
+    """
+    if np.ndim(times) == 0:
+        count = int(times)
+        if count < 2:
+            raise GeometryError(f"surfaces_along needs at least 2 times, got {times}")
+        times = np.linspace(0.0, 1.0, count)
+    return [face_mesh(geo.at(float(t))) for t in times]
+
+
+def deformation_field(geo: FaceGeodesic, vectors: bool = False) -> np.ndarray:
+    """The deformation field ``|dPsi/dt (0)|`` at each point of the first face.
+
+    ``Psi_lambda(t)(s_i) = p(t) + (l(t) / N) sum_{j<i} v_j(t)``, so
+    ``dPsi/dt(0) = (p_b - p_a) + ((l_b - l_a) / N) sum_{j<i} v_j + (l_a / N) sum_{j<i} f_j``,
+    with ``f`` the initial velocity (shooting vector) of each level's curve geodesic.
+
+    Parameters
+    ----------
+    geo : FaceGeodesic
+    vectors : bool
+        Return the vectors ``dPsi/dt(0)`` instead of their magnitudes.
+
+    Returns
+    -------
+    (K, N) float, mm per unit time (or (K, N, 3) with `vectors`)
+        At the points ``geo.a.curve_points()`` (the nose tip does not move).
+    """
+    a, b = geo.a, geo.b
+    n = a.n_samples
+    f = geo.curves.shooting_vector()                                     # (K, N, 3)
+
+    def cumulative(x):
+        c = np.cumsum(x, axis=1)
+        return np.concatenate([np.zeros_like(c[:, :1]), c[:, :-1]], axis=1)
+
+    field = ((b.start - a.start)[:, None, :]
+             + ((b.length - a.length) / n)[:, None, None] * cumulative(a.velocity)
+             + (a.length / n)[:, None, None] * cumulative(f))
+    return field if vectors else np.linalg.norm(field, axis=-1)

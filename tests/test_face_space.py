@@ -1,0 +1,196 @@
+"""Tests of facegeo.face_space: distances, geodesics, surfaces and deformations in H."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from facegeo import curve_space as cs
+from facegeo import face_space as fs
+from facegeo.errors import GeometryError
+
+TWO_PI = 2.0 * math.pi
+
+
+def synthetic_face(seed: int, k_levels: int = 5, n: int = 50, max_level: float = 40.0,
+                   amplitude: float = 0.15, name: str | None = None) -> fs.Face:
+    """A face-like stack of closed curves: level k is a perturbed ellipse of radius about
+    lambda_k around the z axis, sinking back in z, with random low-order bumps; it starts on
+    +y and runs counter-clockwise seen from +z."""
+    rng = np.random.default_rng(seed)
+    levels = max_level * np.arange(1, k_levels + 1) / k_levels
+    m = 400
+    s = TWO_PI * np.arange(m) / m
+    coef = rng.normal(size=(3, 4, 2)) * amplitude
+    pts = []
+    for lam in levels:
+        r = lam * (1.0 + sum(coef[0, j, 0] * np.cos((j + 2) * s) + coef[0, j, 1]
+                             * np.sin((j + 1) * s) for j in range(4)) * 0.5)
+        ecc = 1.2 + 0.2 * coef[1, 0, 0]
+        x = -r * np.sin(s)
+        y = ecc * r * np.cos(s)
+        z = -0.35 * lam + lam * 0.1 * sum(coef[2, j, 0] * np.cos((j + 1) * s)
+                                          + coef[2, j, 1] * np.sin((j + 1) * s)
+                                          for j in range(4))
+        loop = np.stack([x, y, z], axis=-1)
+        # resample by arc length to n points from s = 0
+        closed = np.concatenate([loop, loop[:1]])
+        seg = np.linalg.norm(np.diff(closed, axis=0), axis=1)
+        cum = np.concatenate([[0.0], np.cumsum(seg)])
+        t = cum[-1] * np.arange(n) / n
+        pts.append(np.stack([np.interp(t, cum, closed[:, d]) for d in range(3)], axis=-1))
+    pts = np.array(pts)
+    edges = np.roll(pts, -1, axis=1) - pts
+    length = np.linalg.norm(edges, axis=-1).sum(axis=1)
+    vel = cs.project_to_curves(edges / np.linalg.norm(edges, axis=-1, keepdims=True))
+    return fs.Face(levels=levels, start=pts[:, 0], velocity=vel, length=length, points=pts,
+                   attrs={"scan_id": name or f"synthetic-{seed}"})
+
+
+@pytest.fixture(scope="module")
+def faces():
+    return [synthetic_face(s) for s in range(4)]
+
+
+def test_distance_parts_follow_the_formula(faces):
+    a, b = faces[0], faces[1]
+    d = fs.distance(a, b)
+    dl = a.max_level / a.n_levels
+    dc = cs.distance(a.velocity, b.velocity)
+    np.testing.assert_allclose(d.curve_distances, dc, rtol=1e-12)
+    assert d.start == pytest.approx(math.sqrt(dl * np.sum((a.start - b.start) ** 2)))
+    assert d.velocity == pytest.approx(math.sqrt(dl * np.sum(dc ** 2)))
+    assert d.length == pytest.approx(math.sqrt(dl * np.sum((a.length - b.length) ** 2)))
+    assert d.total == pytest.approx(math.sqrt(d.start ** 2 + d.velocity ** 2 + d.length ** 2))
+    w = fs.distance(a, b, weights=(0.5, 2.0, 0.0))
+    assert w.total == pytest.approx(math.sqrt(0.5 * d.start ** 2 + 2.0 * d.velocity ** 2))
+    assert w.weights == (0.5, 2.0, 0.0)
+    info = d.as_dict()
+    assert info["units"] == {"start": "mm", "velocity": "rad", "length": "mm",
+                             "level_step": "mm"}
+
+
+def test_distance_metric_properties(faces):
+    a, b, c = faces[:3]
+    assert fs.distance(a, a).total == 0.0
+    dab = fs.distance(a, b).total
+    assert fs.distance(b, a).total == pytest.approx(dab, rel=1e-6)
+    assert fs.distance(a, c).total <= dab + fs.distance(b, c).total
+
+
+def test_incompatible_faces_raise(faces):
+    a = faces[0]
+    fewer = synthetic_face(7, k_levels=4)
+    with pytest.raises(GeometryError, match="synthetic-7"):
+        fs.distance(a, fewer)
+    coarser = synthetic_face(7, n=40)
+    with pytest.raises(GeometryError, match="shape"):
+        fs.distance(a, coarser)
+    other_levels = synthetic_face(7, max_level=30.0)
+    with pytest.raises(GeometryError, match="levels"):
+        fs.distance(a, other_levels)
+    with pytest.raises(GeometryError, match="weights"):
+        fs.distance(a, a, weights=(1, 1))
+    with pytest.raises(GeometryError, match="synthetic-7.*different levels"):
+        fs.pairwise_distances([a, other_levels])
+
+
+def test_geodesic_is_product_of_lines_and_curve_geodesics(faces):
+    a, b = faces[0], faces[1]
+    geo = fs.geodesic(a, b)
+    assert geo.curves.path.shape == (a.n_levels, 21, a.n_samples, 3)
+    start, end = geo.at(0.0), geo.at(1.0)
+    np.testing.assert_allclose(start.velocity, a.velocity, atol=1e-12)
+    np.testing.assert_allclose(end.velocity, b.velocity, atol=1e-12)
+    np.testing.assert_allclose(end.start, b.start)
+    mid = geo.at(0.5)
+    np.testing.assert_allclose(mid.start, 0.5 * (a.start + b.start))
+    np.testing.assert_allclose(mid.length, 0.5 * (a.length + b.length))
+    assert np.abs(np.linalg.norm(mid.velocity, axis=-1) - 1).max() < 1e-12
+    # the midpoint is halfway in every term of the distance
+    half = fs.distance(a, mid, params={"tol": 1e-10})
+    full = geo.distance()
+    assert half.total == pytest.approx(full.total / 2, rel=1e-3)
+    assert geo.distance().total == pytest.approx(fs.distance(a, b).total, rel=1e-4)
+    # off-sample times interpolate on C
+    q = geo.at(0.33)
+    assert np.linalg.norm(q.velocity.sum(axis=1), axis=-1).max() / a.n_samples < 1e-9
+    with pytest.raises(GeometryError, match="time"):
+        geo.at(1.5)
+    energy = geo.energy()
+    assert np.all(np.diff(energy) <= 0)
+    assert energy[-1] == pytest.approx(full.total ** 2 / 2, rel=1e-3)
+
+
+def test_surfaces_along(faces):
+    a, b = faces[0], faces[2]
+    geo = fs.geodesic(a, b)
+    surfaces = fs.surfaces_along(geo, 5)
+    assert len(surfaces) == 5
+    k, n = a.n_levels, a.n_samples
+    for verts, tris in surfaces:
+        assert verts.shape == (1 + k * n, 3)
+        assert tris.shape == (n + 2 * (k - 1) * n, 3) and tris.dtype == np.int32
+        assert tris.min() == 0 and tris.max() == k * n
+        np.testing.assert_array_equal(verts[0], 0.0)
+    v0, tris = surfaces[0]
+    np.testing.assert_allclose(v0[1:], a.curve_points().reshape(-1, 3), atol=1e-9)
+    np.testing.assert_allclose(surfaces[-1][0][1:], b.curve_points().reshape(-1, 3), atol=1e-9)
+    # every edge is shared by at most two triangles; outward normals (+z) on a frontal face
+    e = np.sort(np.concatenate([tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]]), axis=1)
+    _, counts = np.unique(e, axis=0, return_counts=True)
+    assert counts.max() == 2
+    normals = np.cross(v0[tris[:, 1]] - v0[tris[:, 0]], v0[tris[:, 2]] - v0[tris[:, 0]])
+    assert normals[:, 2].sum() > 0.9 * np.linalg.norm(normals, axis=1).sum() * 0.5
+    with pytest.raises(GeometryError):
+        fs.surfaces_along(geo, 1)
+
+
+def test_deformation_field_translation_is_uniform(faces):
+    a = faces[0]
+    shift = np.array([1.0, -2.0, 0.5])
+    b = fs.Face(levels=a.levels, start=a.start + shift, velocity=a.velocity, length=a.length)
+    field = fs.deformation_field(fs.geodesic(a, b))
+    assert field.shape == (a.n_levels, a.n_samples)
+    np.testing.assert_allclose(field, np.linalg.norm(shift), rtol=1e-12)
+
+
+def test_deformation_field_matches_finite_differences(faces):
+    a, b = faces[0], faces[1]
+    geo = fs.geodesic(a, b, T=40)
+    field = fs.deformation_field(geo, vectors=True)
+    h = 1.0 / 40
+    fd = (geo.at(h).curve_points() - a.curve_points()) / h
+    err = np.linalg.norm(field - fd, axis=-1).max()
+    assert err < 0.05 * np.linalg.norm(field, axis=-1).max()
+
+
+def test_pairwise_distances(faces):
+    full = fs.pairwise_distances(faces)
+    assert full.total.shape == (4, 4)
+    np.testing.assert_array_equal(np.diag(full.total), 0.0)
+    np.testing.assert_array_equal(full.total, full.total.T)
+    for i in range(4):
+        for j in range(i + 1, 4):
+            d = fs.distance(faces[i], faces[j])
+            assert full.total[i, j] == pytest.approx(d.total, rel=1e-12)
+            assert full.velocity[i, j] == pytest.approx(d.velocity, rel=1e-12)
+            assert full.start[i, j] == pytest.approx(d.start, rel=1e-12)
+            assert full.length[i, j] == pytest.approx(d.length, rel=1e-12)
+    block = fs.pairwise_distances(faces, rows=[2, 0], cols=[1, 2, 3])
+    np.testing.assert_array_equal(block.total, full.total[np.ix_([2, 0], [1, 2, 3])])
+    threaded = fs.pairwise_distances(faces, chunk=7, workers=2)
+    np.testing.assert_array_equal(threaded.total, full.total)
+    weighted = fs.pairwise_distances(faces, weights=(0, 1, 0))
+    np.testing.assert_allclose(weighted.total, full.velocity)
+
+
+def test_store_round_trip_keeps_distances(tmp_path, faces):
+    from facegeo.store import read_face, write_face
+
+    path = write_face(tmp_path / "a.zarr", faces[0])
+    back = read_face(path)
+    assert fs.distance(back, faces[0]).total == 0.0
+    assert fs.distance(back, faces[1]).total == fs.distance(faces[0], faces[1]).total
