@@ -32,13 +32,13 @@ import io as _stdio
 import math
 import os
 import re
-import tempfile
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from facegeo._atomic import write_text
 from facegeo.errors import ManifestError, MeshReadError
 from facegeo.io import SUPPORTED_EXTENSIONS, mesh_format
 
@@ -245,19 +245,6 @@ def _rows_list(rows) -> list[Mapping]:
     return [dict(r) for r in rows]
 
 
-def _atomic_write_text(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def _csv_text(columns: list[str], records: list[list[str]]) -> str:
     buf = _stdio.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
@@ -324,7 +311,7 @@ def write_manifest(path: str | os.PathLike,
         values = dict(r)
         values["path"] = rel
         lines.append([_format_value(values.get(c)) for c in columns])
-    _atomic_write_text(path, _csv_text(columns, lines))
+    write_text(path, _csv_text(columns, lines))
 
 
 def write_truth(path: str | os.PathLike, rows: Iterable[Mapping] | pd.DataFrame) -> None:
@@ -356,7 +343,7 @@ def write_truth(path: str | os.PathLike, rows: Iterable[Mapping] | pd.DataFrame)
         if not all(math.isfinite(v) for v in coords):
             raise ManifestError(f"{where} (scan_id {sid!r}): nose coordinates not finite")
         lines.append([sid] + [repr(v) for v in coords])
-    _atomic_write_text(path, _csv_text(list(TRUTH_COLUMNS), lines))
+    write_text(path, _csv_text(list(TRUTH_COLUMNS), lines))
 
 
 def read_truth(path: str | os.PathLike) -> pd.DataFrame:

@@ -48,12 +48,12 @@ from io import BytesIO as _BytesIO
 import os
 import re
 import struct
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from facegeo._atomic import atomic_output
 from facegeo.errors import MeshError, MeshReadError
 from facegeo.mesh import Mesh
 from facegeo.tolerances import RANGE_MAX_EDGE_FACTOR
@@ -1286,15 +1286,7 @@ def write_mesh(path: str | os.PathLike, mesh: Mesh) -> None:
         ["ply", "format binary_little_endian 1.0", "comment written by facegeo",
          f"element vertex {n}", *props,
          f"element face {m}", "property list uchar int vertex_indices", "end_header"]) + "\n"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(header.encode("ascii"))
-            fh.write(vertex_records.tobytes())
-            fh.write(face_records.tobytes())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_output(path) as tmp, open(tmp, "wb") as fh:
+        fh.write(header.encode("ascii"))
+        fh.write(vertex_records.tobytes())
+        fh.write(face_records.tobytes())

@@ -15,8 +15,7 @@ The module also holds the small topology helpers the generators and their tests 
 from __future__ import annotations
 
 import csv
-import os
-import tempfile
+import io
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
@@ -26,6 +25,7 @@ from scipy.sparse.csgraph import connected_components as _cc
 from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
+from facegeo._atomic import write_text
 from facegeo.errors import ConfigError
 from facegeo.mesh import Mesh
 
@@ -596,28 +596,12 @@ POSE_COLUMNS = (["scan_id"] + [f"pose_{i}{j}" for i in range(3) for j in range(4
                 + ["holes", "fragments"])
 
 
-def _default_mode() -> int:
-    """Permissions of a newly created file under the current umask (mkstemp gives 0600)."""
-    mask = os.umask(0)
-    os.umask(mask)
-    return 0o666 & ~mask
-
-
 def _atomic_csv(path: Path, header: list[str], rows: list[list[str]]) -> None:
-
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", newline="", encoding="utf-8") as fh:
-            writer = csv.writer(fh, lineterminator="\n")
-            writer.writerow(header)
-            writer.writerows(rows)
-        os.chmod(tmp, _default_mode())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(header)
+    writer.writerows(rows)
+    write_text(path, buf.getvalue())
 
 
 def write_scans(out, scans, total: int | None = None, desc: str = "scans",
@@ -658,7 +642,6 @@ def write_scans(out, scans, total: int | None = None, desc: str = "scans",
     for item in progress(scans, desc=desc, total=total, enabled=show_progress):
         rel = f"scans/{item.scan_id}.ply"
         write_mesh(out / rel, item.result.mesh)
-        os.chmod(out / rel, _default_mode())
         rows.append({"scan_id": item.scan_id, "subject": item.subject,
                      "expression": item.expression, "path": rel})
         r = item.result
@@ -670,8 +653,6 @@ def write_scans(out, scans, total: int | None = None, desc: str = "scans",
     write_manifest(out / "manifest.csv", rows)
     write_truth(out / "truth.csv", truth)
     _atomic_csv(out / "poses.csv", POSE_COLUMNS, poses)
-    for name in ("manifest.csv", "truth.csv"):
-        os.chmod(out / name, _default_mode())
     return rows
 
 

@@ -19,8 +19,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import shutil
-import tempfile
 import warnings
 from pathlib import Path
 from typing import Any
@@ -28,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from facegeo import __version__
+from facegeo._atomic import atomic_output
 from facegeo.errors import StoreError
 from facegeo.face import Face
 
@@ -81,10 +80,7 @@ def write_face(path: str | os.PathLike, face: Face, overwrite: bool = True) -> P
     path = Path(path)
     if path.exists() and not overwrite:
         raise StoreError(f"{path}: store already exists")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
-    tmp.chmod(0o755)
-    try:
+    with atomic_output(path, directory=True) as tmp:
         group = zarr.open_group(str(tmp), mode="w", zarr_format=3)
         arrays = {"levels": face.levels, "start": face.start, "velocity": face.velocity,
                   "length": face.length}
@@ -101,16 +97,6 @@ def write_face(path: str | os.PathLike, face: Face, overwrite: bool = True) -> P
             # consolidated metadata is a zarr-python extension to the v3 spec; we want it
             warnings.simplefilter("ignore")
             zarr.consolidate_metadata(str(tmp))
-        if path.exists():
-            old = path.with_name(f".{path.name}.old-{os.getpid()}")
-            os.replace(path, old)
-            os.replace(tmp, path)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, path)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return path
 
 

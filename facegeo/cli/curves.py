@@ -1,5 +1,117 @@
-"""Sub-commands (being written)."""
+"""``facegeo curves`` (a scan to its Zarr curve store) and ``facegeo show`` (paper Fig. 4)."""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from facegeo.curves import EXTRACTIONS
+from facegeo.errors import ConfigError, StoreError
+from facegeo.surface_distance import METHODS
+
+
+def _point(text: str) -> np.ndarray:
+    try:
+        values = [float(x) for x in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected x,y,z in mm, got {text!r}") from None
+    if len(values) != 3 or not np.isfinite(values).all():
+        raise argparse.ArgumentTypeError(f"expected three finite numbers x,y,z, got {text!r}")
+    return np.array(values)
+
+
+def _run_curves(args) -> int:
+    from facegeo.pipeline import CurveOptions, process_scan
+    from facegeo.preprocess import PreprocessOptions
+
+    if args.levels < 1 or args.points < 8:
+        raise ConfigError("--levels must be >= 1 and --points >= 8")
+    curve_options = CurveOptions(
+        n_levels=args.levels, n_samples=args.points,
+        max_level="auto" if args.auto_max_level else args.max_level,
+        distance=args.distance, extraction=args.extraction)
+    preprocess_options = PreprocessOptions(
+        fill_holes=not args.no_fill_holes, remesh=not args.no_remesh,
+        target_edge_length=args.target_edge_length, smooth=not args.no_smooth,
+        refine_levels=args.refine)
+    result = process_scan(args.mesh, args.out, scan_id=args.scan_id, subject=args.subject,
+                          expression=args.expression, nose_tip=args.nose_tip,
+                          preprocess_options=preprocess_options, curve_options=curve_options,
+                          mesh_out=args.mesh_out)
+    face = result.face
+    print(f"{args.out}: {face.n_levels} levels up to {face.max_level:.2f} mm, "
+          f"{face.n_samples} points each; nose tip at "
+          f"({', '.join(f'{x:.2f}' for x in face.attrs['nose_tip'])}) mm")
+    return 0
+
+
+def _run_show(args) -> int:
+    from facegeo.figures import curves_figure
+    from facegeo.io import read_mesh
+    from facegeo.mesh import Mesh
+    from facegeo.store import read_face
+
+    face = read_face(args.store)
+    mesh_path = args.mesh or face.attrs.get("source", {}).get("path")
+    if not mesh_path:
+        raise StoreError(f"{args.store}: no source path recorded; pass --mesh")
+    mesh = read_mesh(mesh_path)
+    frame = np.asarray(face.attrs.get("frame", np.eye(4)), dtype=np.float64)
+    if not args.canonical:  # the mesh given is the raw scan: move it into the canonical frame
+        mesh = mesh.transformed(frame)
+    # crop the surface a little beyond the last curve so the figure shows the curves' region
+    reach = 1.15 * float(np.linalg.norm(face.points, axis=2).max()) if face.points is not None \
+        else np.inf
+    keep = np.linalg.norm(mesh.vertices[mesh.triangles].mean(axis=1), axis=1) <= reach
+    mesh = Mesh(mesh.vertices, mesh.triangles[keep], name=mesh.name)
+    points = face.points if face.points is not None else face.curve_points()
+    title = f"{face.attrs.get('scan_id', '')}: {face.n_levels} level curves"
+    written = curves_figure(mesh, points, args.out, title=title)
+    print(", ".join(str(p) for p in written))
+    return 0
 
 
 def register(subparsers) -> None:
-    """Add this module's sub-commands to `subparsers`."""
+    """Add ``curves`` and ``show``."""
+    p = subparsers.add_parser(
+        "curves", help="extract the facial curves of a scan into a Zarr store",
+        description="Pre-process a scan, find its nose tip and canonical frame, compute the "
+                    "surface distance from the tip and extract K level curves of N points "
+                    "each (paper Algorithm 1); write them to a Zarr store.")
+    p.add_argument("mesh", help="scan file (ply, obj, off, stl, vtk, abs, bnt)")
+    p.add_argument("--out", required=True, help="output store, e.g. SCAN.zarr")
+    p.add_argument("--levels", type=int, default=20, help="number of levels K (default 20)")
+    p.add_argument("--points", type=int, default=100, help="samples per curve N (default 100)")
+    group = p.add_mutually_exclusive_group()
+    group.add_argument("--max-level", type=float, default=80.0,
+                       help="largest level L, mm (default 80)")
+    group.add_argument("--auto-max-level", action="store_true",
+                       help="use the largest L this scan allows")
+    p.add_argument("--distance", choices=METHODS, default="heat",
+                   help="surface distance method (default heat)")
+    p.add_argument("--extraction", choices=EXTRACTIONS, default="isoline",
+                   help="curve extraction (default isoline)")
+    p.add_argument("--scan-id", help="scan id (default: the file name)")
+    p.add_argument("--subject", help="subject id")
+    p.add_argument("--expression", help="expression name")
+    p.add_argument("--nose-tip", type=_point, metavar="X,Y,Z",
+                   help="known nose tip in scan coordinates, mm (default: detect)")
+    p.add_argument("--target-edge-length", type=float, help="remeshing target edge, mm")
+    p.add_argument("--refine", type=int, default=0, help="midpoint refinements after remeshing")
+    p.add_argument("--no-fill-holes", action="store_true", help="do not fill holes")
+    p.add_argument("--no-remesh", action="store_true", help="do not regularise the mesh")
+    p.add_argument("--no-smooth", action="store_true", help="do not smooth")
+    p.add_argument("--mesh-out", help="also write the pre-processed canonical surface (PLY)")
+    p.set_defaults(func=_run_curves)
+
+    s = subparsers.add_parser(
+        "show", help="draw a store's curves on the surface (paper Fig. 4)",
+        description="Draw the level curves of a curve store on its scan, in the canonical "
+                    "frame, seen from the front; writes PNG and PDF.")
+    s.add_argument("store", help="curve store (SCAN.zarr)")
+    s.add_argument("--out", required=True, help="figure path (FIG.png; a PDF is written too)")
+    s.add_argument("--mesh", help="surface to draw on (default: the store's source scan)")
+    s.add_argument("--canonical", action="store_true",
+                   help="--mesh is already in the canonical frame (e.g. from --mesh-out)")
+    s.set_defaults(func=_run_show)
