@@ -1,19 +1,20 @@
 """Nose-tip accuracy and repeatability, and canonical-frame axes, on ICT-FaceKit faces.
 
-Scans: `--subjects` random identities (``neutral + sum_k w_k identity_modes[k]``,
-``w ~ N(0, 1)``), each scanned `--scans` times with a random expression (none, a smile, a frown,
-an open jaw, a pucker, brows up, at random weights), a random rotation (up to `--max-angle`
-degrees about each axis), a random translation (up to 100 mm) and Gaussian noise
-(`--noise` mm per coordinate); each scan is pre-processed (`facegeo.preprocess`, target edge
-length `--edge` mm) and its nose tip detected (`facegeo.landmarks.find_nose_tip`) and mapped
-back into the model frame.
+Scans: `--subjects` random identities (`facegeo.morphable.sample_identity`), each with one
+named expression (`facegeo.morphable.EXPRESSIONS`, cycled: neutral, smile, frown, angry,
+squint, scared), scanned `--scans` times through `facegeo.scanner.apply_scanner` with its
+default effects (random pose up to `--max-angle` degrees per axis and 50 mm, Gaussian noise,
+surface jitter, denser patches, ragged rim, small holes, stray fragments), each time with its
+own generator. Every scan is pre-processed (`facegeo.preprocess`, target edge length `--edge`
+mm), its nose tip detected (`facegeo.landmarks.find_nose_tip`) and mapped back into the model
+frame with the inverse of the scan's pose.
 
-Printed: the error to the model's nose-tip landmark (vertex `nose_tip_index`, which sits
-about 3 mm above the most protruding point), the spread of one subject's tips about their
-mean (same expression only: the `--scans` scans of a subject share one expression), the
-frame axes of frontal neutral faces against the model axes, and timings (medians).
+Printed: the error to the model's nose-tip landmark (vertex `nose_tip_index` of the noiseless
+face, about 3 mm above its most protruding point), the spread of one subject's tips about
+their mean (a subject's scans share identity and expression), the axes of the canonical frame
+of frontal neutral faces against the model axes, and timings (medians over the scans).
 
-Usage: ``python bench/landmarks.py [--subjects 10 --scans 5 --edge 2.0 --noise 0.1]``
+Usage: ``python bench/landmarks.py [--subjects 10 --scans 5 --edge 2.0]``
 """
 
 from __future__ import annotations
@@ -27,72 +28,36 @@ import numpy as np
 
 from facegeo.landmarks import canonical_frame, find_nose_tip
 from facegeo.mesh import Mesh
+from facegeo.morphable import EXPRESSIONS, load_model, model_face, sample_identity
 from facegeo.preprocess import PreprocessOptions, preprocess
+from facegeo.scanner import ScannerSettings, apply_scanner
 
 DEFAULT_MODEL = (Path(__file__).resolve().parents[1].parent / "shared" / "data" / "ict-facekit"
                  / "ict_face_region.npz")
 
-EXPRESSIONS = {
-    "neutral": {},
-    "smile": {"mouthSmile_L": 1.0, "mouthSmile_R": 1.0},
-    "frown": {"mouthFrown_L": 1.0, "mouthFrown_R": 1.0},
-    "jaw_open": {"jawOpen": 0.7},
-    "pucker": {"mouthPucker": 1.0},
-    "brows_up": {"browInnerUp_L": 1.0, "browInnerUp_R": 1.0, "browOuterUp_L": 0.5,
-                 "browOuterUp_R": 0.5},
-}
 
-
-def rotation(angles_deg: np.ndarray) -> np.ndarray:
-    """Rotation matrix ``Rz @ Ry @ Rx`` for angles about x, y, z, (3, 3)."""
-    ax, ay, az = np.radians(angles_deg)
-    cx, sx, cy, sy, cz, sz = np.cos(ax), np.sin(ax), np.cos(ay), np.sin(ay), np.cos(az), np.sin(az)
-    Rx = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
-    Ry = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
-    Rz = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
-    return Rz @ Ry @ Rx
-
-
-def model_face(model, identity: np.ndarray, expression: dict[str, float]) -> np.ndarray:
-    """Vertices of the model face for identity weights and expression weights, (n, 3) mm."""
-    names = list(model["expression_names"])
-    V = model["neutral"].astype(np.float64) + np.einsum(
-        "k,kvi->vi", identity, model["identity_modes"].astype(np.float64))
-    for key, w in expression.items():
-        V = V + w * model["expression_modes"][names.index(key)].astype(np.float64)
-    return V
-
-
-def random_pose(rng: np.random.Generator, max_angle: float) -> np.ndarray:
-    """A random rigid 4 x 4 transform: rotation up to `max_angle` degrees per axis,
-    translation up to 100 mm per axis."""
-    T = np.eye(4)
-    T[:3, :3] = rotation(rng.uniform(-max_angle, max_angle, 3))
-    T[:3, 3] = rng.uniform(-100, 100, 3)
-    return T
-
-
-def run(model_path: Path, subjects: int, scans: int, edge: float, noise: float,
-        max_angle: float, seed: int) -> dict:
-    model = dict(np.load(model_path))
-    tri = model["triangles"]
-    tip_index = int(model["nose_tip_index"])
+def run(model_path: Path, subjects: int, scans: int, edge: float, max_angle: float,
+        seed: int) -> dict:
+    model = load_model(model_path)
+    tip_index = model.nose_tip_index
+    settings = ScannerSettings(max_rotation=max_angle)
     rng = np.random.default_rng(seed)
+    opts = PreprocessOptions(target_edge_length=edge)
     errors, spreads, t_pre, t_tip, t_frame, rows = [], [], [], [], [], []
-    keys = list(EXPRESSIONS)
     for s in range(subjects):
-        identity = rng.standard_normal(model["identity_modes"].shape[0])
-        expr_name = keys[s % len(keys)]
-        weights = {k: w * rng.uniform(0.5, 1.0) for k, w in EXPRESSIONS[expr_name].items()}
-        Vm = model_face(model, identity, weights)
+        identity = sample_identity(model, rng)
+        expression = EXPRESSIONS[s % len(EXPRESSIONS)]
+        intensity = 0.0 if expression == "neutral" else float(rng.uniform(0.8, 1.0))
+        Vm = model_face(model, identity, expression, intensity)
         landmark = Vm[tip_index]
+        clean_face = Mesh(Vm, model.triangles, name=f"subject{s}")
         tips = []
         for k in range(scans):
-            T = random_pose(rng, max_angle)
-            V = Vm @ T[:3, :3].T + T[:3, 3] + rng.normal(0.0, noise, Vm.shape)
-            scan = Mesh(V, tri, name=f"subject{s}-scan{k}")
+            scan = apply_scanner(clean_face, landmark, rng, settings)
+            scan.mesh.name = f"subject{s}-{expression}-scan{k}"
+            T = scan.pose
             t0 = time.perf_counter()
-            clean, _ = preprocess(scan, PreprocessOptions(target_edge_length=edge))
+            clean, _ = preprocess(scan.mesh, opts)
             t1 = time.perf_counter()
             point, _ = find_nose_tip(clean)
             t2 = time.perf_counter()
@@ -101,16 +66,14 @@ def run(model_path: Path, subjects: int, scans: int, edge: float, noise: float,
             back = (point - T[:3, 3]) @ T[:3, :3]        # into the model frame
             tips.append(back)
             errors.append(np.linalg.norm(back - landmark))
-            rows.append((s, k, expr_name, errors[-1]))
+            rows.append((s, k, expression, errors[-1], scan.mesh.n_vertices))
         tips = np.asarray(tips)
         spreads.extend(np.linalg.norm(tips - tips.mean(axis=0), axis=1))
-    # frame axes on frontal neutral faces (no pose, no noise)
+    # canonical-frame axes on frontal neutral faces (no scanner effects)
     axis_err = []
     for s in range(min(subjects, 10)):
-        identity = np.random.default_rng(seed + 1000 + s).standard_normal(
-            model["identity_modes"].shape[0])
-        scan = Mesh(model_face(model, identity, {}), tri, name=f"frontal{s}")
-        clean, _ = preprocess(scan, PreprocessOptions(target_edge_length=edge))
+        Vm = model_face(model, sample_identity(model, rng), "neutral")
+        clean, _ = preprocess(Mesh(Vm, model.triangles, name=f"frontal{s}"), opts)
         t0 = time.perf_counter()
         frame = canonical_frame(clean)
         t_frame.append(time.perf_counter() - t0)
@@ -127,18 +90,18 @@ def main(argv=None) -> int:
     p.add_argument("--subjects", type=int, default=10)
     p.add_argument("--scans", type=int, default=5)
     p.add_argument("--edge", type=float, default=2.0, help="target edge length, mm")
-    p.add_argument("--noise", type=float, default=0.1, help="noise sd per coordinate, mm")
     p.add_argument("--max-angle", type=float, default=30.0, help="degrees per axis")
     p.add_argument("--seed", type=int, default=0)
     a = p.parse_args(argv)
     if not a.model.is_file():
         print(f"ICT-FaceKit extract not found at {a.model}", file=sys.stderr)
         return 1
-    r = run(a.model, a.subjects, a.scans, a.edge, a.noise, a.max_angle, a.seed)
+    r = run(a.model, a.subjects, a.scans, a.edge, a.max_angle, a.seed)
     e, sp, ax = r["errors"], r["spreads"], r["axis_err"]
     n = len(e)
     print(f"# nose tip on {n} ICT scans ({a.subjects} subjects x {a.scans}), random pose up to "
-          f"{a.max_angle:g} deg/axis, noise {a.noise:g} mm, edge {a.edge:g} mm")
+          f"{a.max_angle:g} deg/axis + default scanner effects, edge {a.edge:g} mm; "
+          f"scans of {int(np.median([row[4] for row in r['rows']]))} vertices (median)")
     print("| measure | value |")
     print("|---|---|")
     print(f"| error to landmark, median / 95th pct / max (mm) | {np.median(e):.2f} / "
@@ -154,7 +117,7 @@ def main(argv=None) -> int:
           f"{np.median(r['t_tip']):.2f} / {np.median(r['t_frame']):.2f} |")
     worst = sorted(r["rows"], key=lambda row: -row[3])[:3]
     print("worst scans: " + ", ".join(f"subject {s} scan {k} ({ex}) {err:.2f} mm"
-                                      for s, k, ex, err in worst))
+                                      for s, k, ex, err, _ in worst))
     return 0
 
 

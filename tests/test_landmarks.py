@@ -9,7 +9,9 @@ from scipy.spatial import cKDTree
 from facegeo.errors import LandmarkError
 from facegeo.landmarks import canonical_frame, find_nose_tip, outward_normals, symmetry_plane
 from facegeo.mesh import Mesh
+from facegeo.morphable import EXPRESSIONS, load_model, model_face, sample_identity
 from facegeo.preprocess import PreprocessOptions, preprocess
+from facegeo.scanner import ScannerSettings, apply_scanner
 
 
 def sheet(n=50, size=120.0, z=None):
@@ -115,48 +117,31 @@ def test_symmetry_plane_of_a_mirror_symmetric_surface():
 # ----------------------------------------------------------------------------- ICT faces
 
 
-EXPRESSIONS = {"neutral": {}, "smile": {"mouthSmile_L": 1.0, "mouthSmile_R": 1.0},
-               "frown": {"mouthFrown_L": 1.0, "mouthFrown_R": 1.0}, "jaw": {"jawOpen": 0.6},
-               "pucker": {"mouthPucker": 0.8}}
-
-
 def sample_face(model, rng, expression="neutral"):
-    """A random ICT identity with an expression, in the model frame, (n, 3) mm.
-
-    Sampled directly from the extract (``neutral + sum_k w_k identity_modes[k]``,
-    ``w ~ N(0, 1)``, plus blendshapes); `facegeo.morphable` is not in the repository yet.
-    """
-    names = list(model["expression_names"])
-    V = model["neutral"].astype(np.float64) + np.einsum(
-        "k,kvi->vi", rng.standard_normal(model["identity_modes"].shape[0]),
-        model["identity_modes"].astype(np.float64))
-    for key, w in EXPRESSIONS[expression].items():
-        V = V + w * model["expression_modes"][names.index(key)]
-    return V
-
-
-def random_pose(rng, max_angle=30.0):
-    from scipy.spatial.transform import Rotation
-    T = np.eye(4)
-    T[:3, :3] = Rotation.from_euler("xyz", rng.uniform(-max_angle, max_angle, 3),
-                                    degrees=True).as_matrix()
-    T[:3, 3] = rng.uniform(-100, 100, 3)
-    return T
+    """A random identity of the morphable model with a named expression, model frame, mm."""
+    intensity = 0.0 if expression == "neutral" else float(rng.uniform(0.8, 1.0))
+    return model_face(model, sample_identity(model, rng), expression, intensity)
 
 
 @pytest.fixture(scope="module")
 def model(ict_model_path):
-    return dict(np.load(ict_model_path))
+    return load_model(ict_model_path)
+
+
+#: Pose and noise only (the model's own mesh, holes at eyes and mouth) ...
+POSE_ONLY = ScannerSettings.none().with_(max_rotation=30.0, max_translation=50.0, noise=0.1)
+#: ... and every default scanner effect (ragged rim, holes, fragments, denser patches).
+FULL_SCANNER = ScannerSettings(max_rotation=30.0)
 
 
 def _scan_tips(model, rng, expression, n_scans, pre):
     V0 = sample_face(model, rng, expression)
-    landmark = V0[int(model["nose_tip_index"])]
+    landmark = V0[model.nose_tip_index]
+    face = Mesh(V0, model.triangles, name=expression)
     tips = []
     for k in range(n_scans):
-        T = random_pose(rng)
-        V = V0 @ T[:3, :3].T + T[:3, 3] + rng.normal(0, 0.05, V0.shape)
-        mesh = Mesh(V, model["triangles"], name=f"{expression}-{k}")
+        scan = apply_scanner(face, landmark, rng, FULL_SCANNER if pre else POSE_ONLY)
+        mesh, T = scan.mesh, scan.pose
         if pre:
             mesh, _ = preprocess(mesh, PreprocessOptions(target_edge_length=3.0))
         p, _ = find_nose_tip(mesh)
@@ -167,14 +152,13 @@ def _scan_tips(model, rng, expression, n_scans, pre):
 
 @pytest.mark.slow
 def test_ict_nose_tip_accuracy_and_repeatability(model):
-    """40 posed, noisy scans (8 subjects x 5, five expressions) on the model's own mesh, and
-    4 more through pre-processing: >= 95% within 5 mm of the landmark, >= 90% within 2 mm of
+    """40 posed, noisy scans (8 subjects x 5, six expressions) on the model's own mesh, and
+    4 more with every scanner effect through pre-processing: >= 95% within 5 mm of the landmark, >= 90% within 2 mm of
     their subject's mean (the full benchmark, all pre-processed: bench/landmarks.py)."""
     rng = np.random.default_rng(2024)
     err, spread = [], []
-    keys = list(EXPRESSIONS)
     for s in range(8):
-        e, sp = _scan_tips(model, rng, keys[s % len(keys)], 5, pre=False)
+        e, sp = _scan_tips(model, rng, EXPRESSIONS[s % len(EXPRESSIONS)], 5, pre=False)
         err.extend(e)
         spread.extend(sp)
     for s in range(1):
@@ -190,7 +174,7 @@ def test_ict_nose_tip_accuracy_and_repeatability(model):
 def test_ict_canonical_frame_is_pose_invariant(model):
     rng = np.random.default_rng(7)
     V = sample_face(model, rng, "smile")
-    mesh, _ = preprocess(Mesh(V, model["triangles"], name="ict"),
+    mesh, _ = preprocess(Mesh(V, model.triangles, name="ict"),
                          PreprocessOptions(target_edge_length=3.5))
     frame = canonical_frame(mesh)
     assert np.linalg.det(frame[:3, :3]) == pytest.approx(1.0)
@@ -212,13 +196,13 @@ def test_ict_frontal_frame_matches_model_axes_and_known_tip(model):
     rng = np.random.default_rng(11)
     for k in range(2):
         V = sample_face(model, rng, ("neutral", "frown")[k])
-        mesh, _ = preprocess(Mesh(V, model["triangles"], name="ict"),
+        mesh, _ = preprocess(Mesh(V, model.triangles, name="ict"),
                              PreprocessOptions(target_edge_length=3.5))
         frame, info = canonical_frame(mesh, details=True)
         angles = np.degrees(np.arccos(np.clip(np.diag(frame[:3, :3]), -1, 1)))
         assert angles.max() < 6.0, angles      # 12 ICT faces: 0.4 to 5.3 degrees
         # the tip sits near the landmark, and passing a known tip puts it at the origin
-        known = V[int(model["nose_tip_index"])]
+        known = V[model.nose_tip_index]
         assert np.linalg.norm(info["nose_tip"] - known) < 5.0
         f2 = canonical_frame(mesh, nose_tip=known)
         assert np.allclose(f2[:3, :3] @ known + f2[:3, 3], 0.0, atol=1e-9)
