@@ -119,3 +119,41 @@ def test_local_cluster_profile_runs_every_job_from_its_own_script(tmp_path):
     assert all("snakejob." in Path(s).name for s in scripts)
     assert {Path(s).name.split(".")[1] for s in scripts} >= {"data", "preprocess", "baseline_block",
                                                               "recognition", "report"}
+
+
+@SLOW
+def test_interrupted_run_resumes_without_redoing_finished_jobs(tmp_path):
+    import signal
+    import time
+
+    from facegeo.store import read_face
+
+    cmd = [sys.executable, "-m", "snakemake", "--snakefile", str(ROOT / "Snakefile"),
+           "--directory", str(tmp_path), "--cores", "2",
+           "--configfile", str(ROOT / "config" / "smoke.yaml")]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    pre = tmp_path / "results" / "preprocessed"
+    deadline = time.time() + 600
+    while time.time() < deadline and len(list(pre.glob("*.json"))) < 4:
+        time.sleep(0.5)
+    time.sleep(4)
+    os.killpg(proc.pid, signal.SIGKILL)  # the whole process group, mid-way, no clean-up
+    killed = time.time_ns()
+    proc.wait()
+    # jobs certainly finished (and recorded by Snakemake) well before the kill
+    done = {p: p.stat().st_mtime_ns for p in pre.glob("*.ply")
+            if p.with_suffix(".json").exists()
+            and p.with_suffix(".json").stat().st_mtime_ns < killed - 3_000_000_000}
+    assert done, "nothing finished before the kill"
+    assert not (tmp_path / "results" / "report.html").exists()
+    # a SIGKILL leaves Snakemake's lock behind; --unlock removes it, then the run resumes
+    r = subprocess.run(cmd + ["--unlock"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stdout + r.stderr
+    for path, mtime in done.items():
+        assert path.stat().st_mtime_ns == mtime, f"{path.name} was redone"
+    assert (tmp_path / "results" / "report.html").is_file()
+    for store in (tmp_path / "results" / "curves").glob("*.zarr"):
+        assert read_face(store).velocity.ndim == 3
