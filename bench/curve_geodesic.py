@@ -7,8 +7,9 @@ tip on the mesh, with the eye and mouth openings closed by a fan to their centro
 isoline (crossings on the mesh edges, joined triangle by triangle), the closed loop that winds
 around the tip, lightly smoothed (2 rounds of neighbour averaging), started where it crosses
 the symmetry plane x = 0 above the tip, running counter-clockwise seen from +z, resampled by
-arc length to ``N`` points, and its velocity projected onto C. (Euclidean rather than surface distance: the curves
-have the same character, a loop around the nose over the cheeks, eyes and lips.)
+arc length to ``N`` points, and its velocity projected onto C. (Euclidean rather than
+surface distance: the curves have the same character, loops around the nose over the cheeks,
+eyes and lips, but the spheres wrap more tightly round the nose wings.)
 
 Prints a table: curve-pair geodesics per second at batch sizes 1, 100, 1000 (N = 100, T = 20,
 pairs of curves of one level from two different identities); the converged length error against
@@ -228,7 +229,7 @@ def main(argv=None) -> int:
     rows = []
     for b in batch_sizes:
         reps = 5 if b * 5 <= big else 3 if b < big else 1
-        t = _median_time(lambda: cs.distance(v0[:b], v1[:b], params=params), reps)
+        t = _median_time(lambda b=b: cs.distance(v0[:b], v1[:b], params=params), reps)
         rows.append((b, b / t, t))
     res = cs.geodesic(v0, v1, params=params, store_path=False)
     tight = cs.geodesic(v0, v1, params=cs.GeodesicParams(tol=params.tol / 100, max_iter=1000),

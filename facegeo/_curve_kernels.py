@@ -229,8 +229,7 @@ def project_curve_inplace(v, tol, max_iter, ginv, u, cand):
         umax = 0.0
         for i in range(n):
             a2 = u[i, 0] * u[i, 0] + u[i, 1] * u[i, 1] + u[i, 2] * u[i, 2]
-            if a2 > umax:
-                umax = a2
+            umax = max(umax, a2)
         small = umax < 1e-8  # |u| < 1e-4: the retraction (x + u) / |x + u| equals exp to 1e-13
         alpha = 1.0
         accepted = False
@@ -587,8 +586,9 @@ def geodesic_batch(v0, v1, t_steps, step, step_max, grow, tol, max_iter, max_hal
                 lengths[b] = np.nan
                 iters[b] = 0
                 continue
-        it, st, length, length0 = straighten(path, step, step_max, grow, tol, max_iter, max_halvings, ptol,
-                                          piter, energies[b], grads[b], work)
+        it, st, length, length0 = straighten(path, step, step_max, grow, tol, max_iter,
+                                             max_halvings, ptol, piter, energies[b],
+                                             grads[b], work)
         iters[b] = it
         status[b] = st
         lengths[b] = length

@@ -39,16 +39,30 @@ from typing import Any
 import numpy as np
 
 from facegeo.errors import GeometryError
-from facegeo.tolerances import (CLOSURE_TOL, CURVE_GEODESIC_TOL, CURVE_LOG_TOL,
-                                 ON_CURVE_CHECK_TOL)
+from facegeo.tolerances import CLOSURE_TOL, CURVE_GEODESIC_TOL, CURVE_LOG_TOL, ON_CURVE_CHECK_TOL
 
 TWO_PI = 2.0 * math.pi
 
 __all__ = [
-    "GeodesicParams", "CurveGeodesic", "inner", "norm", "project_pointwise", "project_tangent",
-    "project_to_curves", "sphere_exp", "sphere_log", "sphere_angle", "parallel_transport",
-    "exp_map", "log_map", "shooting_vector", "geodesic", "distance", "path_length",
-    "path_energy", "check_curves",
+    "CurveGeodesic",
+    "GeodesicParams",
+    "check_curves",
+    "distance",
+    "exp_map",
+    "geodesic",
+    "inner",
+    "log_map",
+    "norm",
+    "parallel_transport",
+    "path_energy",
+    "path_length",
+    "project_pointwise",
+    "project_tangent",
+    "project_to_curves",
+    "shooting_vector",
+    "sphere_angle",
+    "sphere_exp",
+    "sphere_log",
 ]
 
 
@@ -453,7 +467,7 @@ class GeodesicParams:
                                 f"got {self.projection_tol}")
 
     @classmethod
-    def from_mapping(cls, mapping: dict[str, Any] | None = None, **overrides) -> "GeodesicParams":
+    def from_mapping(cls, mapping: dict[str, Any] | None = None, **overrides) -> GeodesicParams:
         """Build from a config mapping (unknown keys raise GeometryError); ``None`` values
         and missing keys take the defaults."""
         data = dict(mapping or {})

@@ -18,9 +18,9 @@ Pure numpy: arrays in, arrays out. No I/O, mesh or workflow code.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
-from typing import Sequence
 
 import numpy as np
 
@@ -32,9 +32,19 @@ from facegeo.progress import progress
 from facegeo.tolerances import CURVE_LOG_TOL
 
 __all__ = [
-    "Face", "FaceGeodesic", "FaceDistance", "PairwiseDistances", "check_compatible",
-    "level_step", "geodesic", "distance", "pairwise_distances", "surfaces_along", "face_mesh",
-    "deformation_field", "DEFAULT_WEIGHTS",
+    "DEFAULT_WEIGHTS",
+    "Face",
+    "FaceDistance",
+    "FaceGeodesic",
+    "PairwiseDistances",
+    "check_compatible",
+    "deformation_field",
+    "distance",
+    "face_mesh",
+    "geodesic",
+    "level_step",
+    "pairwise_distances",
+    "surfaces_along",
 ]
 
 #: The paper's choice: the three terms of the metric weighed equally.

@@ -1,0 +1,194 @@
+"""Karcher (intrinsic) means of faces in H (method.md section 5, the paper's Algorithm 3).
+
+``V(mu) = sum_i d_H(mu, S_i)^2``. Gradient search: ``mu_0 = S_1``; at each step take
+``f_i in T_mu H``, the initial velocity of the geodesic from ``mu`` to ``S_i`` with
+``|f_i| = d_H(mu, S_i)`` (straight lines for ``p`` and ``l``, the shooting vector of the
+straightened path for ``v``); ``g = sum_i f_i``; move for time ``epsilon <= 1/n`` along the
+geodesic from ``mu`` with velocity ``g``; until ``|g|`` is small. ``V`` falls at every accepted
+step (a step that would raise it is halved). Only a local minimiser is guaranteed.
+
+Pure numpy: arrays in, arrays out.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from facegeo import curve_space as cs
+from facegeo import face_space as fs
+from facegeo.curve_space import GeodesicParams
+from facegeo.errors import GeometryError
+from facegeo.face import Face
+from facegeo.tolerances import CURVE_LOG_TOL
+
+__all__ = ["KarcherResult", "karcher_mean", "variance"]
+
+#: Stop when |g| / n <= KARCHER_TOL * sqrt(V / n) (the mean shooting vector is small against
+#: the root-mean-square distance).
+KARCHER_TOL = 1e-4
+
+
+@dataclass
+class KarcherResult:
+    """Result of `karcher_mean`.
+
+    Attributes
+    ----------
+    mean : Face
+        The Karcher mean (levels of the first face; ``points`` reconstructed).
+    variance : (I + 1,) float
+        ``V(mu)`` at each accepted iterate (``mu_0 = S_1`` first); non-increasing.
+    gradient_norm : (I + 1,) float
+        ``|g|`` at each accepted iterate (weighted H norm).
+    distances : (n,) float
+        ``d_H(mean, S_i)``.
+    iterations : int
+        Accepted steps.
+    converged : bool
+        Stopped on the gradient norm (not on the iteration cap or a step that could not lower
+        ``V``).
+    step : float
+        The step ``epsilon`` at the end (``1 / n`` unless halved).
+    weights : (float, float, float)
+    """
+
+    mean: Face
+    variance: np.ndarray
+    gradient_norm: np.ndarray
+    distances: np.ndarray
+    iterations: int
+    converged: bool
+    step: float
+    weights: tuple[float, float, float]
+
+
+def _logs(mu: Face, faces: list[Face], params: GeodesicParams):
+    """Shooting data from `mu` to every face: (du (n, K, 3), dv (n, K, N, 3), dl (n, K),
+    curve distances (n, K))."""
+    n = len(faces)
+    vel = np.stack([f.velocity for f in faces])
+    base = np.broadcast_to(mu.velocity, vel.shape)
+    res = cs.geodesic(base, vel, params=params, names=("mean velocity", "face velocity"))
+    dv = res.shooting_vector()
+    du = np.stack([f.start for f in faces]) - mu.start[None]
+    dl = np.stack([f.length for f in faces]) - mu.length[None]
+    return du, dv, dl, res.length.reshape(n, -1)
+
+
+def _norm2(dlam: float, w, du, dv, dl) -> np.ndarray:
+    """Squared weighted H norm of tangent vectors (..., K, ...) -> (...)."""
+    return dlam * (w[0] * np.sum(du ** 2, axis=(-1, -2)) + w[1] * cs.inner(dv, dv).sum(axis=-1)
+                   + w[2] * np.sum(dl ** 2, axis=-1))
+
+
+def variance(mu: Face, faces: Sequence[Face], weights=fs.DEFAULT_WEIGHTS, *,
+             params=None) -> float:
+    """``V(mu) = sum_i d_H(mu, S_i)^2`` (all curve pairs in one batched call)."""
+    faces = list(faces)
+    p = fs._params(params, GeodesicParams().tol)
+    w = fs._weights(weights)
+    vel = np.stack([f.velocity for f in faces])
+    dc = cs.distance(np.broadcast_to(mu.velocity, vel.shape), vel, params=p)
+    du = np.stack([f.start for f in faces]) - mu.start[None]
+    dl = np.stack([f.length for f in faces]) - mu.length[None]
+    d2 = fs.level_step(mu) * (w[0] * np.sum(du ** 2, axis=(-1, -2))
+                              + w[1] * np.sum(dc ** 2, axis=-1)
+                              + w[2] * np.sum(dl ** 2, axis=-1))
+    return float(d2.sum())
+
+
+def karcher_mean(faces: Sequence[Face], weights=fs.DEFAULT_WEIGHTS, *, step: float | None = None,
+                 tol: float = KARCHER_TOL, max_iter: int = 30, max_halvings: int = 8,
+                 exp_steps: int = 20, params=None) -> KarcherResult:
+    """Karcher mean of faces in H by gradient search (Algorithm 3).
+
+    Parameters
+    ----------
+    faces : sequence of Face
+        ``n >= 1`` faces with the same levels, ``K`` and ``N``.
+    weights : (w_p, w_v, w_l)
+        Weights of the metric's three terms (start mm, velocity rad, length mm).
+    step : float, optional
+        ``epsilon``, at most ``1 / n`` (the default).
+    tol : float
+        Stop when ``|g| / n <= tol * sqrt(V / n)``.
+    max_iter : int
+        Most accepted steps.
+    max_halvings : int
+        Most halvings of ``epsilon`` in one step when ``V`` would rise.
+    exp_steps : int
+        Steps of the exponential map of C.
+    params : GeodesicParams or dict, optional
+        Path straightening (default tolerance ``CURVE_LOG_TOL``: the shooting vectors need it).
+
+    Returns
+    -------
+    KarcherResult
+    """
+    faces = list(faces)
+    if not faces:
+        raise GeometryError("karcher_mean: no faces")
+    for i, f in enumerate(faces[1:], start=1):
+        fs.check_compatible(faces[0], f, fs._face_name(faces[0], 0), fs._face_name(f, i))
+    n = len(faces)
+    w = fs._weights(weights)
+    eps = 1.0 / n if step is None else float(step)
+    if not (0.0 < eps <= 1.0 / n + 1e-15):
+        raise GeometryError(f"karcher_mean: step must lie in (0, 1/n] = (0, {1.0 / n:g}], "
+                            f"got {step}")
+    p = fs._params(params, CURVE_LOG_TOL)
+    dlam = fs.level_step(faces[0])
+
+    first = faces[0]
+    mu = Face(levels=first.levels.copy(), start=first.start.copy(),
+              velocity=first.velocity.copy(), length=first.length.copy())
+    du, dv, dl, dc = _logs(mu, faces, p)
+    d2 = dlam * (w[0] * np.sum(du ** 2, axis=(-1, -2)) + w[1] * np.sum(dc ** 2, axis=-1)
+                 + w[2] * np.sum(dl ** 2, axis=-1))
+    var = float(d2.sum())
+    g = (du.sum(axis=0), dv.sum(axis=0), dl.sum(axis=0))
+    gnorm = math.sqrt(max(float(_norm2(dlam, w, g[0][None], g[1][None], g[2][None])[0]), 0.0))
+    variances, gnorms = [var], [gnorm]
+    converged = False
+    iterations = 0
+    while True:
+        if gnorm / n <= tol * math.sqrt(var / n) or var == 0.0:
+            converged = True
+            break
+        if iterations >= max_iter:
+            break
+        accepted = False
+        for _ in range(max_halvings + 1):
+            cand = Face(levels=mu.levels.copy(), start=mu.start + eps * g[0],
+                        velocity=cs.exp_map(mu.velocity, eps * g[1], n_steps=exp_steps),
+                        length=mu.length + eps * g[2])
+            c_du, c_dv, c_dl, c_dc = _logs(cand, faces, p)
+            c_d2 = dlam * (w[0] * np.sum(c_du ** 2, axis=(-1, -2))
+                           + w[1] * np.sum(c_dc ** 2, axis=-1) + w[2] * np.sum(c_dl ** 2, axis=-1))
+            c_var = float(c_d2.sum())
+            if c_var < var:
+                accepted = True
+                break
+            eps *= 0.5
+        if not accepted:
+            break
+        mu, du, dv, dl, dc, d2, var = cand, c_du, c_dv, c_dl, c_dc, c_d2, c_var
+        g = (du.sum(axis=0), dv.sum(axis=0), dl.sum(axis=0))
+        gnorm = math.sqrt(max(float(_norm2(dlam, w, g[0][None], g[1][None], g[2][None])[0]),
+                              0.0))
+        iterations += 1
+        variances.append(var)
+        gnorms.append(gnorm)
+    mu.points = mu.curve_points()
+    names = [f.attrs.get("scan_id") for f in faces if f.attrs and "scan_id" in f.attrs]
+    mu.attrs = {"karcher_mean": {"n_faces": n, "members": names, "iterations": iterations,
+                                 "converged": converged, "variance": var,
+                                 "weights": list(w), "step": eps,
+                                 "geodesic": {"T": p.T, "tol": p.tol}}}
+    return KarcherResult(mean=mu, variance=np.array(variances), gradient_norm=np.array(gnorms),
+                         distances=np.sqrt(d2), iterations=iterations, converged=converged,
+                         step=eps, weights=w)
