@@ -123,6 +123,19 @@ def input_baseline_blocks(wildcards):
     return [f"results/baseline/blocks/{r}_{c}.npz" for r, c in block_pairs(size)]
 
 
+def input_distance_blocks(wildcards):
+    size = config["distance"]["block_size"]
+    return [f"results/distances/blocks/{r}_{c}.npz" for r, c in block_pairs(size)]
+
+
+def params_distance_rows(wildcards):
+    return block_slice(wildcards.row, config["distance"]["block_size"])
+
+
+def params_distance_cols(wildcards):
+    return block_slice(wildcards.col, config["distance"]["block_size"])
+
+
 def params_block_rows(wildcards):
     return block_slice(wildcards.row, config["baseline"]["block_size"])
 
@@ -148,6 +161,7 @@ def final_outputs(wildcards):
 
 # Each recognition method and the matrix store holding its (n, n) distances ("total").
 MATRIX_STORES = {
+    "geodesic": "results/distances.zarr",
     "icp": "results/baseline.zarr",
 }
 
