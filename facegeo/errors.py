@@ -79,3 +79,7 @@ class BaselineError(FacegeoError):
 
 class ReportError(FacegeoError):
     """A figure or report cannot be written from the given inputs."""
+
+
+class OutputError(FacegeoError):
+    """An output path cannot be written (exists with foreign content, clashes with another)."""
