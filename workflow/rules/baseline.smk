@@ -6,6 +6,7 @@
 rule baseline_block:
     input:
         meshes=input_baseline_block,
+        scans="results/data/scans.csv",
     output:
         block="results/baseline/blocks/{row}_{col}.npz",
     params:

@@ -191,6 +191,29 @@ def figure_scan():
     return sorted((gallery if len(gallery) else table)["scan_id"])[0]
 
 
+def figure_pairs():
+    """Scan pairs of the geodesic-path figures: the figure scan to another expression of the
+    same subject ("same": smile when there is one) and to the next subject's scan of the same
+    expression ("different")."""
+    table = scans().sort_values("scan_id")
+    a = figure_scan()
+    ra = table[table["scan_id"] == a].iloc[0]
+    own = table[(table["subject"] == ra["subject"]) & (table["scan_id"] != a)]
+    smile = own[own["expression"] == "smile"]
+    pairs = {}
+    if len(own):
+        pairs["same"] = (a, (smile if len(smile) else own)["scan_id"].iloc[0])
+    others = table[table["subject"] != ra["subject"]]
+    same_expr = others[others["expression"] == ra["expression"]]
+    if len(others):
+        pairs["different"] = (a, (same_expr if len(same_expr) else others)["scan_id"].iloc[0])
+    return pairs
+
+
+def params_figure_pairs(wildcards):
+    return {k: list(v) for k, v in figure_pairs().items()}
+
+
 def input_figure_scan(wildcards):
     scan = figure_scan()
     return {"raw": scan_row(scan)["path"], "preprocessed": f"results/preprocessed/{scan}.ply",
@@ -204,6 +227,13 @@ FIGURE_CAPTIONS = {
        for m in MATRIX_STORES},
     "results/figures/cmc.png": "Identification: cumulative match characteristic per method.",
     "results/figures/roc.png": "Verification: ROC per method (log FAR axis; dashed: FAR 0.001).",
+    "results/figures/geodesic_same.png": "Geodesic path in the face space between two scans "
+                                         "of one person, five surfaces along it and the path "
+                                         "energy per straightening iteration (cf. Figs. 8-9).",
+    "results/figures/geodesic_different.png": "Geodesic path between two different people, "
+                                              "with its energy (cf. paper Figs. 10-11).",
+    "results/figures/deformation.png": "Deformation magnitude |dPsi/dt(0)| of the same-person "
+                                       "geodesic on the source face (cf. paper Fig. 12).",
     "results/figures/curves.png": "Level curves of the surface distance from the nose tip on "
                                   "one scan, canonical frame (cf. paper Fig. 4).",
     "results/figures/preprocess.png": "One scan before and after pre-processing, seen in its "

@@ -10,6 +10,7 @@
 rule frame:
     input:
         mesh="results/preprocessed/{scan}.ply",
+        scans="results/data/scans.csv",
     output:
         mesh="results/canonical/{scan}.ply",
         arrays="results/canonical/{scan}.npz",
@@ -49,6 +50,7 @@ rule curves:
         preprocess="results/preprocessed/{scan}.json",
         max_level="results/canonical/max_level.json",
         source=input_scan_file,
+        scans="results/data/scans.csv",
     output:
         store=directory("results/curves/{scan}.zarr"),
     params:

@@ -6,6 +6,7 @@
 rule distance_block:
     input:
         faces="results/faces.zarr",
+        scans="results/data/scans.csv",
     output:
         block="results/distances/blocks/{row}_{col}.npz",
     params:
@@ -37,3 +38,30 @@ rule distance_gather:
         "benchmarks/distance_gather.tsv"
     script:
         "../scripts/gather_matrix.py"
+
+
+rule figure_geodesics:
+    input:
+        faces="results/faces.zarr",
+        scans="results/data/scans.csv",
+    output:
+        same_png=report("results/figures/geodesic_same.png", caption="../report/geodesic.rst",
+                        category="Geodesics"),
+        same_pdf="results/figures/geodesic_same.pdf",
+        different_png=report("results/figures/geodesic_different.png",
+                             caption="../report/geodesic.rst", category="Geodesics"),
+        different_pdf="results/figures/geodesic_different.pdf",
+        deformation_png=report("results/figures/deformation.png",
+                               caption="../report/deformation.rst", category="Geodesics"),
+        deformation_pdf="results/figures/deformation.pdf",
+    params:
+        pairs=params_figure_pairs,
+        steps=config["figures"]["path_steps"],
+        weights=config["distance"]["weights"],
+        geodesic=config["geodesic"],
+    log:
+        "logs/figures/geodesics.log",
+    benchmark:
+        "benchmarks/figures/geodesics.tsv"
+    script:
+        "../scripts/figure_geodesics.py"
