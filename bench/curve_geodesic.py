@@ -12,7 +12,8 @@ surface distance: the curves have the same character, loops around the nose over
 eyes and lips, but the spheres wrap more tightly round the nose wings.)
 
 Prints a table: curve-pair geodesics per second at batch sizes 1, 100, 1000 (N = 100, T = 20,
-pairs of curves of one level from two different identities); the converged length error against
+pairs of curves of one level from two different identities; the same 1000 random pairs at every
+batch size, medians of 3 runs); the converged length error against
 a run with a 100 times tighter tolerance; the time of the full 60-face distance matrix with
 K = 20 levels; and fdasrsf's ``curve_functions.elastic_distance_curve(beta1, beta2, closed=1)``
 on a few of the same curves (inputs ``(3, N)`` point arrays; a different, elastic metric).
@@ -122,7 +123,8 @@ def _level_loop(verts: np.ndarray, tris: np.ndarray, dist: np.ndarray, lam: floa
 
 def ict_faces(n_faces: int, levels: np.ndarray, n_samples: int = 100, seed: int = 0,
               smoothing: int = 2, path: Path = ICT):
-    """Level curves of `n_faces` random ICT identities (see the module notes).
+    """Level curves of `n_faces` random ICT identities (see the module notes). An identity
+    with a level that is not one closed loop around the tip is skipped (another is drawn).
 
     Returns
     -------
@@ -141,28 +143,36 @@ def ict_faces(n_faces: int, levels: np.ndarray, n_samples: int = 100, seed: int 
     rng = np.random.default_rng(seed)
     levels = np.asarray(levels, dtype=np.float64)
     faces = []
-    for f in range(n_faces):
+    drawn = 0
+    while len(faces) < n_faces:
+        if drawn >= 3 * n_faces + 10:
+            raise RuntimeError("too many ICT identities without closed level curves; "
+                               "lower the levels")
+        drawn += 1
         w = rng.normal(size=len(modes))
         verts = neutral + np.tensordot(w, modes, axes=1)
         verts = verts - verts[tip_index]
         verts, tris = _patch_holes(verts, tris0)
         dist = np.linalg.norm(verts, axis=1)
         loops = []
-        for lam in levels:
-            q = _level_loop(verts, tris, dist, lam)
+        try:
+            loops = [_level_loop(verts, tris, dist, lam) for lam in levels]
+        except RuntimeError:
+            continue  # a level set is not one loop around the tip: draw another identity
+        for li, q in enumerate(loops):
             for _ in range(smoothing):  # light iterated averaging along the loop
                 q = 0.25 * np.roll(q, 1, axis=0) + 0.5 * q + 0.25 * np.roll(q, -1, axis=0)
             # start where the loop crosses the symmetry plane x = 0 above the tip
             x = q[:, 0]
             up = np.flatnonzero((np.sign(x) != np.sign(np.roll(x, -1))) & (q[:, 1] > 0))
             i = up[np.argmax(q[up, 1])] if up.size else 0
-            loops.append(np.roll(q, -i, axis=0))
+            loops[li] = np.roll(q, -i, axis=0)
         pts, vel, length = zip(*(_resample(loop[None], n_samples) for loop in loops))
         pts = np.concatenate(pts)
         vel = project_to_curves(np.concatenate(vel))
         faces.append(Face(levels=levels, start=pts[:, 0], velocity=vel,
                           length=np.concatenate(length), points=pts,
-                          attrs={"source": "ICT identity", "seed": seed, "index": f}))
+                          attrs={"source": "ICT identity", "seed": seed, "draw": drawn}))
     return faces
 
 
@@ -199,6 +209,8 @@ def main(argv=None) -> int:
     parser.add_argument("--levels", type=int, default=20, help="levels K per face")
     parser.add_argument("--max-level", type=float, default=60.0, help="largest level L, mm")
     parser.add_argument("--fdasrsf-pairs", type=int, default=3)
+    parser.add_argument("--workers", type=int, default=1,
+                        help="threads for the distance matrix (default 1)")
     args = parser.parse_args(argv)
 
     from facegeo import curve_space as cs
@@ -210,7 +222,8 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     faces = ict_faces(n_faces, levels, n_samples=100, seed=0)
     t_build = time.perf_counter() - t0
-    print(f"built {n_faces} ICT faces x {k_levels} levels x N=100 in {t_build:.1f} s",
+    print(f"built {n_faces} ICT faces x {k_levels} levels x N=100 in {t_build:.1f} s "
+          f"({faces[-1].attrs['draw'] - n_faces} identities skipped: a level was not one loop)",
           file=sys.stderr)
     # compile (numba cache) outside the timings
     cs.geodesic(faces[0].velocity[:1], faces[1].velocity[:1])
@@ -228,9 +241,12 @@ def main(argv=None) -> int:
     params = cs.GeodesicParams()
     rows = []
     for b in batch_sizes:
-        reps = 5 if b * 5 <= big else 3 if b < big else 1
-        t = _median_time(lambda b=b: cs.distance(v0[:b], v1[:b], params=params), reps)
-        rows.append((b, b / t, t))
+        # the same pool of `big` pairs at every batch size, in calls of b pairs
+        def run_all(b=b):
+            for s in range(0, big, b):
+                cs.distance(v0[s:s + b], v1[s:s + b], params=params)
+        t = _median_time(run_all, 3)
+        rows.append((b, big / t, t * b / big))
     res = cs.geodesic(v0, v1, params=params, store_path=False)
     tight = cs.geodesic(v0, v1, params=cs.GeodesicParams(tol=params.tol / 100, max_iter=1000),
                         store_path=False)
@@ -238,7 +254,7 @@ def main(argv=None) -> int:
     shortening = (res.initial_length - res.length) / np.maximum(res.initial_length, 1e-300)
 
     t0 = time.perf_counter()
-    dm = fs.pairwise_distances(faces, params=params)
+    dm = fs.pairwise_distances(faces, params=params, workers=args.workers)
     t_matrix = time.perf_counter() - t0
     n_pairs = n_faces * (n_faces - 1) // 2
 
@@ -255,14 +271,14 @@ def main(argv=None) -> int:
             b1 = pts[ia[j], kk[j]].T.copy()
             b2 = pts[ib[j], kk[j]].T.copy()
             t1 = time.perf_counter()
-            dist = cf.elastic_distance_curve(b1, b2, closed=1)
+            dist = cf.elastic_distance_curve(b1, b2, closed=1)[0]
             fd_times.append(time.perf_counter() - t1)
             fd_rows.append(dist)
         fd_time = float(np.median(fd_times))
     except ImportError:
         fd_time = float("nan")
 
-    ours_pair = rows[0][2]
+    ours_pair = 1.0 / rows[0][1]
     print()
     print(f"curve geodesics in C, N = 100, T = {params.T}, step = {params.step}, "
           f"tol = {params.tol:g} (ICT identity pairs, same level)")
@@ -270,7 +286,7 @@ def main(argv=None) -> int:
     print("| measure | value |")
     print("|---|---|")
     for b, rate, t in rows:
-        print(f"| pairs/s at batch {b} | {rate:,.0f} (median {t * 1e3:.2f} ms a call) |")
+        print(f"| pairs/s at batch {b} | {rate:,.0f} ({t * 1e3:.2f} ms a call) |")
     print(f"| iterations per pair (batch {big}) | median {np.median(res.iterations):.0f}, "
           f"max {res.iterations.max()} |")
     print(f"| converged pairs | {res.converged.mean() * 100:.1f}% |")
@@ -278,11 +294,12 @@ def main(argv=None) -> int:
     print(f"| shortening of the great-circle start | median {np.median(shortening) * 100:.3f}%,"
           f" max {shortening.max() * 100:.3f}% |")
     print(f"| distance matrix {n_faces} faces, K = {k_levels} ({n_pairs * k_levels:,} curve "
-          f"pairs) | {t_matrix:.1f} s |")
+          f"pairs, {args.workers} thread{'s' if args.workers > 1 else ''}) | {t_matrix:.1f} s |")
     if fd_rows:
         print(f"| fdasrsf elastic_distance_curve(closed=1), {len(fd_rows)} pairs | "
               f"median {fd_time:.2f} s a pair |")
-        print(f"| speed ratio fdasrsf / ours (one pair, batch 1) | {fd_time / ours_pair:,.0f}x |")
+        print(f"| speed ratio fdasrsf / ours (per pair at batch 1) | "
+              f"{fd_time / ours_pair:,.0f}x |")
         print(f"| speed ratio fdasrsf / ours (per pair at batch {big}) | "
               f"{fd_time * rows[-1][1]:,.0f}x |")
     print()
