@@ -151,10 +151,59 @@ def final_outputs(wildcards):
     """What `rule all` asks for."""
     return [
         "results/faces.zarr",
+        "results/means/_all.zarr",
         "results/recognition/summary.json",
         "results/report.html",
         *input_report_figures(wildcards),
     ]
+
+
+# ---------------------------------------------------------------------------- means
+
+
+def subject_members(subject):
+    table = scans()
+    return sorted(table[table["subject"] == subject]["scan_id"].tolist())
+
+
+def loo_scans():
+    """Scans whose subject has other scans: they get a leave-one-out mean."""
+    table = scans()
+    counts = table["subject"].value_counts()
+    return sorted(table[table["subject"].map(counts) >= 2]["scan_id"].tolist())
+
+
+def params_subject_members(wildcards):
+    return subject_members(wildcards.subject)
+
+
+def params_subject_label(wildcards):
+    return f"subject {wildcards.subject}"
+
+
+def params_loo_members(wildcards):
+    subject = scan_row(wildcards.scan)["subject"]
+    return [s for s in subject_members(subject) if s != wildcards.scan]
+
+
+def params_loo_label(wildcards):
+    return f"subject {scan_row(wildcards.scan)['subject']} without {wildcards.scan}"
+
+
+def input_subject_means(wildcards):
+    return expand("results/means/{subject}.zarr", subject=subjects())
+
+
+def input_loo_means(wildcards):
+    return expand("results/means/loo/{scan}.zarr", scan=loo_scans())
+
+
+def input_figure_subject_mean(wildcards):
+    return f"results/means/{scan_row(figure_scan())['subject']}.zarr"
+
+
+def params_figure_subject_members(wildcards):
+    return subject_members(scan_row(figure_scan())["subject"])
 
 
 # ---------------------------------------------------------------------------- recognition
@@ -171,6 +220,7 @@ wildcard_constraints:
 
 def input_recognition(wildcards):
     inputs = {f"matrix_{name}": path for name, path in MATRIX_STORES.items()}
+    inputs["karcher"] = "results/recognition/karcher_distances.csv"
     inputs["scans"] = "results/data/scans.csv"
     return inputs
 
@@ -234,6 +284,10 @@ FIGURE_CAPTIONS = {
                                               "with its energy (cf. paper Figs. 10-11).",
     "results/figures/deformation.png": "Deformation magnitude |dPsi/dt(0)| of the same-person "
                                        "geodesic on the source face (cf. paper Fig. 12).",
+    "results/figures/mean_subject.png": "Karcher mean of one subject's expressions beside "
+                                        "them (cf. paper Fig. 14).",
+    "results/figures/mean_all.png": "Karcher mean of all subjects' means beside them "
+                                    "(cf. paper Fig. 15).",
     "results/figures/curves.png": "Level curves of the surface distance from the nose tip on "
                                   "one scan, canonical frame (cf. paper Fig. 4).",
     "results/figures/preprocess.png": "One scan before and after pre-processing, seen in its "

@@ -127,16 +127,20 @@ properties:
         default: isoline
 
   geodesic:
-    description: Path straightening in the curve space C (facegeo.curve_space.GeodesicParams).
+    description: >
+      Path straightening in the curve space C (facegeo.curve_space.GeodesicParams). null
+      keeps the library's default (T 20, step 1, tol CURVE_GEODESIC_TOL, max_iter and
+      max_halvings as documented there). Karcher means and drawn paths use the tighter
+      facegeo.tolerances.CURVE_LOG_TOL, as facegeo.karcher and face_space.geodesic do.
     type: object
     additionalProperties: false
     default: {}
     properties:
-      T: {type: integer, minimum: 2, default: 20}
-      step: {type: number, exclusiveMinimum: 0, default: 1.0}
-      tol: {type: number, minimum: 0, default: 1.0e-8}
-      max_iter: {type: integer, minimum: 0, default: 100}
-      max_halvings: {type: integer, minimum: 0, default: 12}
+      T: {type: [integer, "null"], minimum: 2, default: null}
+      step: {type: [number, "null"], exclusiveMinimum: 0, default: null}
+      tol: {type: [number, "null"], minimum: 0, default: null}
+      max_iter: {type: [integer, "null"], minimum: 0, default: null}
+      max_halvings: {type: [integer, "null"], minimum: 0, default: null}
 
   distance:
     description: The face-space distance and how its matrix is split into jobs.
@@ -160,10 +164,19 @@ properties:
         default: 20
 
   karcher:
-    description: Karcher means per subject (facegeo.karcher).
+    description: Karcher means per subject (facegeo.karcher.karcher_mean).
     type: object
-    additionalProperties: true
+    additionalProperties: false
     default: {}
+    properties:
+      tol:
+        description: Stop when |g| / n <= tol * sqrt(V / n).
+        type: number
+        exclusiveMinimum: 0
+        default: 1.0e-4
+      max_iter: {type: integer, minimum: 0, default: 30}
+      max_halvings: {type: integer, minimum: 0, default: 8}
+      exp_steps: {type: integer, minimum: 1, default: 20}
 
   baseline:
     description: Rigid ICP + symmetric closest-point distance (facegeo.baseline.BaselineParams).

@@ -177,3 +177,19 @@ def read_faces(path, ids=None):
                                  "expression": attrs["expression"][k],
                                  "frame": data["frame"][j], "nose_tip": data["nose_tip"][j]}))
     return faces
+
+
+def geodesic_params(cfg, tol=None):
+    """GeodesicParams from the config's `geodesic` section (null keeps the library default);
+    `tol` overrides the stopping tolerance (e.g. CURVE_LOG_TOL where paths are wanted)."""
+    from facegeo.curve_space import GeodesicParams
+
+    values = {k: v for k, v in dict(cfg).items() if v is not None}
+    if tol is not None:
+        values["tol"] = tol
+    return GeodesicParams.from_mapping(values)
+
+
+def weights(cfg):
+    """(w_p, w_v, w_l) from the config's `distance.weights`."""
+    return (float(cfg["start"]), float(cfg["velocity"]), float(cfg["length"]))

@@ -1,24 +1,22 @@
 """distance_block: geodesic distances in H (total and three parts) of one block."""
 
 import numpy as np
-from _helpers import log_to, read_faces, save_npz, step
+from _helpers import geodesic_params, log_to, read_faces, save_npz, step, weights
 
 log_to(snakemake)  # noqa: F821
 smk = snakemake  # noqa: F821
 
-from facegeo.curve_space import GeodesicParams  # noqa: E402
 from facegeo.face_space import pairwise_distances  # noqa: E402
 
 rows, cols = list(smk.params.rows), list(smk.params.cols)
 ids = sorted(set(rows) | set(cols))
 faces = read_faces(smk.input.faces, ids)
 pos = {s: k for k, s in enumerate(ids)}
-w = smk.params.weights
 block = f"block {smk.wildcards.row}_{smk.wildcards.col}"
 with step("geodesic distances", block):
     result = pairwise_distances(faces, [pos[s] for s in rows], [pos[s] for s in cols],
-                                weights=(w["start"], w["velocity"], w["length"]),
-                                params=GeodesicParams.from_mapping(dict(smk.params.geodesic)),
+                                weights=weights(smk.params.weights),
+                                params=geodesic_params(smk.params.geodesic),
                                 workers=smk.threads, show_progress=False)
 save_npz(smk.output.block, rows=np.array(rows), cols=np.array(cols), total=result.total,
          start=result.start, velocity=result.velocity, length=result.length)

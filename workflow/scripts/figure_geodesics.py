@@ -3,21 +3,19 @@
 from pathlib import Path
 
 import numpy as np
-from _helpers import log_to, read_faces, step
+from _helpers import geodesic_params, log_to, read_faces, step, weights
 
 log_to(snakemake)  # noqa: F821
 smk = snakemake  # noqa: F821
 
-from facegeo.curve_space import GeodesicParams  # noqa: E402
 from facegeo.face_space import deformation_field, face_mesh, geodesic, surfaces_along  # noqa: E402
 from facegeo.figures import deformation_figure, surfaces_figure  # noqa: E402
 
 pairs = dict(smk.params.pairs)
-w = smk.params.weights
-weights = (w["start"], w["velocity"], w["length"])
-gp = dict(smk.params.geodesic)
-gp.pop("tol", None)  # paths (not only lengths) are drawn: face_space's tighter default tolerance
-params = GeodesicParams.from_mapping(gp)
+from facegeo.tolerances import CURVE_LOG_TOL  # noqa: E402
+
+w = weights(smk.params.weights)
+params = geodesic_params(smk.params.geodesic, tol=CURVE_LOG_TOL)  # paths are drawn
 times = np.linspace(0.0, 1.0, int(smk.params.steps))
 outputs = {"same": smk.output.same_png, "different": smk.output.different_png}
 label = {"same": "same person", "different": "different people"}
@@ -30,8 +28,8 @@ for kind, out in outputs.items():
         a, b = read_faces(smk.input.faces, [a_id, b_id])
         geo = geodesic(a, b, params=params)
         geos[kind] = geo
-        d = geo.distance(weights).total
-        surfaces_figure(surfaces_along(geo, times), Path(out), energy=geo.energy(weights),
+        d = geo.distance(w).total
+        surfaces_figure(surfaces_along(geo, times), Path(out), energy=geo.energy(w),
                         titles=[f"t = {t:.2f}" for t in times],
                         title=f"{label[kind]}: {a_id} to {b_id} (d = {d:.2f})")
 with step("deformation figure", f"scans {pairs['same'][0]} -> {pairs['same'][1]}"):
