@@ -33,6 +33,11 @@ include: "workflow/rules/recognition.smk"
 include: "workflow/rules/report.smk"
 
 
+if "sweep" in config:
+
+    include: "workflow/rules/sweep.smk"
+
+
 localrules:
     all,
 

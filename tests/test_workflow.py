@@ -5,6 +5,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -13,6 +14,7 @@ SLOW = pytest.mark.skipif(not os.environ.get("FACEGEO_SLOW"),
 
 
 def snakemake(workdir, *args, timeout=120):
+    Path(workdir).mkdir(parents=True, exist_ok=True)
     cmd = [sys.executable, "-m", "snakemake", "--snakefile", str(ROOT / "Snakefile"),
            "--directory", str(workdir), *args]
     return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=workdir)
@@ -157,3 +159,32 @@ def test_interrupted_run_resumes_without_redoing_finished_jobs(tmp_path):
     assert (tmp_path / "results" / "report.html").is_file()
     for store in (tmp_path / "results" / "curves").glob("*.zarr"):
         assert read_face(store).velocity.ndim == 3
+
+
+def test_sweep_dryrun_and_invalid_combination(tmp_path):
+    r = snakemake(tmp_path, "-n", "--configfile", str(ROOT / "config" / "sweep.yaml"))
+    assert r.returncode == 0, r.stdout + r.stderr
+    counts = {ln.split()[0]: ln.split()[1] for ln in r.stdout.splitlines() if len(ln.split()) == 2}
+    assert counts.get("sweep_run") == "12"  # 3 levels x 2 points x 2 velocity weights
+    cfg = tmp_path / "bad_sweep.yaml"
+    cfg.write_text("sweep:\n  parameters:\n    curves:\n      levels: [5, 0]\n")
+    r = snakemake(tmp_path, "-n", "--configfile", str(cfg))
+    assert r.returncode != 0
+    assert "invalid config at curves.levels: 0 is less than the minimum" in r.stdout + r.stderr
+
+
+@SLOW
+def test_same_config_twice_gives_identical_distances(tmp_path):
+    from facegeo.recognition import read_matrices
+
+    stores = []
+    for run in ("a", "b"):
+        r = snakemake(tmp_path / run, "--cores", "2", "--configfile",
+                      str(ROOT / "config" / "smoke.yaml"), "results/distances.zarr",
+                      "results/baseline.zarr", timeout=900)
+        assert r.returncode == 0, r.stdout + r.stderr
+        stores.append({name: read_matrices(tmp_path / run / "results" / name)[0]
+                       for name in ("distances.zarr", "baseline.zarr")})
+    for name in stores[0]:
+        for key, value in stores[0][name].items():
+            assert np.array_equal(value, stores[1][name][key]), f"{name}/{key} differs"

@@ -247,3 +247,16 @@ properties:
         type: integer
         minimum: 2
         default: 5
+
+  sweep:
+    description: >
+      A parameter sweep (see config/sweep.yaml): `parameters` nests like the config, with a
+      list of values at each swept key; the pipeline runs once per combination under
+      results/sweep/. Without this key the workflow runs once.
+    type: object
+    additionalProperties: false
+    required: [parameters]
+    properties:
+      parameters:
+        type: object
+        minProperties: 1

@@ -1,0 +1,22 @@
+# A parameter sweep: the pipeline once per combination of the values below, under
+# results/sweep/<param~value/...>/, then results/sweep/table.csv and sweep.png (recognition
+# rates against each parameter). Keys nest as in config.yaml; everything outside `sweep` is
+# the base config of every combination (merged over config/config.yaml, as usual).
+#
+#   snakemake --cores all --configfile config/sweep.yaml
+
+dataset:
+  kind: synthetic
+  subjects: 6
+  expressions: [neutral, smile, frown, angry]
+  seed: 3
+  n_vertices: 8000
+
+sweep:
+  parameters:
+    curves:
+      levels: [5, 10, 20]
+      points: [50, 100]
+    distance:
+      weights:
+        velocity: [1.0, 10.0]
