@@ -415,14 +415,20 @@ def great_circle_init(v0, v1, path, ptol, piter, ginv, u, cand):
 
 
 @_jit
-def straighten(path, step, step_max, grow, tol, max_iter, max_halvings, ptol, piter,
+def straighten(path, step, momentum, tol, max_iter, max_halvings, ptol, piter,
                energy_out, grad_out, work):
     """Path straightening of one path (T + 1, N, 3) in place (endpoints fixed).
 
     energy_out (max_iter + 1,) and grad_out (max_iter + 1,) receive the energy of each
     accepted iterate and the squared gradient norm sum_tau <w_tau, w_tau> / T computed at it
-    (NaN beyond the last). work (6, T + 1, N, 3) is scratch. Returns (iterations, status,
+    (NaN beyond the last). work (7, T + 1, N, 3) is scratch. Returns (iterations, status,
     final length, initial length).
+
+    With `momentum`, the step direction is ``-w + beta_k m`` (Nesterov's schedule
+    ``beta_k = k / (k + 3)``), ``m`` the previous accepted displacement carried to the new
+    path (``-log_{phi_new}(phi_old)`` projected onto ``T C``); the momentum restarts (k = 0)
+    whenever it points uphill or its step would raise the energy, and only plain gradient
+    steps are halved. Accepted steps still never raise the energy.
     """
     t_steps = path.shape[0] - 1
     n = path.shape[1]
@@ -432,6 +438,10 @@ def straighten(path, step, step_max, grow, tol, max_iter, max_halvings, ptol, pi
     cand = work[3]
     vel_c = work[4]
     scratch = work[5]
+    mom = work[6]
+    mom[:, :, :] = 0.0
+    has_mom = False
+    k_mom = 0
     sq = np.empty(t_steps + 1)
     sq_c = np.empty(t_steps + 1)
     ginvs = np.empty((t_steps + 1, 3, 3))
@@ -506,15 +516,34 @@ def straighten(path, step, step_max, grow, tol, max_iter, max_halvings, ptol, pi
         if it >= max_iter:
             status = STOP_MAX_ITER
             break
-        # 5: step along -w, halving until the energy falls
+        # 5: step along d = -w (+ momentum), halving until the energy falls
+        beta = 0.0
+        if momentum and has_mom:
+            dot = 0.0
+            for tau in range(1, t_steps):
+                for i in range(n):
+                    dot -= (u[tau, i, 0] * mom[tau, i, 0] + u[tau, i, 1] * mom[tau, i, 1]
+                            + u[tau, i, 2] * mom[tau, i, 2])
+            if dot > 0.0:
+                beta = k_mom / (k_mom + 3.0)
+            else:
+                has_mom = False  # momentum points uphill: restart
+                k_mom = 0
         accepted = False
         e_new = energy
-        for _h in range(max_halvings + 1):
+        halvings = 0
+        while True:
+            d = ut  # the direction, tangent at path[tau]
+            for tau in range(1, t_steps):
+                for i in range(n):
+                    d[tau, i, 0] = -eps * u[tau, i, 0] + beta * mom[tau, i, 0]
+                    d[tau, i, 1] = -eps * u[tau, i, 1] + beta * mom[tau, i, 1]
+                    d[tau, i, 2] = -eps * u[tau, i, 2] + beta * mom[tau, i, 2]
             cand[0, :, :] = path[0]
             cand[t_steps, :, :] = path[t_steps]
             ok = True
             for tau in range(1, t_steps):
-                sphere_exp_into(path[tau], u[tau], -eps, cand[tau])
+                sphere_exp_into(path[tau], d[tau], 1.0, cand[tau])
                 if project_curve_inplace(cand[tau], ptol, piter, ginv_s, scratch[0],
                                          scratch[1]) < 0:
                     ok = False
@@ -524,10 +553,42 @@ def straighten(path, step, step_max, grow, tol, max_iter, max_halvings, ptol, pi
                 if e_new < energy:
                     accepted = True
                     break
+            if beta > 0.0:  # drop the momentum first
+                beta = 0.0
+                has_mom = False
+                k_mom = 0
+                continue
+            if halvings >= max_halvings:
+                break
             eps *= 0.5
+            halvings += 1
         if not accepted:
             status = STOP_ENERGY
             break
+        if momentum:
+            # the displacement, as a tangent vector at the new curves
+            for tau in range(1, t_steps):
+                for i in range(n):
+                    x0 = cand[tau, i, 0]
+                    x1 = cand[tau, i, 1]
+                    x2 = cand[tau, i, 2]
+                    y0 = path[tau, i, 0]
+                    y1 = path[tau, i, 1]
+                    y2 = path[tau, i, 2]
+                    c = x0 * y0 + x1 * y1 + x2 * y2
+                    d0 = y0 - c * x0
+                    d1 = y1 - c * x1
+                    d2 = y2 - c * x2
+                    sn = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+                    k = -math.atan2(sn, c) / sn if sn > 1e-300 else 0.0
+                    mom[tau, i, 0] = k * d0
+                    mom[tau, i, 1] = k * d1
+                    mom[tau, i, 2] = k * d2
+                if not gram_inverse(cand[tau], ginv_s):
+                    return it, STOP_PROJECTION, path_length(sq), length0
+                project_tangent_inplace(cand[tau], ginv_s, mom[tau])
+            has_mom = True
+            k_mom += 1
         for tau in range(1, t_steps):
             path[tau, :, :] = cand[tau]
         vel[:, :, :] = vel_c
@@ -535,7 +596,6 @@ def straighten(path, step, step_max, grow, tol, max_iter, max_halvings, ptol, pi
         energy = e_new
         it += 1
         energy_out[it] = energy
-        eps = min(eps * grow, step_max)
     return it, status, path_length(sq), length0
 
 
@@ -549,7 +609,7 @@ def identical(a, b):
 
 
 @_jit
-def geodesic_batch(v0, v1, t_steps, step, step_max, grow, tol, max_iter, max_halvings, ptol, piter,
+def geodesic_batch(v0, v1, t_steps, step, momentum, tol, max_iter, max_halvings, ptol, piter,
                    store_path, init_path, paths, lengths, energies, grads, iters, status,
                    init_lengths):
     """Straighten B curve pairs. v0, v1 (B, N, 3) on C. When init_path is True, paths
@@ -557,7 +617,7 @@ def geodesic_batch(v0, v1, t_steps, step, step_max, grow, tol, max_iter, max_hal
     (into paths when store_path, into scratch otherwise)."""
     b_count = v0.shape[0]
     n = v0.shape[1]
-    work = np.empty((6, t_steps + 1, n, 3))
+    work = np.empty((7, t_steps + 1, n, 3))
     own = np.empty((t_steps + 1, n, 3))
     ginv = np.empty((3, 3))
     sc_u = np.empty((n, 3))
@@ -586,7 +646,7 @@ def geodesic_batch(v0, v1, t_steps, step, step_max, grow, tol, max_iter, max_hal
                 lengths[b] = np.nan
                 iters[b] = 0
                 continue
-        it, st, length, length0 = straighten(path, step, step_max, grow, tol, max_iter,
+        it, st, length, length0 = straighten(path, step, momentum, tol, max_iter,
                                              max_halvings, ptol, piter, energies[b],
                                              grads[b], work)
         iters[b] = it

@@ -26,6 +26,7 @@ Path straightening (`geodesic`) follows method.md section 3 with these choices (
   method's literal form has a fixed point a little off the critical point of the discrete
   energy (on facial curves it stalled up to 0.07% long, with ``-w`` no longer a descent
   direction), ours stops exactly where the discrete gradient vanishes.
+- Momentum (``GeodesicParams.momentum``, on by default) accelerates the slow pairs.
 - Each pair stops on its own: squared gradient norm below ``tol``, or no halved step lowers
   the energy, or ``max_iter``.
 """
@@ -435,6 +436,12 @@ class GeodesicParams:
     max_halvings : int
         Most halvings of the step in one iteration; when no step lowers the energy the pair
         stops ("the energy stopped falling").
+    momentum : bool
+        Accelerate with momentum (ours): the step direction is ``-epsilon w + beta_k m``, with
+        ``m`` the previous displacement carried to the new path and Nesterov's schedule
+        ``beta_k = k / (k + 3)``, restarted whenever it points uphill or would raise the energy.
+        On pairs with nearly antipodal samples (a long, flat valley of the energy) it cuts the
+        iterations to convergence about tenfold; plain gradient steps otherwise.
     projection_tol : float
         Closure tolerance ``|sum v| / N`` of the projection onto C of the interior curves.
     projection_max_iter : int
@@ -446,6 +453,7 @@ class GeodesicParams:
     tol: float = CURVE_GEODESIC_TOL
     max_iter: int = 100
     max_halvings: int = 12
+    momentum: bool = True
     projection_tol: float = CLOSURE_TOL
     projection_max_iter: int = 50
 
@@ -638,7 +646,7 @@ def geodesic(v0, v1, T: int | None = None, step: float | None = None, tol: float
     iters = np.zeros(count, dtype=np.int64)
     status = np.zeros(count, dtype=np.int64)
     if count:
-        kern.geodesic_batch(a, b, t_steps, float(p.step), float(p.step), 1.0, float(p.tol),
+        kern.geodesic_batch(a, b, t_steps, float(p.step), bool(p.momentum), float(p.tol),
                             int(p.max_iter),
                             int(p.max_halvings), float(p.projection_tol),
                             int(p.projection_max_iter), bool(store_path), use_init, paths,

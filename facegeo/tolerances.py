@@ -79,9 +79,9 @@ UP_PROFILE_STEP = 2.5
 UP_MIN_TURNING_CONTRAST = 0.2
 
 #: Path straightening in C stops a curve pair when the squared gradient norm
-#: sum_tau <w_tau, w_tau> / T falls below this (rad^2); lengths are then within about 1e-5
-#: relative of a run 100 times tighter on facial curves.
-CURVE_GEODESIC_TOL = 1e-6
+#: sum_tau <w_tau, w_tau> / T falls below this (rad^2); on ICT facial curves lengths are then
+#: within 2.2e-5 relative (worst of 1000 pairs) of a run 100 times tighter.
+CURVE_GEODESIC_TOL = 1e-7
 
 #: The tighter stopping tolerance used when the straightened path's initial velocity (the
 #: inverse exponential, for Karcher means and deformation fields) is wanted, not only its length.

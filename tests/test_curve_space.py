@@ -242,7 +242,8 @@ def _ref_energy(path):
     return 0.5 * t_steps * sum(sq), sum(math.sqrt(q) for q in sq)
 
 
-def reference_geodesic(v0, v1, t_steps, step=1.0, tol=1e-6, max_iter=100, max_halvings=12):
+def reference_geodesic(v0, v1, t_steps, step=1.0, tol=1e-6, max_iter=100, max_halvings=12,
+                       momentum=True):
     """Plain path straightening, method.md section 3, one pair (no antipodal samples).
 
     The covariant integral is written through the velocity's jumps, as in the fast kernel
@@ -266,6 +267,8 @@ def reference_geodesic(v0, v1, t_steps, step=1.0, tol=1e-6, max_iter=100, max_ha
     energy, _ = _ref_energy(path)
     energies = [energy]
     eps = step
+    mom = [[[0.0] * 3 for _ in range(n)] for _ in range(t_steps + 1)]
+    k_mom = 0
     for _ in range(max_iter + 1):
         vel = [None]
         for t in range(1, t_steps + 1):
@@ -304,31 +307,61 @@ def reference_geodesic(v0, v1, t_steps, step=1.0, tol=1e-6, max_iter=100, max_ha
         g = sum(_ref_inner(w[t], w[t]) for t in range(1, t_steps)) / t_steps
         if g <= tol or len(energies) > max_iter:
             break
-        for _h in range(max_halvings + 1):
+        beta = 0.0
+        if momentum and k_mom > 0:
+            uphill = sum(_ref_dot(w[t][i], mom[t][i]) for t in range(1, t_steps)
+                         for i in range(n)) >= 0
+            if uphill:
+                k_mom = 0
+            else:
+                beta = k_mom / (k_mom + 3.0)
+        halvings = 0
+        accepted = False
+        while True:
             cand = [path[0]] + [
-                _ref_project_curve([_ref_exp(path[t][i], [-eps * c for c in w[t][i]])
+                _ref_project_curve([_ref_exp(path[t][i], [-eps * w[t][i][j]
+                                                          + beta * mom[t][i][j]
+                                                          for j in range(3)])
                                     for i in range(n)])
                 for t in range(1, t_steps)] + [path[-1]]
             e_new, _ = _ref_energy(cand)
             if e_new < energy:
+                accepted = True
+                break
+            if beta > 0.0:
+                beta, k_mom = 0.0, 0
+                continue
+            if halvings >= max_halvings:
                 break
             eps *= 0.5
-        else:
+            halvings += 1
+        if not accepted:
             break
+        if momentum:
+            for t in range(1, t_steps):
+                disp = []
+                for i in range(n):
+                    theta, d = _ref_angle(cand[t][i], path[t][i])
+                    s = math.sqrt(_ref_dot(d, d))
+                    disp.append([-theta / s * d[j] if s > 0 else 0.0 for j in range(3)])
+                mom[t] = _ref_project_tangent(cand[t], disp)
+            k_mom += 1
         path, energy = cand, e_new
         energies.append(energy)
     return _ref_energy(path)[1], np.array(path), np.array(energies)
 
 
-def test_fast_geodesic_matches_plain_reference():
+@pytest.mark.parametrize("momentum", [True, False])
+def test_fast_geodesic_matches_plain_reference(momentum):
     rng = np.random.default_rng(10)
     n, t_steps = 12, 6
     v0 = random_curves(rng, (2,), n, amplitude=0.4)
     v1 = random_curves(rng, (2,), n, amplitude=0.4)
-    fast = cs.geodesic(v0, v1, T=t_steps, tol=1e-12)
+    fast = cs.geodesic(v0, v1, params={"T": t_steps, "tol": 1e-12, "momentum": momentum})
     assert fast.iterations.min() >= 2  # the comparison exercises straightening
     for b in range(2):
-        length, path, energies = reference_geodesic(v0[b], v1[b], t_steps, tol=1e-12)
+        length, path, energies = reference_geodesic(v0[b], v1[b], t_steps, tol=1e-12,
+                                                    momentum=momentum)
         assert fast.length[b] == pytest.approx(length, rel=1e-9)
         np.testing.assert_allclose(fast.path[b], path, atol=1e-8)
         k = fast.iterations[b]
@@ -499,3 +532,36 @@ def test_params_from_mapping():
     assert (p.T, p.step, p.tol) == (10, 0.5, cs.GeodesicParams().tol)
     res = cs.geodesic(circle(20), circle(20, 0.3), params={"T": 8})
     assert res.path.shape == (9, 20, 3)
+
+
+def test_exactly_antipodal_samples_take_their_neighbours_direction():
+    """v1 = the circle turned by pi about the x axis: the samples at s = 0 and s = pi are
+    exactly antipodal, the others not. The geodesic is no longer than the rigid rotation
+    (pi sqrt(pi)) and no shorter than the unconstrained pointwise distance."""
+    n = 64
+    v0 = circle(n)
+    v1 = v0 * np.array([1.0, -1.0, 1.0])
+    ang = cs.sphere_angle(v0, v1)
+    assert ang[0] == math.pi and ang[n // 2] == math.pi
+    start = cs.geodesic(v0, v1, max_iter=0)
+    assert np.isfinite(start.path).all()
+    # the antipodal samples move smoothly with their neighbours at the start
+    step = cs.sphere_angle(start.path[:, 0], start.path[:, 1])
+    assert np.abs(np.diff(step, axis=0)).max() < 0.2
+    res = cs.geodesic(v0, v1)
+    assert res.converged
+    assert closure(res.path).max() < 1e-9
+    lower = math.sqrt(TWO_PI / n * np.sum(ang ** 2))
+    assert lower - 1e-9 <= res.length <= math.pi * math.sqrt(math.pi) + 1e-9
+    assert np.all(np.diff(res.energy[np.isfinite(res.energy)]) < 0)
+
+
+def test_momentum_and_plain_steps_reach_the_same_geodesic():
+    rng = np.random.default_rng(17)
+    v0 = random_curves(rng, (6,), 50)
+    v1 = random_curves(rng, (6,), 50)
+    fast = cs.geodesic(v0, v1, params={"tol": 1e-12, "max_iter": 2000})
+    plain = cs.geodesic(v0, v1, params={"tol": 1e-12, "max_iter": 2000, "momentum": False})
+    assert fast.converged.all() and plain.converged.all()
+    np.testing.assert_allclose(fast.length, plain.length, rtol=1e-7)
+    assert fast.iterations.sum() < plain.iterations.sum()
