@@ -6,6 +6,7 @@
 
 import json
 import math
+import os
 
 import pandas as pd
 from snakemake.utils import validate
@@ -19,8 +20,21 @@ DATASET = config["dataset"]
 ID_PATTERN = r"[A-Za-z0-9][A-Za-z0-9._-]*"
 
 
+def _scan_constraint():
+    """A user's manifest is known now: constrain {scan} to its ids exactly. Generated data sets
+    get their ids from the data checkpoint, so {scan} is constrained to the id pattern."""
+    import re
+
+    if DATASET["kind"] == "folder" and os.path.isfile(DATASET["manifest"]):
+        from facegeo.dataset import read_manifest
+
+        ids = read_manifest(DATASET["manifest"], check_files=False)["scan_id"]
+        return "|".join(re.escape(i) for i in sorted(ids, key=len, reverse=True))
+    return ID_PATTERN
+
+
 wildcard_constraints:
-    scan=ID_PATTERN,
+    scan=_scan_constraint(),
     subject=ID_PATTERN,
     row="[0-9]+",
     col="[0-9]+",
