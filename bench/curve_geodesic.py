@@ -18,9 +18,13 @@ a run with a 100 times tighter tolerance; the time of the full 60-face distance 
 K = 20 levels; and fdasrsf's ``curve_functions.elastic_distance_curve(beta1, beta2, closed=1)``
 on a few of the same curves (inputs ``(3, N)`` point arrays; a different, elastic metric).
 
+With ``--extracted N`` (default 8) it also times all pairs of N faces whose curves come out of
+the real pipeline (`facegeo.pipeline.scan_to_face` on clean ICT identities: heat-method surface
+distance, exact isolines).
+
 Usage::
 
-    python bench/curve_geodesic.py            # the default run, about 2 to 3 minutes
+    python bench/curve_geodesic.py            # the default run, about 3 minutes
     python bench/curve_geodesic.py --quick    # smaller sizes, for a smoke test
 """
 
@@ -193,6 +197,25 @@ def _resample(loops: np.ndarray, n: int):
     return pts, vel, total
 
 
+def extracted_faces(n_faces: int, max_level: float, n_levels: int, n_samples: int = 100,
+                    seed: int = 0, path: Path = ICT):
+    """Faces through the real pipeline (`facegeo.pipeline.scan_to_face`: pre-processing,
+    canonical frame, heat-method surface distance, exact isolines) from clean ICT identities."""
+    from facegeo.mesh import Mesh
+    from facegeo.morphable import load_model, model_face, sample_identity
+    from facegeo.pipeline import CurveOptions, scan_to_face
+
+    model = load_model(path)
+    rng = np.random.default_rng(seed)
+    options = CurveOptions(n_levels=n_levels, n_samples=n_samples, max_level=max_level)
+    faces = []
+    for i in range(n_faces):
+        verts = model_face(model, sample_identity(model, rng))
+        faces.append(scan_to_face(Mesh(verts, model.triangles, name=f"ict-{seed}-{i}"),
+                                  curve_options=options).face)
+    return faces
+
+
 def _median_time(fn, repeats: int) -> float:
     times = []
     for _ in range(repeats):
@@ -209,6 +232,9 @@ def main(argv=None) -> int:
     parser.add_argument("--levels", type=int, default=20, help="levels K per face")
     parser.add_argument("--max-level", type=float, default=60.0, help="largest level L, mm")
     parser.add_argument("--fdasrsf-pairs", type=int, default=3)
+    parser.add_argument("--extracted", type=int, default=8, metavar="N",
+                        help="also time all pairs of N faces through the real curve extraction "
+                             "(about 4 s a face; 0 to skip)")
     parser.add_argument("--workers", type=int, default=1,
                         help="threads for the distance matrix (default 1)")
     args = parser.parse_args(argv)
@@ -278,6 +304,25 @@ def main(argv=None) -> int:
     except ImportError:
         fd_time = float("nan")
 
+    ext_rows = None
+    n_ext = min(args.extracted, 3) if args.quick else args.extracted
+    if n_ext >= 2:
+        t0 = time.perf_counter()
+        ext = extracted_faces(n_ext, args.max_level, k_levels)
+        print(f"extracted {n_ext} ICT faces in {time.perf_counter() - t0:.1f} s",
+              file=sys.stderr)
+        ev = np.stack([f.velocity for f in ext])
+        ea, eb = np.triu_indices(n_ext, 1)
+        e0 = ev[ea].reshape(-1, 100, 3)
+        e1 = ev[eb].reshape(-1, 100, 3)
+        te = _median_time(lambda: cs.distance(e0, e1, params=params), 3)
+        er = cs.geodesic(e0, e1, params=params, store_path=False)
+        et = cs.geodesic(e0, e1, params=cs.GeodesicParams(tol=params.tol / 100, max_iter=1000),
+                         store_path=False)
+        erel = np.abs(er.length - et.length) / np.maximum(et.length, 1e-300)
+        eshort = (er.initial_length - er.length) / np.maximum(er.initial_length, 1e-300)
+        ext_rows = (len(e0), len(e0) / te, erel, eshort, er)
+
     ours_pair = 1.0 / rows[0][1]
     print()
     print(f"curve geodesics in C, N = 100, T = {params.T}, step = {params.step}, "
@@ -295,6 +340,15 @@ def main(argv=None) -> int:
           f" max {shortening.max() * 100:.3f}% |")
     print(f"| distance matrix {n_faces} faces, K = {k_levels} ({n_pairs * k_levels:,} curve "
           f"pairs, {args.workers} thread{'s' if args.workers > 1 else ''}) | {t_matrix:.1f} s |")
+    if ext_rows is not None:
+        count, rate, erel, eshort, er = ext_rows
+        print(f"| extracted curves (pipeline, heat distance), {count} pairs in one batch | "
+              f"{rate:,.0f} pairs/s; iterations median {np.median(er.iterations):.0f}, "
+              f"max {er.iterations.max()} |")
+        print(f"| extracted: length error vs tol/100 run | median {np.median(erel):.1e}, "
+              f"max {erel.max():.1e} |")
+        print(f"| extracted: shortening of the great-circle start | median "
+              f"{np.median(eshort) * 100:.3f}%, max {eshort.max() * 100:.3f}% |")
     if fd_rows:
         print(f"| fdasrsf elastic_distance_curve(closed=1), {len(fd_rows)} pairs | "
               f"median {fd_time:.2f} s a pair |")
