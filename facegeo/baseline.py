@@ -37,6 +37,9 @@ from facegeo.mesh import Mesh
 
 METHODS = ("point_to_plane", "point_to_point")
 
+#: Points of the source subsample used to rank the 24 initial rotations.
+SCORE_POINTS = 300
+
 
 def _proper_signed_permutations() -> np.ndarray:
     """The 24 rotations that permute and flip coordinate axes, (24, 3, 3); identity first."""
@@ -80,8 +83,8 @@ class BaselineParams:
     method: str = "point_to_plane"
     thresholds: Sequence[float] = (10.0, 5.0, 2.5)
     max_iterations: int = 30
-    max_points: int = 4000
-    n_starts: int = 3
+    max_points: int = 2000
+    n_starts: int = 2
     normal_neighbours: int = 20
     seed: int = 0
 
@@ -231,10 +234,12 @@ def coarse_candidates(source: PreparedMesh, target: PreparedMesh, n_starts: int)
     """
     scores = []
     mats = []
+    # a coarse ranking: a few hundred evenly spread sample points suffice
+    probe = source.sample[:: max(1, len(source.sample) // SCORE_POINTS)]
     for s in _AXIS_MAPS:
         r = target.axes @ s @ source.axes.T
         m = _rigid(r, source.centre, target.centre)
-        d, _ = target.tree.query(_apply(m, source.sample))
+        d, _ = target.tree.query(_apply(m, probe))
         scores.append(float(d.mean()))
         mats.append(m)
     order = np.argsort(np.asarray(scores), kind="stable")[:n_starts]
@@ -253,7 +258,7 @@ def icp(source: PreparedMesh, target: PreparedMesh, init: np.ndarray,
         estimation = reg.TransformationEstimationPointToPlane()
     else:
         estimation = reg.TransformationEstimationPointToPoint()
-    criteria = reg.ICPConvergenceCriteria(relative_fitness=1e-7, relative_rmse=1e-7,
+    criteria = reg.ICPConvergenceCriteria(relative_fitness=1e-6, relative_rmse=1e-6,
                                           max_iteration=int(params.max_iterations))
     current = np.asarray(init, dtype=np.float64)
     # open3d's multi-threaded reductions change the last bits from run to run; one thread

@@ -199,13 +199,13 @@ properties:
         description: Vertices used by ICP (deterministic subsample); the distance uses all.
         type: integer
         minimum: 10
-        default: 4000
+        default: 2000
       n_starts:
         description: PCA initialisations refined by ICP.
         type: integer
         minimum: 1
         maximum: 24
-        default: 3
+        default: 2
       seed: {type: integer, minimum: 0, default: 0}
       block_size:
         description: Rows (and columns) of the baseline matrix per job.
