@@ -24,6 +24,8 @@ for p in params:
         table[p] = pd.to_numeric(table[p])
     except (ValueError, TypeError):
         pass
+for c in [c for c in table.columns if c.startswith("n_")]:
+    table[c] = table[c].astype("Int64")  # counts stay integers where a method lacks them
 write_csv(smk.output.table, table)
 metrics = [m for m in ("rank1",) if m in table]
 with step("figure", "sweep"):
