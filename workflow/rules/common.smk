@@ -43,11 +43,20 @@ wildcard_constraints:
 # ---------------------------------------------------------------------------- scan table
 
 
+_SCANS_CACHE = {}
+
+
 def scans():
-    """The scan table (scan_id, subject, expression, path, ...) written by the data checkpoint."""
+    """The scan table (scan_id, subject, expression, path, ...) written by the data checkpoint
+    (read once per version of the file: input functions call this for every job)."""
     path = checkpoints.data.get().output.scans
-    return pd.read_csv(path, dtype={"scan_id": str, "subject": str, "expression": str,
-                                    "path": str}, keep_default_na=False)
+    key = (path, os.stat(path).st_mtime_ns)
+    if key not in _SCANS_CACHE:
+        _SCANS_CACHE.clear()
+        _SCANS_CACHE[key] = pd.read_csv(path, dtype={"scan_id": str, "subject": str,
+                                                     "expression": str, "path": str},
+                                        keep_default_na=False)
+    return _SCANS_CACHE[key].copy()
 
 
 def scan_ids():
