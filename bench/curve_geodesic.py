@@ -200,7 +200,9 @@ def _resample(loops: np.ndarray, n: int):
 def extracted_faces(n_faces: int, max_level: float, n_levels: int, n_samples: int = 100,
                     seed: int = 0, path: Path = ICT):
     """Faces through the real pipeline (`facegeo.pipeline.scan_to_face`: pre-processing,
-    canonical frame, heat-method surface distance, exact isolines) from clean ICT identities."""
+    canonical frame, heat-method surface distance, exact isolines) from clean ICT identities;
+    an identity whose extraction fails (a level that is not one loop) is skipped."""
+    from facegeo.errors import FacegeoError
     from facegeo.mesh import Mesh
     from facegeo.morphable import load_model, model_face, sample_identity
     from facegeo.pipeline import CurveOptions, scan_to_face
@@ -209,10 +211,15 @@ def extracted_faces(n_faces: int, max_level: float, n_levels: int, n_samples: in
     rng = np.random.default_rng(seed)
     options = CurveOptions(n_levels=n_levels, n_samples=n_samples, max_level=max_level)
     faces = []
-    for i in range(n_faces):
+    drawn = 0
+    while len(faces) < n_faces and drawn < 3 * n_faces + 10:
+        drawn += 1
         verts = model_face(model, sample_identity(model, rng))
-        faces.append(scan_to_face(Mesh(verts, model.triangles, name=f"ict-{seed}-{i}"),
-                                  curve_options=options).face)
+        try:
+            faces.append(scan_to_face(Mesh(verts, model.triangles, name=f"ict-{seed}-{drawn}"),
+                                      curve_options=options).face)
+        except FacegeoError as exc:  # e.g. a level that is not one loop: draw another
+            print(f"skipped: {exc}", file=sys.stderr)
     return faces
 
 
