@@ -179,9 +179,9 @@ def test_same_config_twice_gives_identical_distances(tmp_path):
 
     stores = []
     for run in ("a", "b"):
-        r = snakemake(tmp_path / run, "--cores", "2", "--configfile",
-                      str(ROOT / "config" / "smoke.yaml"), "results/distances.zarr",
-                      "results/baseline.zarr", timeout=900)
+        r = snakemake(tmp_path / run, "results/distances.zarr", "results/baseline.zarr",
+                      "--cores", "2", "--configfile", str(ROOT / "config" / "smoke.yaml"),
+                      timeout=900)
         assert r.returncode == 0, r.stdout + r.stderr
         stores.append({name: read_matrices(tmp_path / run / "results" / name)[0]
                        for name in ("distances.zarr", "baseline.zarr")})
