@@ -6,10 +6,15 @@ from _helpers import log_to, save_npz, step, write_json
 log_to(snakemake)  # noqa: F821
 smk = snakemake  # noqa: F821
 
+from facegeo._open3d import open3d  # noqa: E402
 from facegeo.curves import critical_level  # noqa: E402
 from facegeo.io import read_mesh, write_mesh  # noqa: E402
 from facegeo.landmarks import canonical_frame  # noqa: E402
 from facegeo.surface_distance import surface_distance  # noqa: E402
+
+# the symmetry plane is fitted with open3d ICP, whose multi-threaded reductions vary in the
+# last bits from run to run; one thread makes the frame (and everything after it) reproducible
+open3d().utility.set_max_threads(1)
 
 scan = smk.wildcards.scan
 mesh = read_mesh(smk.input.mesh)
