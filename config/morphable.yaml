@@ -1,0 +1,14 @@
+# Morphable-model faces (ICT-FaceKit extract): 20 subjects x the paper's six expressions,
+# with the same simulated scanner effects as the synthetic data set.
+#
+#   snakemake --cores all --configfile config/morphable.yaml
+#
+# The model path is relative to the working directory (the repository root); the extract is
+# not part of the package (see ../shared/data/ict-facekit/README.md for its licence).
+
+dataset:
+  kind: morphable
+  model: ../shared/data/ict-facekit/ict_face_region.npz
+  subjects: 20
+  expressions: [neutral, smile, frown, angry, squint, scared]
+  seed: 0
