@@ -18,7 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from facegeo.curves import DEFAULT_N_LEVELS, DEFAULT_N_SAMPLES, EXTRACTIONS, extract_curves
+from facegeo.curves import (DEFAULT_N_LEVELS, DEFAULT_N_SAMPLES, EXTRACTIONS, CriticalLevel,
+                            critical_level, extract_curves)
 from facegeo.errors import ConfigError, FacegeoError
 from facegeo.face import Face
 from facegeo.io import read_mesh, write_mesh
@@ -28,7 +29,8 @@ from facegeo.preprocess import PreprocessOptions, preprocess
 from facegeo.store import sha256_file, write_face
 from facegeo.surface_distance import METHODS, SurfaceDistance
 
-__all__ = ["CurveOptions", "ScanResult", "scan_to_face", "process_scan"]
+__all__ = ["CurveOptions", "CanonicalScan", "ScanResult", "canonicalise", "face_from_canonical",
+           "scan_attrs", "scan_to_face", "process_scan"]
 
 #: Default maximum level `L`, mm. Synthetic and ICT faces, after hole filling, allow about
 #: 95 to 130 mm (the outer rim); 80 mm covers the nose, eyes, cheeks, mouth and chin.
@@ -84,25 +86,53 @@ class CurveOptions:
 
 
 @dataclass
-class ScanResult:
-    """Everything `scan_to_face` produced.
+class CanonicalScan:
+    """A pre-processed scan moved into the canonical frame, with its distance field.
 
     Attributes
     ----------
-    face : Face
-        The curves, in the canonical frame, with provenance in ``attrs``.
     mesh : Mesh
-        The pre-processed surface in the canonical frame, mm.
+        The surface in the canonical frame (tip at the origin, symmetry plane x = 0, +y up,
+        +z out of the face), mm.
     distance : (n,) float, mm
         Surface distance from the nose tip at every vertex of `mesh`.
     frame : (4, 4) float
         Scan coordinates -> canonical frame.
+    nose_tip : (3,) float, mm
+        The nose tip in scan coordinates.
+    landmarks : dict
+        Diagnostics of the frame fit (JSON types): ``symmetry_fitness``, ``symmetry_rmse``,
+        ``up_contrast``, ``nose_tip_given``.
+    critical : CriticalLevel
+        The first level at which level sets stop being closed loops round the tip.
     """
 
-    face: Face
     mesh: Mesh
     distance: np.ndarray
     frame: np.ndarray
+    nose_tip: np.ndarray
+    landmarks: dict[str, Any]
+    critical: CriticalLevel
+
+
+@dataclass
+class ScanResult:
+    """Everything `scan_to_face` produced: the `face` (curves with provenance in ``attrs``),
+    the `canonical` scan it came from and the pre-processing `summary`."""
+
+    face: Face
+    canonical: CanonicalScan
+    summary: dict[str, Any]
+
+    @property
+    def mesh(self) -> Mesh:
+        """The pre-processed surface in the canonical frame."""
+        return self.canonical.mesh
+
+    @property
+    def frame(self) -> np.ndarray:
+        """(4, 4) scan -> canonical frame."""
+        return self.canonical.frame
 
 
 def _step(name: str, step: str, exc: FacegeoError) -> FacegeoError:
@@ -110,6 +140,94 @@ def _step(name: str, step: str, exc: FacegeoError) -> FacegeoError:
     message = str(exc)
     exc.args = (f"{name}: step {step!r}: {message}",) + tuple(exc.args[1:])
     return exc
+
+
+def canonicalise(mesh: Mesh, *, nose_tip: np.ndarray | None = None,
+                 distance: str = "heat") -> CanonicalScan:
+    """Find the canonical frame of a pre-processed scan and the distance from its nose tip.
+
+    Parameters
+    ----------
+    mesh : Mesh
+        Pre-processed scan (`facegeo.preprocess.preprocess`), any pose, mm.
+    nose_tip : (3,) float, mm, optional
+        A known nose tip in scan coordinates; detected when absent.
+    distance : {"heat", "dijkstra", "exact"}
+        Surface-distance method.
+
+    Raises
+    ------
+    FacegeoError
+        `LandmarkError` or `SurfaceDistanceError`, the message naming the mesh and the step.
+    """
+    step = "landmarks"
+    try:
+        frame, info = canonical_frame(mesh, nose_tip=nose_tip, details=True)
+        canonical = mesh.transformed(frame)
+        step = "surface distance"
+        field = SurfaceDistance(canonical, method=distance).from_point(np.zeros(3))
+        step = "curves"
+        critical = critical_level(canonical, field)
+    except FacegeoError as exc:
+        raise _step(mesh.name, step, exc) from exc
+    landmarks = {"symmetry_fitness": float(info["symmetry"]["fitness"]),
+                 "symmetry_rmse": float(info["symmetry"]["rmse"]),
+                 "up_contrast": float(info["up_contrast"]),
+                 "nose_tip_given": nose_tip is not None}
+    return CanonicalScan(canonical, field, frame, np.asarray(info["nose_tip"], dtype=np.float64),
+                         landmarks, critical)
+
+
+def face_from_canonical(scan: CanonicalScan, options: CurveOptions,
+                        max_level: float | str | None = None,
+                        preprocessing: dict[str, Any] | None = None,
+                        preprocess_options: PreprocessOptions | None = None) -> Face:
+    """Extract the curves of a canonical scan and attach the provenance attributes.
+
+    Parameters
+    ----------
+    scan : CanonicalScan
+    options : CurveOptions
+    max_level : float (mm) or "auto", optional
+        Overrides ``options.max_level`` (e.g. one `L` chosen for a whole data set).
+    preprocessing : dict, optional
+        The pre-processing summary, stored as the ``preprocessing`` attribute.
+    preprocess_options : PreprocessOptions, optional
+        Stored with the parameters.
+
+    Returns
+    -------
+    Face
+        ``attrs``: ``nose_tip`` (scan coordinates), ``frame``, ``landmarks``, ``parameters``
+        (``curves``, ``preprocess``, ``extraction``), ``preprocessing``.
+    """
+    level = options.max_level if max_level is None else max_level
+    try:
+        face = extract_curves(scan.mesh, scan.distance, level, n_levels=options.n_levels,
+                              n_samples=options.n_samples, method=options.extraction,
+                              strip_half_width=options.strip_half_width)
+    except FacegeoError as exc:
+        raise _step(scan.mesh.name, "curves", exc) from exc
+    face.attrs = {
+        "nose_tip": scan.nose_tip.tolist(),
+        "frame": scan.frame.tolist(),
+        "landmarks": dict(scan.landmarks),
+        "parameters": {"curves": dataclasses.asdict(options),
+                       "preprocess": (dataclasses.asdict(preprocess_options)
+                                      if preprocess_options is not None else None),
+                       "extraction": dict(face.attrs)},
+        "preprocessing": preprocessing,
+    }
+    return face
+
+
+def scan_attrs(source: str | os.PathLike, scan_id: str | None = None,
+               subject: str | None = None, expression: str | None = None) -> dict[str, Any]:
+    """Identity and provenance attributes of a store: ids and the source file's sha256."""
+    source = Path(source)
+    return {"scan_id": scan_id if scan_id is not None else source.name.split(".")[0],
+            "subject": subject, "expression": expression,
+            "source": {"path": str(source.resolve()), "sha256": sha256_file(source)}}
 
 
 def scan_to_face(mesh: Mesh, *, preprocess_options: PreprocessOptions | None = None,
@@ -138,38 +256,14 @@ def scan_to_face(mesh: Mesh, *, preprocess_options: PreprocessOptions | None = N
     preprocess_options = preprocess_options or PreprocessOptions()
     curve_options = curve_options or CurveOptions()
     curve_options.validate()
-    name = mesh.name
-    step = "preprocess"
     try:
         clean, summary = preprocess(mesh, preprocess_options)
-        step = "landmarks"
-        frame, info = canonical_frame(clean, nose_tip=nose_tip, details=True)
-        canonical = clean.transformed(frame)
-        step = "surface distance"
-        solver = SurfaceDistance(canonical, method=curve_options.distance)
-        distance = solver.from_point(np.zeros(3))
-        step = "curves"
-        face = extract_curves(canonical, distance, curve_options.max_level,
-                              n_levels=curve_options.n_levels,
-                              n_samples=curve_options.n_samples,
-                              method=curve_options.extraction,
-                              strip_half_width=curve_options.strip_half_width)
     except FacegeoError as exc:
-        raise _step(name, step, exc) from exc
-    extraction_attrs = dict(face.attrs)
-    face.attrs = {
-        "nose_tip": np.asarray(info["nose_tip"], dtype=np.float64).tolist(),
-        "nose_tip_given": nose_tip is not None,
-        "frame": frame.tolist(),
-        "landmarks": {"symmetry_fitness": float(info["symmetry"]["fitness"]),
-                      "symmetry_rmse": float(info["symmetry"]["rmse"]),
-                      "up_contrast": float(info["up_contrast"])},
-        "parameters": {"preprocess": dataclasses.asdict(preprocess_options),
-                       "curves": dataclasses.asdict(curve_options),
-                       "extraction": extraction_attrs},
-        "preprocessing": summary,
-    }
-    return ScanResult(face=face, mesh=canonical, distance=distance, frame=frame)
+        raise _step(mesh.name, "preprocess", exc) from exc
+    canonical = canonicalise(clean, nose_tip=nose_tip, distance=curve_options.distance)
+    face = face_from_canonical(canonical, curve_options, preprocessing=summary,
+                               preprocess_options=preprocess_options)
+    return ScanResult(face=face, canonical=canonical, summary=summary)
 
 
 def process_scan(path: str | os.PathLike, out: str | os.PathLike, *,
@@ -202,11 +296,7 @@ def process_scan(path: str | os.PathLike, out: str | os.PathLike, *,
     mesh = read_mesh(path)
     result = scan_to_face(mesh, preprocess_options=preprocess_options,
                           curve_options=curve_options, nose_tip=nose_tip)
-    attrs: dict[str, Any] = {
-        "scan_id": scan_id if scan_id is not None else path.name.split(".")[0],
-        "subject": subject, "expression": expression,
-        "source": {"path": str(path.resolve()), "sha256": sha256_file(path)},
-    }
+    attrs = scan_attrs(path, scan_id, subject, expression)
     attrs.update(result.face.attrs)
     result.face.attrs = attrs
     if mesh_out is not None:

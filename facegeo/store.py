@@ -12,6 +12,13 @@ Layout (zarr v3 group, consolidated metadata)::
 
 Stores are written to a temporary folder beside the destination and renamed, so
 a store either exists complete or not at all.
+
+`write_matrices` / `read_matrices` handle square matrices over the scans (the distance
+stores): one ``(n, n)`` array per matrix, the scan table as attributes.
+
+`write_faces` / `read_faces` handle the gathered store of a whole data set (``faces.zarr``):
+the same arrays stacked along a first scan axis, plus ``frame (n, 4, 4)`` and
+``nose_tip (n, 3)``, with the scan table as attributes.
 """
 
 from __future__ import annotations
@@ -21,7 +28,7 @@ import json
 import os
 import warnings
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -29,6 +36,9 @@ from facegeo import __version__
 from facegeo._atomic import atomic_output
 from facegeo.errors import StoreError
 from facegeo.face import Face
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 ARRAYS = ("levels", "start", "velocity", "length", "points")
 REQUIRED_ARRAYS = ("levels", "start", "velocity", "length")
@@ -43,19 +53,49 @@ def sha256_file(path: str | os.PathLike, chunk: int = 1 << 20) -> str:
     return digest.hexdigest()
 
 
-def _jsonable(value: Any) -> Any:
+def jsonable(value: Any) -> Any:
     """Convert numpy scalars and arrays (nested) into plain JSON types."""
     if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
+        return {str(k): jsonable(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
+        return [jsonable(v) for v in value]
     if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
+        return jsonable(value.tolist())
     if isinstance(value, np.generic):
         return value.item()
     if isinstance(value, Path):
         return str(value)
     return value
+
+
+def _write_group(tmp: Path, arrays: dict[str, np.ndarray], attrs: dict[str, Any]) -> None:
+    """Write float64 arrays (one chunk each, uncompressed) and attributes; consolidate."""
+    import zarr
+
+    group = zarr.open_group(str(tmp), mode="w", zarr_format=3)
+    for name, data in arrays.items():
+        arr = group.create_array(name, shape=data.shape, dtype="float64",
+                                 chunks=data.shape, compressors=None)
+        arr[...] = data
+    group.attrs.update(jsonable(attrs))
+    with warnings.catch_warnings():
+        # consolidated metadata is a zarr-python extension to the v3 spec; we want it
+        warnings.simplefilter("ignore")
+        zarr.consolidate_metadata(str(tmp))
+
+
+def _open_group(path: Path, what: str):
+    """Open a consolidated store for reading, or raise `StoreError` naming it."""
+    import zarr
+
+    if not path.is_dir():
+        raise StoreError(f"{path}: no such {what}")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # a Snakemake timestamp file inside the folder
+            return zarr.open_consolidated(str(path), mode="r", zarr_format=3)
+    except Exception as exc:  # zarr raises many types for damaged stores
+        raise StoreError(f"{path}: cannot read {what} ({type(exc).__name__}: {exc})") from exc
 
 
 def write_face(path: str | os.PathLike, face: Face, overwrite: bool = True) -> Path:
@@ -75,28 +115,18 @@ def write_face(path: str | os.PathLike, face: Face, overwrite: bool = True) -> P
     Path
         The written store.
     """
-    import zarr
 
     path = Path(path)
     if path.exists() and not overwrite:
         raise StoreError(f"{path}: store already exists")
+    arrays = {"levels": face.levels, "start": face.start, "velocity": face.velocity,
+              "length": face.length}
+    if face.points is not None:
+        arrays["points"] = face.points
+    attrs = dict(face.attrs)
+    attrs["facegeo_version"] = __version__
     with atomic_output(path, directory=True) as tmp:
-        group = zarr.open_group(str(tmp), mode="w", zarr_format=3)
-        arrays = {"levels": face.levels, "start": face.start, "velocity": face.velocity,
-                  "length": face.length}
-        if face.points is not None:
-            arrays["points"] = face.points
-        for name, data in arrays.items():
-            arr = group.create_array(name, shape=data.shape, dtype="float64",
-                                     chunks=data.shape, compressors=None)
-            arr[...] = data
-        attrs = dict(face.attrs)
-        attrs["facegeo_version"] = __version__
-        group.attrs.update(_jsonable(attrs))
-        with warnings.catch_warnings():
-            # consolidated metadata is a zarr-python extension to the v3 spec; we want it
-            warnings.simplefilter("ignore")
-            zarr.consolidate_metadata(str(tmp))
+        _write_group(tmp, arrays, attrs)
     return path
 
 
@@ -108,27 +138,142 @@ def read_face(path: str | os.PathLike) -> Face:
     StoreError
         When `path` is not a facegeo curve store or lacks a required array.
     """
-    import zarr
-
     path = Path(path)
-    if not path.is_dir():
-        raise StoreError(f"{path}: no such curve store")
+    group = _open_group(path, "curve store")
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            group = zarr.open_consolidated(str(path), mode="r", zarr_format=3)
-            members = set(group.array_keys())
-            missing = [name for name in REQUIRED_ARRAYS if name not in members]
-            if missing:
-                raise StoreError(f"{path}: not a facegeo curve store, missing arrays {missing}")
-            data = {name: np.asarray(group[name][...]) for name in ARRAYS if name in members}
-            attrs = json.loads(json.dumps(dict(group.attrs)))
+        members = set(group.array_keys())
+        missing = [name for name in REQUIRED_ARRAYS if name not in members]
+        if missing:
+            raise StoreError(f"{path}: not a facegeo curve store, missing arrays {missing}")
+        data = {name: np.asarray(group[name][...]) for name in ARRAYS if name in members}
+        attrs = json.loads(json.dumps(dict(group.attrs)))
     except StoreError:
         raise
-    except Exception as exc:  # zarr raises many types for damaged stores
+    except Exception as exc:
         raise StoreError(f"{path}: cannot read curve store ({type(exc).__name__}: {exc})") from exc
     try:
         return Face(levels=data["levels"], start=data["start"], velocity=data["velocity"],
                     length=data["length"], points=data.get("points"), attrs=attrs)
     except Exception as exc:
         raise StoreError(f"{path}: inconsistent curve store: {exc}") from exc
+
+
+#: Per-scan attributes stacked as arrays in the gathered store.
+STACKED_ATTRS = ("frame", "nose_tip")
+
+
+def write_faces(path: str | os.PathLike, faces: list[Face]) -> Path:
+    """Stack every face of a data set into one store (``faces.zarr``), atomically.
+
+    Layout (zarr v3, consolidated): ``levels (n, K)``, ``start (n, K, 3)``,
+    ``velocity (n, K, N, 3)``, ``length (n, K)``, ``points (n, K, N, 3)`` (when every face
+    has points), ``frame (n, 4, 4)``, ``nose_tip (n, 3)``; attributes ``scan_id``,
+    ``subject``, ``expression`` (lists in stacking order), ``parameters`` (of the first face)
+    and ``facegeo_version``.
+
+    Parameters
+    ----------
+    path : path-like
+    faces : list of Face
+        All with the same ``(K, N)``; each with ``scan_id``, ``subject``, ``expression``,
+        ``frame`` and ``nose_tip`` attributes (as `facegeo.pipeline` writes them).
+    """
+    path = Path(path)
+    if not faces:
+        raise StoreError(f"{path}: no faces to gather")
+    shapes = sorted({f.velocity.shape for f in faces})
+    if len(shapes) != 1:
+        raise StoreError(f"{path}: faces disagree in (K, N, 3): {shapes}")
+    for f in faces:
+        missing = [k for k in ("scan_id", "subject", "expression", *STACKED_ATTRS)
+                   if k not in f.attrs]
+        if missing:
+            raise StoreError(f"{path}: face {f.attrs.get('scan_id', '?')!r} lacks {missing}")
+    arrays = {name: np.stack([getattr(f, name) for f in faces]) for name in ARRAYS
+              if all(getattr(f, name) is not None for f in faces)}
+    for name in STACKED_ATTRS:
+        arrays[name] = np.stack([np.asarray(f.attrs[name], dtype=np.float64) for f in faces])
+    attrs = {key: [f.attrs[key] for f in faces] for key in ("scan_id", "subject", "expression")}
+    attrs["parameters"] = faces[0].attrs.get("parameters", {})
+    attrs["facegeo_version"] = __version__
+    with atomic_output(path, directory=True) as tmp:
+        _write_group(tmp, arrays, attrs)
+    return path
+
+
+def read_faces(path: str | os.PathLike, ids: list[str] | None = None) -> list[Face]:
+    """Faces from a store written by `write_faces`: all, or those with `ids`, in that order.
+
+    Each face's ``attrs`` holds ``scan_id``, ``subject``, ``expression``, ``frame`` and
+    ``nose_tip``.
+    """
+    path = Path(path)
+    group = _open_group(path, "faces store")
+    attrs = dict(group.attrs)
+    try:
+        order = list(attrs["scan_id"])
+    except KeyError:
+        raise StoreError(f"{path}: not a faces store (no scan_id attribute)") from None
+    pos = {s: k for k, s in enumerate(order)}
+    unknown = [s for s in (ids or []) if s not in pos]
+    if unknown:
+        raise StoreError(f"{path}: no scans {unknown[:5]} in the store")
+    idx = [pos[s] for s in (ids if ids is not None else order)]
+    data = {name: np.asarray(group[name][...])[idx] for name in group.array_keys()}
+    faces = []
+    for j, k in enumerate(idx):
+        meta = {"scan_id": order[k], "subject": attrs["subject"][k],
+                "expression": attrs["expression"][k]}
+        meta.update({name: data[name][j] for name in STACKED_ATTRS if name in data})
+        faces.append(Face(levels=data["levels"][j], start=data["start"][j],
+                          velocity=data["velocity"][j], length=data["length"][j],
+                          points=data["points"][j] if "points" in data else None, attrs=meta))
+    return faces
+
+
+#: Scan-table columns stored as attributes of the gathered stores.
+SCAN_COLUMNS = ("scan_id", "subject", "expression")
+
+
+def write_matrices(path: str | os.PathLike, matrices: dict[str, np.ndarray],
+                   scans: "pd.DataFrame", attrs: dict[str, Any] | None = None) -> Path:
+    """Write named (n, n) matrices and their scan table to a Zarr store, atomically.
+
+    Layout: one float64 array per matrix (e.g. ``total``, ``start``, ``velocity``,
+    ``length``); attributes ``scan_id``, ``subject``, ``expression`` (lists of str, the
+    matrix order) plus `attrs`; consolidated metadata.
+    """
+    path = Path(path)
+    n = len(scans)
+    arrays = {}
+    for name, m in matrices.items():
+        if np.shape(m) != (n, n):
+            raise StoreError(f"{path}: matrix {name!r} has shape {np.shape(m)}, "
+                             f"expected {(n, n)} for {n} scans")
+        arrays[name] = np.asarray(m, dtype=np.float64)
+    meta = {c: scans[c].astype(str).tolist() for c in SCAN_COLUMNS}
+    meta.update(attrs or {})
+    meta["facegeo_version"] = __version__
+    with atomic_output(path, directory=True) as tmp:
+        _write_group(tmp, arrays, meta)
+    return path
+
+
+def read_matrices(path: str | os.PathLike
+                  ) -> tuple[dict[str, np.ndarray], "pd.DataFrame", dict[str, Any]]:
+    """Read a store written by `write_matrices`: (matrices, scan table, other attributes)."""
+    import pandas as pd
+
+    path = Path(path)
+    group = _open_group(path, "matrix store")
+    try:
+        matrices = {k: np.asarray(group[k][...]) for k in sorted(group.array_keys())}
+        attrs = json.loads(json.dumps(dict(group.attrs)))
+    except Exception as exc:
+        raise StoreError(f"{path}: cannot read matrix store ({type(exc).__name__}: {exc})") \
+            from exc
+    missing = [c for c in SCAN_COLUMNS if c not in attrs]
+    if missing:
+        raise StoreError(f"{path}: matrix store lacks attributes {missing}")
+    scans = pd.DataFrame({c: attrs.pop(c) for c in SCAN_COLUMNS})
+    return matrices, scans, attrs

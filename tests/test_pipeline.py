@@ -99,7 +99,7 @@ def test_process_scan_writes_a_store_with_provenance(tmp_path, face_mesh):
 def test_known_nose_tip_is_used(face_mesh, reference):
     tip = np.asarray(reference.face.attrs["nose_tip"])
     given = scan_to_face(face_mesh, curve_options=OPTIONS, nose_tip=tip + [0.0, 0.0, 0.2])
-    assert given.face.attrs["nose_tip_given"]
+    assert given.face.attrs["landmarks"]["nose_tip_given"]
     np.testing.assert_allclose(given.face.attrs["nose_tip"], tip + [0.0, 0.0, 0.2])
 
 

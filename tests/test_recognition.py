@@ -4,7 +4,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from facegeo.errors import RecognitionError
+from facegeo.errors import RecognitionError, StoreError
 from facegeo.recognition import (choose_gallery, cmc_curve, equal_error_rate, evaluate,
                                  genuine_ranks, identification, identification_against_means,
                                  leave_one_out_mean_distances, roc_curve, verification,
@@ -193,7 +193,8 @@ def test_cmc_curve_and_bad_inputs():
 
 
 def test_assemble_store_roundtrip(tmp_path):
-    from facegeo.recognition import assemble_symmetric, pairs_table, read_matrices, write_matrices
+    from facegeo.recognition import assemble_symmetric, pairs_table
+    from facegeo.store import read_matrices, write_matrices
 
     ids = ["a", "b", "c", "d", "e"]
     rng = np.random.default_rng(1)
@@ -220,6 +221,6 @@ def test_assemble_store_roundtrip(tmp_path):
     pt = pairs_table(mats, scans2)
     assert len(pt) == 10 and pt["genuine"].sum() == 2
     assert pt.loc[0, "total"] == full[0, 1]
-    with pytest.raises(RecognitionError, match="shape"):
+    with pytest.raises(StoreError, match="shape"):
         write_matrices(tmp_path / "x.zarr", {"total": full[:3, :3]}, scans)
     assert not (tmp_path / "x.zarr").exists()

@@ -175,7 +175,7 @@ def test_sweep_dryrun_and_invalid_combination(tmp_path):
 
 @SLOW
 def test_same_config_twice_gives_identical_distances(tmp_path):
-    from facegeo.recognition import read_matrices
+    from facegeo.store import read_matrices
 
     stores = []
     for run in ("a", "b"):

@@ -11,13 +11,15 @@ import os
 import pandas as pd
 from snakemake.utils import validate
 
+from facegeo.dataset import SCAN_ID_PATTERN
+
 validate(config, schema="../schemas/config.schema.yaml")
 
 DATASET = config["dataset"]
 
 # Scan ids and subject labels become file names and wildcard values; facegeo.dataset allows
 # exactly these scan ids, and the data rule rejects subject labels outside this pattern.
-ID_PATTERN = r"[A-Za-z0-9][A-Za-z0-9._-]*"
+ID_PATTERN = SCAN_ID_PATTERN.pattern
 
 
 def _scan_constraint():

@@ -15,8 +15,5 @@ for path in smk.input.stores:
     by_id[face.attrs["scan_id"]] = face
 with step("gather", str(smk.output.store)):
     faces = [by_id[s] for s in scans["scan_id"]]
-    shapes = {f.velocity.shape for f in faces}
-    if len(shapes) != 1:
-        raise ValueError(f"curve stores disagree in (K, N, 3): {sorted(shapes)}")
-    write_faces(smk.output.store, faces, scans)
-print(f"{len(faces)} faces, velocity {shapes.pop()}")
+    write_faces(smk.output.store, faces)
+print(f"{len(faces)} faces, velocity {faces[0].velocity.shape}")

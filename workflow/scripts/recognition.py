@@ -6,7 +6,8 @@ from _helpers import log_to, step, write_csv, write_json
 log_to(snakemake)  # noqa: F821
 smk = snakemake  # noqa: F821
 
-from facegeo.recognition import evaluate, identification_against_means, read_matrices  # noqa: E402
+from facegeo.recognition import evaluate, identification_against_means  # noqa: E402
+from facegeo.store import read_matrices  # noqa: E402
 
 scans = pd.read_csv(smk.input.scans, dtype=str, keep_default_na=False)
 gallery = smk.params.gallery_expression
