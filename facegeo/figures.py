@@ -20,7 +20,6 @@ against each swept parameter.
 from __future__ import annotations
 
 import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -33,6 +32,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib.collections import PolyCollection  # noqa: E402
 
+from facegeo._atomic import atomic_output
 from facegeo.errors import ReportError  # noqa: E402
 
 MeshArrays = tuple[np.ndarray, np.ndarray]  # (vertices (n, 3) mm, triangles (m, 3) int)
@@ -67,19 +67,12 @@ def save(fig: plt.Figure, out: str | os.PathLike, dpi: int = 150) -> list[Path]:
         The PNG and the PDF.
     """
     stem = _stem(out)
-    stem.parent.mkdir(parents=True, exist_ok=True)
     written = []
     try:
         for ext, meta in ((".png", _PNG_META), (".pdf", _PDF_META)):
             dest = stem.with_name(stem.name + ext)
-            fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=ext, dir=dest.parent)
-            os.close(fd)
-            try:
+            with atomic_output(dest) as tmp:
                 fig.savefig(tmp, dpi=dpi, metadata=meta, format=ext[1:])
-                os.replace(tmp, dest)
-            finally:
-                if os.path.exists(tmp):
-                    os.unlink(tmp)
             written.append(dest)
     finally:
         plt.close(fig)

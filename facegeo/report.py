@@ -12,12 +12,12 @@ import base64
 import html
 import json
 import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from facegeo import __version__
+from facegeo._atomic import write_text
 from facegeo.errors import ReportError
 
 #: Columns of the headline table, in order, with their headings; the VR column is found by
@@ -154,15 +154,5 @@ def write_report(path: str | os.PathLike, summary: Mapping[str, Mapping[str, Any
     """
     text = render_report(summary, config, figures, title, notes)
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    write_text(path, text)
     return path

@@ -8,14 +8,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import shutil
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from facegeo._atomic import atomic_output
 from facegeo.errors import OutputError
 
 _WEIGHTS_HELP = ("weights of the start-point (mm), velocity (rad) and length (mm) terms of the "
@@ -111,29 +109,14 @@ def _distance(args) -> int:
     return 0
 
 
-def _prepare_dir(out: Path, marker: str) -> Path:
-    """A fresh temporary folder beside `out`; refuses to replace a folder that is neither
-    empty nor an earlier output (holding `marker`)."""
+def _check_replaceable(out: Path, marker: str) -> None:
+    """Refuse to replace a folder that is neither empty nor an earlier output (with `marker`)."""
     if out.exists():
         if not out.is_dir():
             raise OutputError(f"{out}: exists and is not a folder")
         if any(out.iterdir()) and not (out / marker).exists():
             raise OutputError(f"{out}: folder is not empty and not an earlier output "
                               f"(no {marker}); refusing to replace it")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
-    tmp.chmod(0o755)
-    return tmp
-
-
-def _commit_dir(tmp: Path, out: Path) -> None:
-    if out.exists():
-        old = out.with_name(f".{out.name}.old-{os.getpid()}")
-        os.replace(out, old)
-        os.replace(tmp, out)
-        shutil.rmtree(old, ignore_errors=True)
-    else:
-        os.replace(tmp, out)
 
 
 def _colours(values: np.ndarray) -> np.ndarray:
@@ -169,8 +152,8 @@ def _geodesic(args) -> int:
     d = geo.distance(weights)
 
     out = Path(args.out)
-    tmp = _prepare_dir(out, "geodesic.json")
-    try:
+    _check_replaceable(out, "geodesic.json")
+    with atomic_output(out, directory=True) as tmp:
         for i, (verts, tris) in enumerate(surfaces):
             write_mesh(tmp / f"surface_{i:02d}.ply", Mesh(verts, tris, name=f"surface {i}"))
         verts, tris = surfaces[0]
@@ -197,10 +180,6 @@ def _geodesic(args) -> int:
                    "deformation_max_mm": float(field.max())}
         with open(tmp / "geodesic.json", "w") as fh:
             json.dump(summary, fh, indent=2)
-        _commit_dir(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     print(f"geodesic {args.a} -> {args.b}: distance {d.total:.6g}, "
           f"{len(surfaces)} surfaces, energy {energy[0]:.6g} -> {energy[-1]:.6g} in "
           f"{len(energy) - 1} iterations; written to {out}")
