@@ -487,9 +487,12 @@ class GeodesicParams:
         return cls(**{k: v for k, v in data.items() if v is not None})
 
 
-def _resolve(params: GeodesicParams | dict | None, **overrides) -> GeodesicParams:
+def resolve_params(params: GeodesicParams | dict | None, tol_default: float | None = None,
+                   **overrides) -> GeodesicParams:
+    """`GeodesicParams` from an instance, a config mapping or None (defaults, with the
+    stopping tolerance `tol_default` when given); `overrides` that are not None win."""
     if params is None:
-        params = GeodesicParams()
+        params = GeodesicParams() if tol_default is None else GeodesicParams(tol=tol_default)
     elif isinstance(params, dict):
         params = GeodesicParams.from_mapping(params)
     elif not isinstance(params, GeodesicParams):
@@ -608,7 +611,7 @@ def geodesic(v0, v1, T: int | None = None, step: float | None = None, tol: float
     """
     from facegeo import _curve_kernels as kern
 
-    p = _resolve(params, T=T, step=step, tol=tol, max_iter=max_iter)
+    p = resolve_params(params, T=T, step=step, tol=tol, max_iter=max_iter)
     a = check_curves(v0, names[0])
     b = check_curves(v1, names[1])
     _same_shape(a, b, names[0], names[1])

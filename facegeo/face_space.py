@@ -20,12 +20,12 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
 from facegeo import curve_space as cs
-from facegeo.curve_space import CurveGeodesic, GeodesicParams
+from facegeo.curve_space import CurveGeodesic, GeodesicParams, resolve_params
 from facegeo.errors import GeometryError
 from facegeo.face import Face
 from facegeo.progress import progress
@@ -97,17 +97,6 @@ def level_step(face: Face) -> float:
         raise GeometryError(f"{_face_name(face)}: largest level must be positive, "
                             f"got {face.max_level}")
     return step
-
-
-def _params(params, tol_default: float, **overrides) -> GeodesicParams:
-    if params is None:
-        params = GeodesicParams(tol=tol_default)
-    elif isinstance(params, dict):
-        params = GeodesicParams.from_mapping(params)
-    elif not isinstance(params, GeodesicParams):
-        raise GeometryError(f"params must be a GeodesicParams or a dict, got {type(params)}")
-    over = {k: v for k, v in overrides.items() if v is not None}
-    return replace(params, **over) if over else params
 
 
 # --------------------------------------------------------------------------------------------
@@ -187,7 +176,7 @@ def distance(a: Face, b: Face, weights=DEFAULT_WEIGHTS, *, params=None, T=None, 
     """
     w = _weights(weights)
     check_compatible(a, b)
-    p = _params(params, GeodesicParams().tol, T=T, tol=tol, max_iter=max_iter)
+    p = resolve_params(params, GeodesicParams().tol, T=T, tol=tol, max_iter=max_iter)
     dc = cs.distance(a.velocity, b.velocity, params=p)
     dl = level_step(a)
     total, s, v, ln = _combine(dl, np.sum((a.start - b.start) ** 2, axis=-1), dc ** 2,
@@ -262,7 +251,7 @@ def pairwise_distances(faces: Sequence[Face], rows=None, cols=None, weights=DEFA
     for name, idx in (("rows", rows), ("cols", cols)):
         if idx.size and (idx.min() < 0 or idx.max() >= n_faces):
             raise GeometryError(f"pairwise_distances: {name} must index the {n_faces} faces")
-    p = _params(params, GeodesicParams().tol, T=T, tol=tol, max_iter=max_iter)
+    p = resolve_params(params, GeodesicParams().tol, T=T, tol=tol, max_iter=max_iter)
     if int(chunk) < 1 or int(workers) < 1:
         raise GeometryError("pairwise_distances: chunk and workers must be >= 1")
 
@@ -413,7 +402,7 @@ def geodesic(a: Face, b: Face, *, params=None, T=None, tol=None, max_iter=None) 
     FaceGeodesic
     """
     check_compatible(a, b)
-    p = _params(params, CURVE_LOG_TOL, T=T, tol=tol, max_iter=max_iter)
+    p = resolve_params(params, CURVE_LOG_TOL, T=T, tol=tol, max_iter=max_iter)
     curves = cs.geodesic(a.velocity, b.velocity, params=p,
                          names=(f"{_face_name(a)} velocity", f"{_face_name(b)} velocity"))
     return FaceGeodesic(a, b, curves)

@@ -20,7 +20,7 @@ import numpy as np
 
 from facegeo import curve_space as cs
 from facegeo import face_space as fs
-from facegeo.curve_space import GeodesicParams
+from facegeo.curve_space import GeodesicParams, resolve_params
 from facegeo.errors import GeometryError
 from facegeo.face import Face
 from facegeo.tolerances import CURVE_LOG_TOL
@@ -89,7 +89,7 @@ def variance(mu: Face, faces: Sequence[Face], weights=fs.DEFAULT_WEIGHTS, *,
              params=None) -> float:
     """``V(mu) = sum_i d_H(mu, S_i)^2`` (all curve pairs in one batched call)."""
     faces = list(faces)
-    p = fs._params(params, GeodesicParams().tol)
+    p = resolve_params(params, GeodesicParams().tol)
     w = fs._weights(weights)
     vel = np.stack([f.velocity for f in faces])
     dc = cs.distance(np.broadcast_to(mu.velocity, vel.shape), vel, params=p)
@@ -140,7 +140,7 @@ def karcher_mean(faces: Sequence[Face], weights=fs.DEFAULT_WEIGHTS, *, step: flo
     if not (0.0 < eps <= 1.0 / n + 1e-15):
         raise GeometryError(f"karcher_mean: step must lie in (0, 1/n] = (0, {1.0 / n:g}], "
                             f"got {step}")
-    p = fs._params(params, CURVE_LOG_TOL)
+    p = resolve_params(params, CURVE_LOG_TOL)
     dlam = fs.level_step(faces[0])
 
     first = faces[0]
