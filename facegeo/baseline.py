@@ -2,25 +2,38 @@
 
 For two meshes ``a`` and ``b``:
 
-1. **Coarse initialisation**: translate the centroids (or the given anchor points, e.g. nose
-   tips) onto each other and rotate the principal axes (PCA of the vertices) of ``a`` onto
-   those of ``b``. PCA fixes the axes only up to order and sign, so all 24 proper rotations
-   that map the one frame's axes onto the other's (signed permutations with determinant +1)
-   are scored by the mean closest-point distance of a vertex subsample, and the best
-   ``n_starts`` go on to ICP. An explicit initial transform (for instance from two canonical
-   frames) replaces this step.
+1. **Coarse initialisation** (`BaselineParams.init`):
+
+   - ``"canonical"`` (default): both meshes are given in the same canonical frame, built from
+     landmarks (the workflow's ``frame`` rule: nose tip at the origin, +z out of the face, +y
+     up), so ICP starts from the identity, one start per direction.
+   - ``"pca"``: meshes in arbitrary poses. Translate the centroids (or the given anchor points,
+     e.g. nose tips) onto each other and rotate the principal axes (PCA of the vertices) of
+     ``a`` onto those of ``b``. PCA fixes the axes only up to order and sign, so all 24 proper
+     rotations that map the one frame's axes onto the other's (signed permutations with
+     determinant +1) are scored by the mean closest-point distance of a vertex subsample, and
+     the best ``n_starts`` go on to ICP.
+
+   An explicit initial transform given to `align` replaces this step.
 2. **ICP**: open3d ``registration_icp`` (point-to-plane by default, or point-to-point) on a
-   deterministic subsample of at most ``max_points`` vertices, over a coarse-to-fine schedule
-   of correspondence distances (mm).
+   deterministic subsample of at most ``max_points`` vertices (fixed seed), over a
+   coarse-to-fine schedule of correspondence distances (mm).
 3. **Distance**: the symmetric mean closest-point distance between the aligned vertex sets
    (scipy ``cKDTree``), ``(mean_{x in a} min_{y in b} |x - y| + mean_{y in b} min_{x in a}
-   |x - y|) / 2``, in mm.
+   |x - y|) / 2``, in mm, over every vertex. A rigid motion keeps distances, so both halves
+   use the trees built once per mesh (`prepare`): the moved source against the target's
+   tree, the target moved back by the inverse against the source's tree.
 
-The pair distance aligns ``a`` to ``b`` and ``b`` to ``a`` and keeps the smaller result, so
+The pair distance runs ICP in both directions (``a`` onto ``b`` and ``b`` onto ``a``); the
+result with the smallest subsample estimate of the distance (`sample_score`) gives the
+distance, over every vertex. Both argument orders run the same computations, so
 ``pair_distance(a, b) == pair_distance(b, a)`` exactly, and a poor local minimum in one
-direction is repaired by the other. Every choice is deterministic (fixed subsample seed,
-fixed candidate order, ties broken by candidate index), and ICP runs on one open3d thread,
+direction is repaired by the other. Every choice is deterministic (fixed subsample seed, fixed
+candidate order, exact ties settled by the full distance), and ICP runs on one open3d thread,
 which makes its result bit-reproducible (with several threads the last bits vary).
+
+Per-mesh work (trees, subsample, normals, open3d point cloud, PCA frame) is done once by
+`prepare`; `block_distances` prepares every mesh of a block once.
 """
 
 from __future__ import annotations
@@ -36,6 +49,13 @@ from facegeo.errors import BaselineError
 from facegeo.mesh import Mesh
 
 METHODS = ("point_to_plane", "point_to_point")
+
+#: Coarse initialisations: meshes given in a common canonical frame (start from the identity),
+#: or in arbitrary poses (rank the 24 PCA axis-matching rotations).
+INITS = ("canonical", "pca")
+
+#: ICP subsample size per initialisation when `BaselineParams.max_points` is None.
+DEFAULT_MAX_POINTS = {"canonical": 1000, "pca": 2000}
 
 #: Points of the source subsample used to rank the 24 initial rotations.
 SCORE_POINTS = 300
@@ -62,17 +82,24 @@ class BaselineParams:
 
     Parameters
     ----------
+    init : {"canonical", "pca"}
+        Coarse initialisation. ``"canonical"``: both meshes are given in the same canonical
+        frame (e.g. nose tip at the origin, +z out of the face, +y up, as the workflow's
+        `frame` rule writes them), so ICP starts from the identity, one run per direction.
+        ``"pca"``: meshes in arbitrary poses; the 24 PCA axis-matching rotations are ranked
+        and the best `n_starts` refined.
     method : {"point_to_plane", "point_to_point"}
         ICP error metric.
     thresholds : sequence of float, mm
         Maximum correspondence distance of each ICP stage, coarse to fine.
     max_iterations : int
         ICP iterations per stage.
-    max_points : int
+    max_points : int or None
         Vertices used for ICP and for scoring the initial candidates (deterministic subsample);
-        the final distance uses every vertex.
+        the final distance uses every vertex. None: `DEFAULT_MAX_POINTS` of `init` (1000 for
+        ``"canonical"``, whose single start needs less; 2000 for ``"pca"``).
     n_starts : int
-        How many of the best-scoring PCA candidates are refined by ICP.
+        How many of the best-scoring PCA candidates are refined by ICP (``init="pca"`` only).
     normal_neighbours : int
         Neighbours used by open3d to estimate normals for point-to-plane ICP, when the mesh
         gives no triangles to compute vertex normals from.
@@ -80,20 +107,25 @@ class BaselineParams:
         Seed of the subsample.
     """
 
+    init: str = "canonical"
     method: str = "point_to_plane"
     thresholds: Sequence[float] = (10.0, 5.0, 2.5)
     max_iterations: int = 30
-    max_points: int = 2000
+    max_points: int | None = None
     n_starts: int = 2
     normal_neighbours: int = 20
     seed: int = 0
 
     def __post_init__(self) -> None:
+        if self.init not in INITS:
+            raise BaselineError(f"baseline.init: {self.init!r} is not one of {INITS}")
         if self.method not in METHODS:
             raise BaselineError(f"baseline.method: {self.method!r} is not one of {METHODS}")
         self.thresholds = tuple(float(t) for t in self.thresholds)
         if not self.thresholds or min(self.thresholds) <= 0:
             raise BaselineError(f"baseline.thresholds: need positive distances, got {self.thresholds}")
+        if self.max_points is None:
+            self.max_points = DEFAULT_MAX_POINTS[self.init]
         for name in ("max_iterations", "max_points", "n_starts"):
             if int(getattr(self, name)) < 1:
                 raise BaselineError(f"baseline.{name}: must be at least 1")
@@ -276,44 +308,114 @@ def icp(source: PreparedMesh, target: PreparedMesh, init: np.ndarray,
     return current
 
 
+def _inverse(matrix: np.ndarray) -> np.ndarray:
+    """Inverse of a rigid (4, 4) transform."""
+    inv = np.eye(4)
+    inv[:3, :3] = matrix[:3, :3].T
+    inv[:3, 3] = -matrix[:3, :3].T @ matrix[:3, 3]
+    return inv
+
+
+def aligned_distance(source: PreparedMesh, target: PreparedMesh, transform: np.ndarray) -> float:
+    """Symmetric mean closest-point distance between ``transform(source)`` and `target`, mm.
+
+    Uses both meshes' prebuilt trees: a rigid motion preserves distances, so the distance of a
+    target vertex to the moved source is its distance, moved back by the inverse, to the
+    source's own vertices. No tree is built per pair.
+
+    Parameters
+    ----------
+    source, target : PreparedMesh
+    transform : (4, 4) float
+        Rigid transform, source -> target.
+
+    Returns
+    -------
+    float
+        ``(mean_{x in source} min_{y in target} |Tx - y|
+        + mean_{y in target} min_{x in source} |Tx - y|) / 2``.
+    """
+    m = np.asarray(transform, dtype=np.float64)
+    st, _ = target.tree.query(_apply(m, source.vertices))
+    ts, _ = source.tree.query(_apply(_inverse(m), target.vertices))
+    return float(0.5 * (st.mean() + ts.mean()))
+
+
+def sample_score(source: PreparedMesh, target: PreparedMesh, transform: np.ndarray) -> float:
+    """`aligned_distance` estimated from the subsamples, mm: cheap, for choosing a transform.
+
+    ``(mean_{x in source sample} min_{y in target} |Tx - y|
+    + mean_{y in target sample} min_{x in source} |Tx - y|) / 2`` (every vertex as the
+    closest-point candidate, only the subsample as query points).
+    """
+    m = np.asarray(transform, dtype=np.float64)
+    st, _ = target.tree.query(_apply(m, source.sample))
+    ts, _ = source.tree.query(_apply(_inverse(m), target.sample))
+    return float(0.5 * (st.mean() + ts.mean()))
+
+
+def _starts(source: PreparedMesh, target: PreparedMesh, params: BaselineParams) -> list[np.ndarray]:
+    if params.init == "canonical":
+        return [np.eye(4)]
+    return coarse_candidates(source, target, params.n_starts)
+
+
+def _best(candidates: list[tuple[float, PreparedMesh, PreparedMesh, np.ndarray]]
+          ) -> tuple[np.ndarray, float]:
+    """The candidate of smallest sample score and its full distance (exact score ties: the
+    smallest full distance, so the choice never depends on the candidates' order)."""
+    best = min(c[0] for c in candidates)
+    finalists = [(aligned_distance(s, t, m), m) for score, s, t, m in candidates if score == best]
+    d, m = min(finalists, key=lambda f: f[0])
+    return m, d
+
+
 def align(source: PreparedMesh, target: PreparedMesh, params: BaselineParams | None = None,
           init: np.ndarray | None = None) -> tuple[np.ndarray, float]:
     """Rigidly align `source` to `target`.
+
+    Each start is refined by `icp`; the result of smallest `sample_score` is kept and its
+    full `aligned_distance` returned.
 
     Parameters
     ----------
     source, target : PreparedMesh
     params : BaselineParams, optional
+        ``params.init`` picks the starts: the identity (``"canonical"``) or the best
+        ``n_starts`` PCA candidates (``"pca"``).
     init : (4, 4) float, optional
-        Initial transform (source -> target); replaces the PCA candidates.
+        Initial transform (source -> target); replaces the starts chosen by ``params.init``.
 
     Returns
     -------
     transform : (4, 4) float
         Source -> target.
     distance : float, mm
-        Symmetric mean closest-point distance after alignment.
+        Symmetric mean closest-point distance after alignment, every vertex.
     """
     params = params or BaselineParams()
     starts = [np.asarray(init, dtype=np.float64)] if init is not None else \
-        coarse_candidates(source, target, params.n_starts)
-    best, best_d = None, np.inf
+        _starts(source, target, params)
+    candidates = []
     for start in starts:
         m = icp(source, target, start, params)
-        d = symmetric_closest_point_distance(_apply(m, source.vertices), target.vertices,
-                                             tree_b=target.tree)
-        if d < best_d:
-            best, best_d = m, d
-    return best, float(best_d)
+        candidates.append((sample_score(source, target, m), source, target, m))
+    return _best(candidates)
 
 
 def pair_distance(a: Mesh | PreparedMesh, b: Mesh | PreparedMesh,
                   params: BaselineParams | None = None) -> float:
     """Baseline distance between two meshes, mm (symmetric: the better of both directions).
 
+    ICP runs in both directions (``a`` onto ``b`` and ``b`` onto ``a``, from every start of
+    ``params.init``); of all results, the one with the smallest `sample_score` gives the
+    distance, its `aligned_distance` over every vertex. Both orders of the arguments run the
+    same computations, so ``pair_distance(a, b) == pair_distance(b, a)`` exactly.
+
     Parameters
     ----------
     a, b : Mesh or PreparedMesh
+        With ``params.init == "canonical"``, both in the same canonical frame.
     params : BaselineParams, optional
 
     Returns
@@ -324,9 +426,12 @@ def pair_distance(a: Mesh | PreparedMesh, b: Mesh | PreparedMesh,
     params = params or BaselineParams()
     pa = a if isinstance(a, PreparedMesh) else prepare(a, params)
     pb = b if isinstance(b, PreparedMesh) else prepare(b, params)
-    _, d_ab = align(pa, pb, params)
-    _, d_ba = align(pb, pa, params)
-    return min(d_ab, d_ba)
+    candidates = []
+    for source, target in ((pa, pb), (pb, pa)):
+        for start in _starts(source, target, params):
+            m = icp(source, target, start, params)
+            candidates.append((sample_score(source, target, m), source, target, m))
+    return _best(candidates)[1]
 
 
 def block_distances(rows: Sequence[Mesh | PreparedMesh], cols: Sequence[Mesh | PreparedMesh],

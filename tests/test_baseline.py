@@ -1,4 +1,5 @@
-"""ICP baseline distance: invariance to rigid motion, sensitivity to shape, symmetry."""
+"""ICP baseline distance: invariance to rigid motion (PCA init: any pose; canonical init: small
+perturbations of a canonical pose), sensitivity to shape, exact symmetry, block = pairs."""
 
 import numpy as np
 import pytest
@@ -36,7 +37,15 @@ def moved(mesh, seed, angle_deg=30.0, shift=40.0):
     return mesh.transformed(m)
 
 
-PARAMS = BaselineParams(max_points=1500)
+PARAMS = BaselineParams(init="pca", max_points=1500)
+CANONICAL = BaselineParams(init="canonical", max_points=1500)
+
+
+def test_default_init_is_canonical():
+    assert BaselineParams().init == "canonical"
+    assert BaselineParams().max_points == 1000
+    assert BaselineParams(init="pca").max_points == 2000
+    assert BaselineParams(init="pca", max_points=700).max_points == 700
 
 
 @pytest.mark.parametrize("seed", [1, 2])
@@ -68,25 +77,59 @@ def test_shape_changes_increase_distance_and_noise_floor():
     assert d_scale > d_cheek  # 15% scale moves every point, the cheek bump only one region
 
 
-def test_symmetry_and_block():
-    meshes = [face_like(), moved(face_like(nose=32.0), 1), moved(face_like(cheek=16.0), 2)]
-    ab = pair_distance(meshes[0], meshes[1], PARAMS)
-    ba = pair_distance(meshes[1], meshes[0], PARAMS)
-    assert ab == ba
+@pytest.mark.parametrize("seed", [11, 12, 13])
+def test_canonical_small_perturbation_gives_zero(seed):
+    # face_like is in a canonical-like frame (+z out of the face, +y up); a rigid motion of a
+    # few degrees and mm, as between two scans' estimated canonical frames
+    a = face_like(jitter=1.0, seed=seed)
+    b = moved(a, seed, angle_deg=4.0, shift=4.0)
+    assert symmetric_closest_point_distance(a.vertices, b.vertices) > 0.8  # really moved
+    assert pair_distance(a, b, CANONICAL) < 1e-3
+
+
+def test_canonical_starts_from_identity():
+    # a half turn is far outside what ICP from the identity recovers (PCA init recovers it,
+    # above): canonical init really trusts the given frame
+    a = face_like()
+    b = moved(a, 7, angle_deg=170.0)
+    assert pair_distance(a, b, CANONICAL) > 5.0
+
+
+def test_canonical_shape_changes_increase_distance():
+    a = face_like()
+    rng = np.random.default_rng(3)
+    noisy = Mesh(a.vertices + rng.normal(0, 0.1, a.vertices.shape), a.triangles)
+    d_noise = pair_distance(a, moved(noisy, 4, angle_deg=3.0, shift=3.0), CANONICAL)
+    d_nose = pair_distance(a, moved(face_like(nose=40.0), 6, angle_deg=3.0, shift=3.0), CANONICAL)
+    assert 0.05 < d_noise < 0.25
+    assert d_nose > 3 * d_noise
+
+
+@pytest.mark.parametrize("params", [PARAMS, CANONICAL], ids=["pca", "canonical"])
+def test_symmetry_and_block_both_inits(params):
+    small = dict(angle_deg=3.0, shift=3.0) if params.init == "canonical" else {}
+    meshes = [face_like(jitter=0.5), moved(face_like(nose=32.0, seed=1, jitter=0.5), 1, **small),
+              moved(face_like(cheek=16.0, seed=2, jitter=0.5), 2, **small)]
+    prepared = [prepare(m, params) for m in meshes]
+    for i in range(3):
+        for j in range(i + 1, 3):
+            assert pair_distance(prepared[i], prepared[j], params) == \
+                pair_distance(prepared[j], prepared[i], params)
     ids = ["s0", "s1", "s2"]
-    full = block_distances(meshes, meshes, PARAMS, ids, ids)
-    assert np.array_equal(full, full.T)
-    assert np.all(np.diag(full) == 0)
-    assert full[0, 1] == ab
-    # an off-diagonal block equals the matching part of the full matrix (determinism)
-    prepared = [prepare(m, PARAMS) for m in meshes]
-    part = block_distances(prepared[:1], prepared[1:], PARAMS, ids[:1], ids[1:])
-    assert np.array_equal(part, full[:1, 1:])
+    full = block_distances(prepared, prepared, params, ids, ids)
+    assert np.array_equal(full, full.T) and np.all(np.diag(full) == 0)
+    assert np.all(full[~np.eye(3, dtype=bool)] > 0.5)
+    # rows x cols blocks in either orientation agree with the pairs (workflow: upper blocks)
+    part = block_distances(prepared[1:], prepared[:2], params, ids[1:], ids[:2])
+    assert np.array_equal(part, full[1:, :2])
+    assert full[0, 2] == pair_distance(meshes[0], meshes[2], params)  # Mesh or PreparedMesh
 
 
 def test_bad_input():
     with pytest.raises(BaselineError, match="method"):
         BaselineParams(method="nearest")
+    with pytest.raises(BaselineError, match="init"):
+        BaselineParams(init="identity")
     with pytest.raises(BaselineError, match="thresholds"):
         BaselineParams(thresholds=(5.0, 0.0))
     tiny = Mesh(np.zeros((3, 3)), np.array([[0, 1, 2]]), name="tiny.ply")
