@@ -20,6 +20,7 @@ distance:
   block_size: 20
 
 baseline:
+  init: canonical   # ICP from the identity in the scans' canonical frames; pca: arbitrary poses
   method: point_to_plane
   block_size: 20
 

@@ -1,6 +1,7 @@
-# The baseline distance: rigid ICP then symmetric mean closest-point distance between the
-# pre-processed meshes, in blocks of rows and columns (upper triangle), gathered into one
-# matrix store.
+# The baseline distance: rigid ICP then symmetric mean closest-point distance, in blocks of rows
+# and columns (upper triangle), gathered into one matrix store. With baseline.init canonical
+# (default) the blocks read the meshes in their canonical frames (rule frame) and ICP starts
+# from the identity; with pca they read the pre-processed meshes in their own poses.
 
 
 rule baseline_block:

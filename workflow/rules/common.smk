@@ -138,9 +138,11 @@ def params_nose_tip(wildcards):
 
 
 def input_baseline_block(wildcards):
+    """The block's meshes: in their canonical frames (init canonical), else pre-processed."""
     size = config["baseline"]["block_size"]
     ids = sorted(set(block_slice(wildcards.row, size)) | set(block_slice(wildcards.col, size)))
-    return expand("results/preprocessed/{scan}.ply", scan=ids)
+    folder = "canonical" if config["baseline"]["init"] == "canonical" else "preprocessed"
+    return expand(f"results/{folder}/{{scan}}.ply", scan=ids)
 
 
 def input_baseline_blocks(wildcards):

@@ -184,6 +184,15 @@ properties:
     additionalProperties: false
     default: {}
     properties:
+      init:
+        description: >
+          Coarse initialisation. canonical: align the scans in their canonical frames
+          (results/canonical/{scan}.ply: nose tip at the origin, +z out of the face, +y up),
+          ICP from the identity; pca: the pre-processed scans in their own poses, ranking the
+          24 PCA axis-matching rotations (slower, for when the frames are not trusted).
+        type: string
+        enum: [canonical, pca]
+        default: canonical
       method:
         type: string
         enum: [point_to_plane, point_to_point]
@@ -196,12 +205,14 @@ properties:
         default: [10.0, 5.0, 2.5]
       max_iterations: {type: integer, minimum: 1, default: 30}
       max_points:
-        description: Vertices used by ICP (deterministic subsample); the distance uses all.
-        type: integer
+        description: >
+          Vertices used by ICP (deterministic subsample); the distance uses all. null: 1000
+          for init canonical, 2000 for init pca.
+        type: [integer, "null"]
         minimum: 10
-        default: 2000
+        default: null
       n_starts:
-        description: PCA initialisations refined by ICP.
+        description: PCA initialisations refined by ICP (init pca only).
         type: integer
         minimum: 1
         maximum: 24

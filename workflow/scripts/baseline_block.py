@@ -1,4 +1,8 @@
-"""baseline_block: ICP baseline distances of one block of rows x columns."""
+"""baseline_block: ICP baseline distances of one block of rows x columns.
+
+Every mesh of the block is read and prepared (trees, subsample, normals) once; the meshes are
+in their canonical frames or pre-processed poses, as baseline.init asks (input function).
+"""
 
 from pathlib import Path
 
@@ -26,4 +30,5 @@ with step("baseline distances", block):
                              row_ids=smk.params.rows, col_ids=smk.params.cols)
 save_npz(smk.output.block, rows=np.array(smk.params.rows), cols=np.array(smk.params.cols),
          total=values)
-print(f"{block}: {values.shape[0]} x {values.shape[1]} pairs")
+print(f"{block}: {values.shape[0]} x {values.shape[1]} pairs, init {params.init}, "
+      f"{params.max_points} ICP points")
