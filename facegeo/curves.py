@@ -37,9 +37,9 @@ Conventions (both methods)
 
 Valid levels
 ------------
-The curve at ``lambda`` is the loop of the level set that goes round the tip (winding once
-around the ``z`` axis). The level set may hold other, small loops that do not go round the
-tip: islands that the front from the tip has not reached yet, which appear at a saddle of the
+The curve at ``lambda`` is the loop of the level set that separates the tip's region
+(``distance < lambda``, connected to the tip) from the region beyond it that reaches the outer
+rim. The level set may hold other, small loops: islands that the front from the tip has not reached yet, which appear at a saddle of the
 distance and vanish at a local maximum. They are real (fronts that flow round the nose meet
 behind the alae; on ICT faces the first saddle lies at 23 to 28 mm, in the alar crease) and
 are dropped: the paper's curve is the one around the tip. A level is broken when the level set
@@ -83,6 +83,10 @@ AUTO_LEVEL_SAFETY = 0.95
 STRIP_HALF_WIDTH_FACTOR = 0.6
 STRIP_NEIGHBOURS = 10
 STRIP_SMOOTHING_ITERATIONS = 5
+
+#: A strip piece is the curve when at least this fraction of its vertices lie on the front
+#: (tip's region below, rim's region above); a piece round an island has about half.
+STRIP_FRONT_FRACTION = 0.9
 
 
 # --------------------------------------------------------------------------------------------
@@ -350,8 +354,8 @@ def isoline(mesh: Mesh, distance: Any, level: float, topology: MeshTopology | No
     ------
     LevelCurveError
         The level set is empty, reaches the mesh boundary, crosses a non-manifold edge, or has
-        not exactly one loop that winds once around the ``z`` axis (the tip's normal in the
-        canonical frame). Other loops (islands) are dropped.
+        not exactly one loop between the tip's region and the rim's (module docstring).
+        Other loops (islands) are dropped.
     """
     d = _check_distance(mesh, distance)
     topo = topology or MeshTopology.of(mesh)
@@ -396,23 +400,64 @@ def isoline(mesh: Mesh, distance: Any, level: float, topology: MeshTopology | No
         raise LevelCurveError(
             f"{name}: the isoline is not closed: it reaches {where} at {_fmt(pts[j])} mm "
             f"({len(open_nodes)} boundary crossings)", level=lam)
-    loops = [depth_first_order(graph, int(np.flatnonzero(labels == c)[0]), directed=False,
-                               return_predecessors=False) for c in range(n_comp)]
     if n_comp > 1:
-        around = [c for c in range(n_comp) if abs(winding_number(pts[loops[c]])) == 1]
+        # the curve is the front between the tip's region {d < lambda} and the region beyond
+        # it that reaches the rim; other loops bound islands (pockets not reached yet, or
+        # regions round other minima)
+        tip_side, rim_side = _front_sides(mesh, d, lam, topo)
+        ends = topo.edges[nodes]
+        lower = np.where(d[ends[:, 0]] < d[ends[:, 1]], ends[:, 0], ends[:, 1])
+        upper = np.where(d[ends[:, 0]] < d[ends[:, 1]], ends[:, 1], ends[:, 0])
+        front = tip_side[lower] & rim_side[upper]
+        around = np.unique(labels[front])
         if len(around) != 1:
             sizes = np.bincount(labels)
             centres = [_fmt(pts[labels == c].mean(axis=0)) for c in np.argsort(-sizes)[:4]]
             raise LevelCurveError(
-                f"{name}: the level set has {n_comp} closed loops, of which {len(around)} go "
-                f"round the tip, not one (loops centred at {', '.join(centres)} mm): a hole, "
-                f"a bump or a fold", level=lam)
-        order = loops[around[0]]
+                f"{name}: the level set has {n_comp} closed loops, of which {len(around)} "
+                f"separate the tip from the rim, not one (loops centred at "
+                f"{', '.join(centres)} mm): a hole, a bump or a fold", level=lam)
+        start = int(np.flatnonzero(labels == around[0])[0])
     else:
-        order = loops[0]
+        start = 0
+    order = depth_first_order(graph, start, directed=False, return_predecessors=False)
     nxt = np.roll(order, -1)
     tri = np.asarray(graph[order, nxt]).ravel() - 1
     return pts[order], tri
+
+
+def _front_sides(mesh: Mesh, d: np.ndarray, lam: float, topo: MeshTopology
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices of the tip's region and of the region beyond the front at level `lam`.
+
+    Returns
+    -------
+    tip_side : (n,) bool
+        Vertices with ``d < lam`` connected (by edges inside that set) to the tip, the
+        vertex of smallest `d`.
+    rim_side : (n,) bool
+        Vertices with ``d >= lam`` connected to the outer boundary (or, on a mesh without
+        one, the largest such component).
+    """
+    n = mesh.n_vertices
+    e = topo.edges
+    below = d < lam
+
+    def components(mask):
+        keep = mask[e[:, 0]] & mask[e[:, 1]]
+        g = sp.coo_matrix((np.ones(int(keep.sum())), (e[keep, 0], e[keep, 1])), shape=(n, n))
+        return connected_components(g, directed=False)[1]
+
+    low = components(below)
+    tip_side = below & (low == low[int(np.argmin(d))])
+    high = components(~below)
+    rim = (~below) & (topo.boundary_loop == topo.outer_loop) if topo.outer_loop >= 0 else None
+    if rim is not None and rim.any():
+        rim_side = (~below) & np.isin(high, np.unique(high[rim]))
+    else:
+        counts = np.bincount(high[~below], minlength=n)
+        rim_side = (~below) & (high == int(np.argmax(counts)))
+    return tip_side, rim_side
 
 
 def _fmt(p: np.ndarray) -> str:
@@ -424,7 +469,8 @@ def _fmt(p: np.ndarray) -> str:
 
 def strip_curve(mesh: Mesh, distance: Any, level: float, half_width: float,
                 n_neighbours: int = STRIP_NEIGHBOURS,
-                smoothing_iterations: int = STRIP_SMOOTHING_ITERATIONS) -> np.ndarray:
+                smoothing_iterations: int = STRIP_SMOOTHING_ITERATIONS,
+                topology: MeshTopology | None = None) -> np.ndarray:
     """The paper's level curve: a vertex strip ordered by a Euclidean MST, smoothed.
 
     Parameters
@@ -438,6 +484,8 @@ def strip_curve(mesh: Mesh, distance: Any, level: float, half_width: float,
         Neighbours per vertex in the kNN graph under the minimum spanning tree.
     smoothing_iterations : int
         Rounds of ``p_i <- (p_{i-1} + p_i + p_{i+1}) / 3``.
+    topology : MeshTopology, optional
+        Precomputed ``MeshTopology.of(mesh)``.
 
     Returns
     -------
@@ -467,16 +515,26 @@ def strip_curve(mesh: Mesh, distance: Any, level: float, half_width: float,
     knn = sp.coo_matrix((w, (rows, cols)), shape=(len(sel), len(sel))).tocsr()
     knn = knn.maximum(knn.T)
     n_comp, labels = connected_components(knn, directed=False)
+    # Keep the piece on the front between the tip's region and the rim's (as in `isoline`);
+    # a piece round an island has only one side on the front (about half its vertices).
+    tip_side, rim_side = _front_sides(mesh, d, lam, topology or MeshTopology.of(mesh))
+    on_front = (tip_side[sel] | rim_side[sel]).astype(np.float64)
+    score = np.bincount(labels, weights=on_front, minlength=n_comp) / np.bincount(labels)
+    keep_label = int(np.argmax(score))
+    if score[keep_label] < STRIP_FRONT_FRACTION:
+        off = x[(labels == keep_label) & (on_front == 0)].mean(axis=0)
+        raise LevelCurveError(
+            f"{name}: the vertex strip of half-width {half_width:.3g} mm also covers an island "
+            f"of the level set (a pocket the front has not reached yet, near {_fmt(off)} mm), "
+            f"which the paper's strip method cannot separate from the curve; use extraction "
+            f"'isoline' or a smaller max_level", level=lam)
+    if (score >= STRIP_FRONT_FRACTION).sum() > 1:
+        raise LevelCurveError(
+            f"{name}: the strip of half-width {half_width:.3g} mm falls into {n_comp} pieces in "
+            f"the {n_neighbours}-nearest-neighbour graph, more than one on the front round the "
+            f"tip; increase strip_half_width", level=lam)
     if n_comp > 1:
-        # keep the piece that goes round the tip (no angular gap of a quarter turn around z);
-        # the others are islands of the level set, as in `isoline`
-        around = [c for c in range(n_comp) if _max_angular_gap(x[labels == c]) < 0.5 * np.pi]
-        if len(around) != 1:
-            raise LevelCurveError(
-                f"{name}: the strip of half-width {half_width:.3g} mm falls into {n_comp} "
-                f"pieces in the {n_neighbours}-nearest-neighbour graph, {len(around)} of them "
-                f"round the tip; increase strip_half_width", level=lam)
-        keep = labels == around[0]
+        keep = labels == keep_label
         x = x[keep]
         knn = knn[keep][:, keep]
     tree = minimum_spanning_tree(knn)
@@ -501,12 +559,6 @@ def strip_curve(mesh: Mesh, distance: Any, level: float, half_width: float,
     for _ in range(int(smoothing_iterations)):
         p = (np.roll(p, 1, axis=0) + p + np.roll(p, -1, axis=0)) / 3.0
     return p
-
-
-def _max_angular_gap(points: np.ndarray) -> float:
-    """Largest gap, radians, between the angles of `points` around the ``z`` axis."""
-    ang = np.sort(np.arctan2(points[:, 1], points[:, 0]))
-    return float(np.max(np.diff(np.r_[ang, ang[0] + 2 * np.pi])))
 
 
 # --------------------------------------------------------------------------------------------
@@ -718,7 +770,7 @@ def extract_curves(mesh: Mesh, distance: Any, max_level: float | str, *,
             poly, _ = isoline(mesh, d, lam, topo)
         else:
             poly = strip_curve(mesh, d, lam, strip_half_width,
-                               smoothing_iterations=smoothing_iterations)
+                               smoothing_iterations=smoothing_iterations, topology=topo)
         poly, seg, frac = orient_and_start(poly, name, float(lam))
         samples[k], _ = resample_closed(poly, seg, frac, n_samples)
     edges = np.roll(samples, -1, axis=1) - samples
