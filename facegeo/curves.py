@@ -84,6 +84,12 @@ STRIP_HALF_WIDTH_FACTOR = 0.6
 STRIP_NEIGHBOURS = 10
 STRIP_SMOOTHING_ITERATIONS = 5
 
+#: The vertex nearest the nose tip (smallest distance) lies this close to the origin, mm.
+TIP_ORIGIN_TOL = 5.0
+
+#: Triangles within this distance of the tip (mm) tell which side of the mesh is outward.
+NEAR_TIP_RADIUS = 15.0
+
 #: A strip piece is the curve when at least this fraction of its vertices lie on the front
 #: (tip's region below, rim's region above); a piece round an island has about half.
 STRIP_FRONT_FRACTION = 0.9
@@ -578,14 +584,54 @@ def winding_number(points: np.ndarray) -> int:
     return int(np.rint(step.sum() / (2 * np.pi)))
 
 
-def orient_and_start(points: np.ndarray, name: str = "curve", level: float | None = None
-                     ) -> tuple[np.ndarray, int, float]:
+def isoline_orientation(mesh: Mesh, distance: np.ndarray, points: np.ndarray,
+                        triangles: np.ndarray) -> int:
+    """+1 when an isoline runs counter-clockwise round the tip seen from outside the face.
+
+    Intrinsic, so it holds where the curve folds under the nose and its ``xy`` projection does
+    not wind round the tip: walking along the curve with the outward normal up, the tip's side
+    (lower distance) must lie on the left. Outward is the side of the triangle normals that
+    faces ``+z`` near the tip (canonical frame).
+
+    Parameters
+    ----------
+    mesh : Mesh
+    distance : (n,) float, mm
+    points : (m, 3) float, mm
+        The closed polygon from `isoline`.
+    triangles : (m,) int
+        The triangle of each segment, from `isoline`.
+
+    Returns
+    -------
+    int
+        +1 or -1.
+    """
+    V, T = mesh.vertices, mesh.triangles.astype(np.int64)
+    normals = np.cross(V[T[:, 1]] - V[T[:, 0]], V[T[:, 2]] - V[T[:, 0]])
+    near = np.linalg.norm(V[T].mean(axis=1), axis=1) < NEAR_TIP_RADIUS
+    facing = normals[near][:, 2].sum() if near.any() else normals[:, 2].sum()
+    normals = normals * (1.0 if facing >= 0 else -1.0)
+    tangent = np.roll(points, -1, axis=0) - points
+    mid = points + 0.5 * tangent
+    tri = T[triangles]
+    low = tri[np.arange(len(tri)), np.argmin(distance[tri], axis=1)]
+    left = np.cross(normals[triangles], tangent)
+    score = np.einsum("ij,ij->i", left, V[low] - mid)
+    return 1 if score.sum() >= 0 else -1
+
+
+def orient_and_start(points: np.ndarray, name: str = "curve", level: float | None = None,
+                     orientation: int | None = None) -> tuple[np.ndarray, int, float]:
     """Orient a closed polygon counter-clockwise (seen from ``+z``) and find its start point.
 
     Parameters
     ----------
     points : (m, 3) float, mm
         Closed polygon (not repeated), around the ``z`` axis.
+    orientation : {+1, -1}, optional
+        The polygon's orientation if known (`isoline_orientation`); otherwise from its winding
+        number around the ``z`` axis, which must then be +-1.
 
     Returns
     -------
@@ -603,7 +649,7 @@ def orient_and_start(points: np.ndarray, name: str = "curve", level: float | Non
         The polygon does not wind once around the ``z`` axis, or never crosses ``x = 0`` with
         ``y > 0``.
     """
-    w = winding_number(points)
+    w = winding_number(points) if orientation is None else int(orientation)
     if abs(w) != 1:
         raise LevelCurveError(
             f"{name}: the curve winds {w} times around the nose tip (z axis) seen from +z, not "
@@ -749,6 +795,11 @@ def extract_curves(mesh: Mesh, distance: Any, max_level: float | str, *,
     d = _check_distance(mesh, distance)
     topo = MeshTopology.of(mesh)
     lam_max, crit = _resolve_max_level(mesh, d, topo, max_level, int(n_levels), safety)
+    tip = mesh.vertices[int(np.argmin(d))]
+    if np.linalg.norm(tip) > TIP_ORIGIN_TOL:
+        raise LevelCurveError(
+            f"{mesh.name}: the distance is smallest at {_fmt(tip)} mm, not at the origin: the "
+            f"mesh is not in the canonical frame (nose tip at the origin)")
     levels = lam_max * np.arange(1, n_levels + 1) / n_levels
     attrs: dict[str, Any] = {
         "extraction": method, "max_level": float(lam_max),
@@ -767,11 +818,13 @@ def extract_curves(mesh: Mesh, distance: Any, max_level: float | str, *,
     for k, lam in enumerate(levels):
         name = f"{mesh.name}: level {k + 1} of {n_levels} ({lam:.3f} mm)"
         if method == "isoline":
-            poly, _ = isoline(mesh, d, lam, topo)
+            poly, tris = isoline(mesh, d, lam, topo)
+            orientation = isoline_orientation(mesh, d, poly, tris)
         else:
+            orientation = None
             poly = strip_curve(mesh, d, lam, strip_half_width,
                                smoothing_iterations=smoothing_iterations, topology=topo)
-        poly, seg, frac = orient_and_start(poly, name, float(lam))
+        poly, seg, frac = orient_and_start(poly, name, float(lam), orientation)
         samples[k], _ = resample_closed(poly, seg, frac, n_samples)
     edges = np.roll(samples, -1, axis=1) - samples
     edge_len = np.linalg.norm(edges, axis=2)

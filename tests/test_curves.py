@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.spatial import Delaunay
 
-from facegeo.curves import (critical_level, extract_curves, isoline, isoline_samples,
+from facegeo.curves import (orient_and_start, critical_level, extract_curves, isoline, isoline_samples,
                             largest_valid_level, winding_number, MeshTopology)
 from facegeo.errors import FacegeoError, LevelCurveError
 from facegeo.face import Face
@@ -324,10 +324,13 @@ def test_bad_inputs(cap):
             extract_curves(mesh, d, max_level)
     with pytest.raises(LevelCurveError, match="no triangles"):
         extract_curves(Mesh(mesh.vertices, np.zeros((0, 3), int)), d, 50.0)
-    # not in the canonical frame: the curves do not go round the z axis
+    # not in the canonical frame: the tip is not at the origin
     moved = Mesh(mesh.vertices + [300.0, 0, 0], mesh.triangles)
-    with pytest.raises(LevelCurveError, match="winds 0 times"):
+    with pytest.raises(LevelCurveError, match="not in the canonical frame"):
         extract_curves(moved, d, 50.0)
+    # a strip polygon that does not wind round the z axis
+    with pytest.raises(LevelCurveError, match="winds 0 times"):
+        orient_and_start(moved.vertices[:10] * [1, 0.01, 1], "strip")
     with pytest.raises(LevelCurveError, match="empty"):
         isoline(mesh, d, 1e4)
     assert issubclass(LevelCurveError, FacegeoError)
