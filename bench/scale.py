@@ -26,7 +26,7 @@ average before and after each run is printed.
 
 Usage::
 
-    .venv/bin/python bench/scale.py                   # 20 40 80 scans (about 25 min on 2 cores)
+    .venv/bin/python bench/scale.py                   # 20 40 80 scans (~30 min on 2 shared cores)
     .venv/bin/python bench/scale.py --sizes 20 40     # a quicker check
     .venv/bin/python bench/scale.py --json scale.json # also write the numbers
 """
