@@ -81,26 +81,15 @@ def test_slurm_profile_dryrun(tmp_path):
 
 
 def tiny_folder_dataset(tmp_path):
-    """Two subjects x two expressions of a face-sized height field, as PLY + manifest."""
-    sys.path.insert(0, str(ROOT / "tests"))
-    from test_baseline import face_like, moved
+    """Two subjects x two expressions of small synthetic scans, as a user's folder + manifest."""
+    from facegeo.synth import generate_synth
 
-    from facegeo.dataset import write_manifest
-    from facegeo.io import write_mesh
-
-    rows = []
-    for s, nose in enumerate((25.0, 33.0)):
-        for e, expression in enumerate(("neutral", "smile")):
-            scan = f"p{s}_{expression}"
-            mesh = moved(face_like(nose=nose + 2 * e, nx=24, ny=28, seed=10 * s + e, jitter=1.0),
-                         10 * s + e)
-            write_mesh(tmp_path / "data" / "scans" / f"{scan}.ply", mesh)
-            rows.append({"scan_id": scan, "subject": f"p{s}", "expression": expression,
-                         "path": f"scans/{scan}.ply"})
-    write_manifest(tmp_path / "data" / "manifest.csv", rows)
+    generate_synth(tmp_path / "data", 2, ("neutral", "smile"), seed=5, n_vertices=4000,
+                   show_progress=False)
     cfg = tmp_path / "my.yaml"
     cfg.write_text(f"dataset: {{kind: folder, manifest: {tmp_path / 'data' / 'manifest.csv'}}}\n"
-                   "baseline: {max_points: 500, n_starts: 1, block_size: 4}\n")
+                   "curves: {levels: 5, points: 30}\n"
+                   "baseline: {max_points: 500, block_size: 4}\n")
     return cfg
 
 
