@@ -123,13 +123,7 @@ def transport_inplace(x, v, ginv, f):
     (``f - (v . f) / (1 + x . v) (x + v)``), then projection onto T_v C (given ginv =
     gram_inverse(v)) and rescaling to the norm f had."""
     n0 = sqnorm(f)
-    for i in range(f.shape[0]):
-        c = x[i, 0] * v[i, 0] + x[i, 1] * v[i, 1] + x[i, 2] * v[i, 2]
-        if c > -1.0 + 1e-12:
-            k = (v[i, 0] * f[i, 0] + v[i, 1] * f[i, 1] + v[i, 2] * f[i, 2]) / (1.0 + c)
-            f[i, 0] -= k * (x[i, 0] + v[i, 0])
-            f[i, 1] -= k * (x[i, 1] + v[i, 1])
-            f[i, 2] -= k * (x[i, 2] + v[i, 2])
+    sphere_transport_inplace(x, v, f)
     project_tangent_inplace(v, ginv, f)
     n1 = sqnorm(f)
     if n1 > 1e-300:
