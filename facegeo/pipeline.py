@@ -138,6 +138,8 @@ class ScanResult:
 def _step(name: str, step: str, exc: FacegeoError) -> FacegeoError:
     """Prefix `exc`'s message with the scan and the step, keeping its type and attributes."""
     message = str(exc)
+    if message.startswith(f"{name}: "):  # most messages already name the mesh
+        message = message[len(name) + 2:]
     exc.args = (f"{name}: step {step!r}: {message}",) + tuple(exc.args[1:])
     return exc
 
