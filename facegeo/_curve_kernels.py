@@ -4,6 +4,13 @@ Every kernel works on one curve ``(N, 3)`` or one path ``(T + 1, N, 3)``; the ba
 loops over curve pairs, each pair iterating until its own stopping rule fires (so pairs stop
 individually and a converged pair costs nothing more). ``fastmath`` is off: results are
 bit-reproducible. Compiled functions are cached on disk (``cache=True``).
+
+Weighted metric (method.md section 7): every kernel takes the per-sample weights ``wt``
+(N,) of ``<f, g>_w = (2 pi / N) sum_i w_i f_i . g_i`` and their inverses ``wi = 1 / wt``. The
+normal space of C is then spanned by ``b_j / w`` (the w-gradients of the closure constraint
+``int v ds = 0``), so the projections onto ``T_v C`` and onto C move a sample in inverse
+proportion to its weight. With ``wt = wi = 1`` every operation gives the same floating-point
+result as the unweighted formulas (a product or quotient by 1.0 is exact, ``sum_i 1 = N``).
 """
 
 from __future__ import annotations
@@ -25,23 +32,28 @@ STOP_PROJECTION = 3    # an interior curve could not be projected onto C (should
 
 
 @_jit
-def gram_inverse(v, out):
-    """out (3, 3) = (I - (1/N) sum_i v_i v_i^T)^-1 for a curve v (N, 3)."""
+def gram_inverse(v, wi, out):
+    """out (3, 3) = ((1/N) sum_i wi_i (I - v_i v_i^T))^-1 for a curve v (N, 3): the inverse
+    w-Gram matrix of the normal basis b_j / w (over 2 pi), wi = 1 / w (N,)."""
     n = v.shape[0]
     m00 = m01 = m02 = m11 = m12 = m22 = 0.0
+    sw = 0.0
     for i in range(n):
+        q = wi[i]
         x = v[i, 0]
         y = v[i, 1]
         z = v[i, 2]
-        m00 += x * x
-        m01 += x * y
-        m02 += x * z
-        m11 += y * y
-        m12 += y * z
-        m22 += z * z
-    a00 = 1.0 - m00 / n
-    a11 = 1.0 - m11 / n
-    a22 = 1.0 - m22 / n
+        sw += q
+        m00 += q * (x * x)
+        m01 += q * (x * y)
+        m02 += q * (x * z)
+        m11 += q * (y * y)
+        m12 += q * (y * z)
+        m22 += q * (z * z)
+    d = sw / n
+    a00 = d - m00 / n
+    a11 = d - m11 / n
+    a22 = d - m22 / n
     a01 = -m01 / n
     a02 = -m02 / n
     a12 = -m12 / n
@@ -68,8 +80,10 @@ def gram_inverse(v, out):
 
 
 @_jit
-def project_tangent_inplace(v, ginv, f):
-    """Project f (N, 3) onto T_v C in place, given ginv = gram_inverse(v)."""
+def project_tangent_inplace(v, wi, ginv, f):
+    """w-orthogonal projection of f (N, 3) onto T_v C in place, given ginv =
+    gram_inverse(v, wi): ``f - (f . v) v`` pointwise, then ``f - wi (c - (c . v) v)`` with
+    ``c`` chosen so that ``sum_i f_i = 0``."""
     n = v.shape[0]
     s0 = s1 = s2 = 0.0
     for i in range(n):
@@ -88,18 +102,19 @@ def project_tangent_inplace(v, ginv, f):
     c2 = ginv[2, 0] * s0 + ginv[2, 1] * s1 + ginv[2, 2] * s2
     for i in range(n):
         d = c0 * v[i, 0] + c1 * v[i, 1] + c2 * v[i, 2]
-        f[i, 0] -= c0 - d * v[i, 0]
-        f[i, 1] -= c1 - d * v[i, 1]
-        f[i, 2] -= c2 - d * v[i, 2]
+        q = wi[i]
+        f[i, 0] -= q * (c0 - d * v[i, 0])
+        f[i, 1] -= q * (c1 - d * v[i, 1])
+        f[i, 2] -= q * (c2 - d * v[i, 2])
 
 
 @_jit
-def sqnorm(f):
-    """<f, f> = (2 pi / N) sum_i |f_i|^2."""
+def sqnorm(f, wt):
+    """<f, f>_w = (2 pi / N) sum_i w_i |f_i|^2."""
     n = f.shape[0]
     acc = 0.0
     for i in range(n):
-        acc += f[i, 0] * f[i, 0] + f[i, 1] * f[i, 1] + f[i, 2] * f[i, 2]
+        acc += wt[i] * (f[i, 0] * f[i, 0] + f[i, 1] * f[i, 1] + f[i, 2] * f[i, 2])
     return acc * (TWO_PI / n)
 
 
@@ -117,15 +132,15 @@ def sphere_transport_inplace(x, v, f):
 
 
 @_jit
-def transport_inplace(x, v, ginv, f):
+def transport_inplace(x, v, wt, wi, ginv, f):
     """Approximate parallel transport of f (N, 3), tangent at the curve x, to T_v C in place:
     exact pointwise transport on S^2 along each sample's great circle from x_i to v_i
     (``f - (v . f) / (1 + x . v) (x + v)``), then projection onto T_v C (given ginv =
-    gram_inverse(v)) and rescaling to the norm f had."""
-    n0 = sqnorm(f)
+    gram_inverse(v, wi)) and rescaling to the w-norm f had."""
+    n0 = sqnorm(f, wt)
     sphere_transport_inplace(x, v, f)
-    project_tangent_inplace(v, ginv, f)
-    n1 = sqnorm(f)
+    project_tangent_inplace(v, wi, ginv, f)
+    n1 = sqnorm(f, wt)
     if n1 > 1e-300:
         scale = math.sqrt(n0 / n1)
     else:
@@ -191,8 +206,9 @@ def closure_error(v):
 
 
 @_jit
-def project_curve_inplace(v, tol, max_iter, ginv, u, cand):
-    """Damped Newton projection of v (N, 3, unit samples) onto C, in place.
+def project_curve_inplace(v, wi, tol, max_iter, ginv, u, cand):
+    """Damped Newton projection of v (N, 3, unit samples) onto C, in place, along the
+    w-normal directions ``b_j / w`` (wi = 1 / w).
 
     ginv (3, 3), u (N, 3), cand (N, 3) are scratch. Returns the number of steps, or -1 when
     it stalls or does not reach ``|sum v| / N <= tol`` within `max_iter` steps.
@@ -202,7 +218,7 @@ def project_curve_inplace(v, tol, max_iter, ginv, u, cand):
     for it in range(max_iter):
         if err <= tol:
             return it
-        if not gram_inverse(v, ginv):
+        if not gram_inverse(v, wi, ginv):
             return -1
         s0 = s1 = s2 = 0.0
         for i in range(n):
@@ -217,9 +233,10 @@ def project_curve_inplace(v, tol, max_iter, ginv, u, cand):
         b2 = -(ginv[2, 0] * s0 + ginv[2, 1] * s1 + ginv[2, 2] * s2)
         for i in range(n):
             d = b0 * v[i, 0] + b1 * v[i, 1] + b2 * v[i, 2]
-            u[i, 0] = b0 - d * v[i, 0]
-            u[i, 1] = b1 - d * v[i, 1]
-            u[i, 2] = b2 - d * v[i, 2]
+            q = wi[i]
+            u[i, 0] = q * (b0 - d * v[i, 0])
+            u[i, 1] = q * (b1 - d * v[i, 1])
+            u[i, 2] = q * (b2 - d * v[i, 2])
         umax = 0.0
         for i in range(n):
             a2 = u[i, 0] * u[i, 0] + u[i, 1] * u[i, 1] + u[i, 2] * u[i, 2]
@@ -247,12 +264,12 @@ def project_curve_inplace(v, tol, max_iter, ginv, u, cand):
 
 
 @_jit
-def velocities(path, vel, sq):
+def velocities(path, wt, vel, sq):
     """Discrete velocities and squared speeds of a path (T + 1, N, 3).
 
     vel[tau] = -T log_{phi_tau}(phi_{tau-1}) pointwise (tau = 1..T; vel[0] untouched), the
-    velocity at phi_tau of the great-circle arc from phi_{tau-1}; sq[tau] = ||angle||^2 (L2
-    over s) of that arc (sq[0] = 0). Returns the energy (T / 2) sum_tau sq[tau].
+    velocity at phi_tau of the great-circle arc from phi_{tau-1}; sq[tau] = ||angle||_w^2
+    (weighted L2 over s) of that arc (sq[0] = 0). Returns the energy (T / 2) sum_tau sq[tau].
     """
     t_steps = path.shape[0] - 1
     n = path.shape[1]
@@ -279,7 +296,7 @@ def velocities(path, vel, sq):
                     5.0 / 112.0 + s2 * (35.0 / 1152.0 + s2 * (63.0 / 2816.0))))))
             else:
                 theta = math.atan2(s, c)
-            acc += theta * theta
+            acc += wt[i] * (theta * theta)
             if s > 1e-300:
                 k = -t_steps * theta / s
             else:
@@ -301,7 +318,7 @@ def path_length(sq):
 
 
 @_jit
-def great_circle_init(v0, v1, path, ptol, piter, ginv, u, cand):
+def great_circle_init(v0, v1, wi, path, ptol, piter, ginv, u, cand):
     """Fill path (T + 1, N, 3) with the pointwise great-circle path from v0 to v1, each
     interior curve projected onto C. Antipodal samples (v0_i ~ -v1_i), where the great
     circle is undefined, take the direction of their nearest well-defined neighbours along
@@ -403,15 +420,20 @@ def great_circle_init(v0, v1, path, ptol, piter, ginv, u, cand):
             path[tau, i, 1] = y1 * r
             path[tau, i, 2] = y2 * r
     for tau in range(1, t_steps):
-        if project_curve_inplace(path[tau], ptol, piter, ginv, u, cand) < 0:
+        if project_curve_inplace(path[tau], wi, ptol, piter, ginv, u, cand) < 0:
             return False
     return True
 
 
 @_jit
-def straighten(path, step, momentum, tol, max_iter, max_halvings, ptol, piter,
+def straighten(path, wt, wi, step, momentum, tol, max_iter, max_halvings, ptol, piter,
                energy_out, grad_out, work):
-    """Path straightening of one path (T + 1, N, 3) in place (endpoints fixed).
+    """Path straightening of one path (T + 1, N, 3) in place (endpoints fixed), under the
+    weighted metric of C with weights wt (N,) and wi = 1 / wt.
+
+    The discrete energy is ``(T / 2) sum_tau ||angle||_w^2``; its w-gradient at a sample is
+    the jump of the velocity there (the weight multiplies both the differential and the
+    metric, so it cancels), w-projected onto ``T C``; the transports keep w-norms.
 
     energy_out (max_iter + 1,) and grad_out (max_iter + 1,) receive the energy of each
     accepted iterate and the squared gradient norm sum_tau <w_tau, w_tau> / T computed at it
@@ -443,7 +465,7 @@ def straighten(path, step, momentum, tol, max_iter, max_halvings, ptol, piter,
     for k in range(energy_out.shape[0]):
         energy_out[k] = np.nan
         grad_out[k] = np.nan
-    energy = velocities(path, vel, sq)
+    energy = velocities(path, wt, vel, sq)
     energy_out[0] = energy
     length0 = path_length(sq)
     eps = step
@@ -453,7 +475,7 @@ def straighten(path, step, momentum, tol, max_iter, max_halvings, ptol, piter,
     while True:
         # Gram inverses of every curve on the path
         for tau in range(t_steps + 1):
-            if not gram_inverse(path[tau], ginvs[tau]):
+            if not gram_inverse(path[tau], wi, ginvs[tau]):
                 return it, STOP_PROJECTION, path_length(sq), length0
         # 1-2: the covariant integral u of the velocity, written through the velocity's
         # jumps G_tau = vel_in(tau) - vel_out(tau) (the L2 gradient of the discrete energy,
@@ -471,7 +493,7 @@ def straighten(path, step, momentum, tol, max_iter, max_halvings, ptol, piter,
                 g[i, 0] = vel[tau, i, 0] - g[i, 0]
                 g[i, 1] = vel[tau, i, 1] - g[i, 1]
                 g[i, 2] = vel[tau, i, 2] - g[i, 2]
-            project_tangent_inplace(path[tau], ginvs[tau], g)
+            project_tangent_inplace(path[tau], wi, ginvs[tau], g)
         vv = scratch[0]
         vv[:, :] = 0.0
         u[0, :, :] = 0.0
@@ -481,9 +503,9 @@ def straighten(path, step, momentum, tol, max_iter, max_halvings, ptol, piter,
                     vv[i, 0] -= ut[tau - 1, i, 0]
                     vv[i, 1] -= ut[tau - 1, i, 1]
                     vv[i, 2] -= ut[tau - 1, i, 2]
-                transport_inplace(path[tau - 1], path[tau], ginvs[tau], vv)
+                transport_inplace(path[tau - 1], path[tau], wt, wi, ginvs[tau], vv)
             u[tau, :, :] = u[tau - 1]
-            transport_inplace(path[tau - 1], path[tau], ginvs[tau], u[tau])
+            transport_inplace(path[tau - 1], path[tau], wt, wi, ginvs[tau], u[tau])
             for i in range(n):
                 u[tau, i, 0] += vv[i, 0] * inv_t
                 u[tau, i, 1] += vv[i, 1] * inv_t
@@ -492,7 +514,7 @@ def straighten(path, step, momentum, tol, max_iter, max_halvings, ptol, piter,
         ut[t_steps, :, :] = u[t_steps]
         for tau in range(t_steps, 0, -1):
             ut[tau - 1, :, :] = ut[tau]
-            transport_inplace(path[tau], path[tau - 1], ginvs[tau - 1], ut[tau - 1])
+            transport_inplace(path[tau], path[tau - 1], wt, wi, ginvs[tau - 1], ut[tau - 1])
         # 4: gradient w = u - (tau / T) ut, stored in u (interior only)
         gsum = 0.0
         for tau in range(1, t_steps):
@@ -501,7 +523,7 @@ def straighten(path, step, momentum, tol, max_iter, max_halvings, ptol, piter,
                 u[tau, i, 0] -= f * ut[tau, i, 0]
                 u[tau, i, 1] -= f * ut[tau, i, 1]
                 u[tau, i, 2] -= f * ut[tau, i, 2]
-            gsum += sqnorm(u[tau])
+            gsum += sqnorm(u[tau], wt)
         gsum *= inv_t
         grad_out[it] = gsum
         if gsum <= tol:
@@ -516,8 +538,8 @@ def straighten(path, step, momentum, tol, max_iter, max_halvings, ptol, piter,
             dot = 0.0
             for tau in range(1, t_steps):
                 for i in range(n):
-                    dot -= (u[tau, i, 0] * mom[tau, i, 0] + u[tau, i, 1] * mom[tau, i, 1]
-                            + u[tau, i, 2] * mom[tau, i, 2])
+                    dot -= wt[i] * (u[tau, i, 0] * mom[tau, i, 0] + u[tau, i, 1] * mom[tau, i, 1]
+                                    + u[tau, i, 2] * mom[tau, i, 2])
             if dot > 0.0:
                 beta = k_mom / (k_mom + 3.0)
             else:
@@ -538,12 +560,12 @@ def straighten(path, step, momentum, tol, max_iter, max_halvings, ptol, piter,
             ok = True
             for tau in range(1, t_steps):
                 sphere_exp_into(path[tau], d[tau], 1.0, cand[tau])
-                if project_curve_inplace(cand[tau], ptol, piter, ginv_s, scratch[0],
+                if project_curve_inplace(cand[tau], wi, ptol, piter, ginv_s, scratch[0],
                                          scratch[1]) < 0:
                     ok = False
                     break
             if ok:
-                e_new = velocities(cand, vel_c, sq_c)
+                e_new = velocities(cand, wt, vel_c, sq_c)
                 if e_new < energy:
                     accepted = True
                     break
@@ -578,9 +600,9 @@ def straighten(path, step, momentum, tol, max_iter, max_halvings, ptol, piter,
                     mom[tau, i, 0] = k * d0
                     mom[tau, i, 1] = k * d1
                     mom[tau, i, 2] = k * d2
-                if not gram_inverse(cand[tau], ginv_s):
+                if not gram_inverse(cand[tau], wi, ginv_s):
                     return it, STOP_PROJECTION, path_length(sq), length0
-                project_tangent_inplace(cand[tau], ginv_s, mom[tau])
+                project_tangent_inplace(cand[tau], wi, ginv_s, mom[tau])
             has_mom = True
             k_mom += 1
         for tau in range(1, t_steps):
@@ -603,10 +625,11 @@ def identical(a, b):
 
 
 @_jit
-def geodesic_batch(v0, v1, t_steps, step, momentum, tol, max_iter, max_halvings, ptol, piter,
-                   store_path, init_path, paths, lengths, energies, grads, iters, status,
+def geodesic_batch(v0, v1, weights, t_steps, step, momentum, tol, max_iter, max_halvings, ptol,
+                   piter, store_path, init_path, paths, lengths, energies, grads, iters, status,
                    init_lengths):
-    """Straighten B curve pairs. v0, v1 (B, N, 3) on C. When init_path is True, paths
+    """Straighten B curve pairs. v0, v1 (B, N, 3) on C; weights (B, N) > 0 the weights of
+    each pair's metric on C (ones: the paper's). When init_path is True, paths
     (B, T + 1, N, 3) holds the starting paths; otherwise the great-circle start is built
     (into paths when store_path, into scratch otherwise)."""
     b_count = v0.shape[0]
@@ -616,7 +639,11 @@ def geodesic_batch(v0, v1, t_steps, step, momentum, tol, max_iter, max_halvings,
     ginv = np.empty((3, 3))
     sc_u = np.empty((n, 3))
     sc_c = np.empty((n, 3))
+    wi = np.empty(n)
     for b in range(b_count):
+        wt = weights[b]
+        for i in range(n):
+            wi[i] = 1.0 / wt[i]
         if store_path or init_path:
             path = paths[b]
         else:
@@ -635,12 +662,12 @@ def geodesic_batch(v0, v1, t_steps, step, momentum, tol, max_iter, max_halvings,
             init_lengths[b] = 0.0
             continue
         if not init_path:
-            if not great_circle_init(v0[b], v1[b], path, ptol, piter, ginv, sc_u, sc_c):
+            if not great_circle_init(v0[b], v1[b], wi, path, ptol, piter, ginv, sc_u, sc_c):
                 status[b] = STOP_PROJECTION
                 lengths[b] = np.nan
                 iters[b] = 0
                 continue
-        it, st, length, length0 = straighten(path, step, momentum, tol, max_iter,
+        it, st, length, length0 = straighten(path, wt, wi, step, momentum, tol, max_iter,
                                              max_halvings, ptol, piter, energies[b],
                                              grads[b], work)
         iters[b] = it

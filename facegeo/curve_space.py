@@ -13,6 +13,17 @@ Conventions
   ``theta sqrt(2 pi)``).
 - ``T_v C = {f : f_i . v_i = 0, sum_i f_i = 0}``.
 
+Weighted metric (method.md section 7, ours): every function that depends on the metric takes
+optional per-sample weights ``w`` (``(..., N)``, positive, broadcast against the curves'
+leading axes; None means ``w = 1``, the paper's metric). ``<f, g>_w = (2 pi / N) sum_i w_i f_i .
+g_i``. C itself does not change (closure is ``sum_i v_i = 0``, unweighted), but its normal space
+does: the w-gradient of the closure constraint ``int v . e_j ds`` is ``b_j / w`` (not ``b_j``),
+so the w-orthogonal projection onto ``T_v C`` removes ``sum_j c_j b_j / w`` with ``c`` solving
+``sum_k <b_j / w, b_k / w>_w c_k = <f, b_j>`` (Gram matrix ``int (I - v v^T) / w ds``), and the
+projection onto C steps along the same directions. ``w = 1`` gives the paper's formulas (and
+the same floating-point results). Scaling ``w`` by a constant scales every squared norm and
+leaves geodesics unchanged.
+
 Path straightening (`geodesic`) follows method.md section 3 with these choices (ours):
 
 - Energy and length are measured with pointwise great-circle angles:
@@ -48,6 +59,7 @@ __all__ = [
     "CurveGeodesic",
     "GeodesicParams",
     "check_curves",
+    "check_weights",
     "distance",
     "exp_map",
     "geodesic",
@@ -124,13 +136,36 @@ def check_curves(v, name: str = "v", tol: float = ON_CURVE_CHECK_TOL) -> np.ndar
 # --------------------------------------------------------------------------------------------
 # the Riemannian structure of C
 
-def inner(f, g) -> np.ndarray:
-    """L2 inner product ``<f, g> = (2 pi / N) sum_i f_i . g_i``.
+def check_weights(w, n: int, name: str = "w") -> np.ndarray | None:
+    """Per-sample weights of the metric of C as a float64 array (..., N), or None for ``w = 1``.
+
+    Raises
+    ------
+    GeometryError
+        When `w` does not end in ``N`` samples, or has an entry that is not finite and > 0.
+    """
+    if w is None:
+        return None
+    arr = np.asarray(w, dtype=np.float64)
+    if arr.ndim < 1 or arr.shape[-1] != n:
+        raise GeometryError(f"{name} must have shape (..., {n}) (one weight per sample), "
+                            f"got {arr.shape}")
+    if not (np.isfinite(arr).all() and (arr > 0).all()):
+        bad = np.flatnonzero(~(np.isfinite(arr) & (arr > 0)).ravel())[0]
+        raise GeometryError(f"{name}: weights of the metric of C must be finite and > 0 "
+                            f"(entry {bad} is {arr.ravel()[bad]!r})")
+    return arr
+
+
+def inner(f, g, w=None) -> np.ndarray:
+    """Inner product ``<f, g>_w = (2 pi / N) sum_i w_i f_i . g_i`` (``w = 1``: L2).
 
     Parameters
     ----------
     f, g : (..., N, 3) float
         Fields along curves (broadcastable).
+    w : (..., N) float, optional
+        Per-sample weights (default 1).
 
     Returns
     -------
@@ -139,12 +174,15 @@ def inner(f, g) -> np.ndarray:
     f = np.asarray(f, dtype=np.float64)
     g = np.asarray(g, dtype=np.float64)
     n = f.shape[-2]
-    return np.einsum("...ij,...ij->...", f, g) * (TWO_PI / n)
+    if w is None:
+        return np.einsum("...ij,...ij->...", f, g) * (TWO_PI / n)
+    w = check_weights(w, n)
+    return np.sum(w * np.sum(f * g, axis=-1), axis=-1) * (TWO_PI / n)
 
 
-def norm(f) -> np.ndarray:
-    """L2 norm ``sqrt(<f, f>)``, (...,) float, for fields `f` of shape (..., N, 3)."""
-    return np.sqrt(np.maximum(inner(f, f), 0.0))
+def norm(f, w=None) -> np.ndarray:
+    """Norm ``sqrt(<f, f>_w)``, (...,) float, for fields `f` of shape (..., N, 3)."""
+    return np.sqrt(np.maximum(inner(f, f, w), 0.0))
 
 
 def project_pointwise(v, f) -> np.ndarray:
@@ -165,11 +203,22 @@ def project_pointwise(v, f) -> np.ndarray:
     return f - np.sum(f * v, axis=-1, keepdims=True) * v
 
 
-def _gram(v: np.ndarray) -> np.ndarray:
+def _gram(v: np.ndarray, w: np.ndarray | None = None) -> np.ndarray:
     """``J / (2 pi) = I - (1/N) sum_i v_i v_i^T``, (..., 3, 3): the Gram matrix of the normal
-    basis ``b_j = e_j - (e_j . v) v`` divided by ``2 pi`` (exact for unit `v`)."""
+    basis ``b_j = e_j - (e_j . v) v`` divided by ``2 pi`` (exact for unit `v`). With weights:
+    ``(1/N) sum_i (I - v_i v_i^T) / w_i``, the w-Gram matrix of the w-normal basis ``b_j / w``."""
     n = v.shape[-2]
-    return np.eye(3) - np.einsum("...ij,...ik->...jk", v, v) / n
+    if w is None:
+        return np.eye(3) - np.einsum("...ij,...ik->...jk", v, v) / n
+    wi = 1.0 / w
+    return (np.sum(wi, axis=-1)[..., None, None] * np.eye(3)
+            - np.einsum("...i,...ij,...ik->...jk", wi, v, v)) / n
+
+
+def _normal_field(v: np.ndarray, c: np.ndarray, w: np.ndarray | None) -> np.ndarray:
+    """``sum_j c_j b_j / w = (c - (c . v) v) / w`` pointwise; c (..., 3)."""
+    field = project_pointwise(v, np.broadcast_to(c[..., None, :], v.shape))
+    return field if w is None else field / w[..., None]
 
 
 def _solve3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -177,13 +226,14 @@ def _solve3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.linalg.solve(a, b[..., None])[..., 0]
 
 
-def project_tangent(v, f) -> np.ndarray:
-    """Orthogonal projection of the field `f` onto the tangent space ``T_v C``.
+def project_tangent(v, f, w=None) -> np.ndarray:
+    """Orthogonal projection (for ``<., .>_w``) of the field `f` onto ``T_v C``.
 
     First ``f <- f - (f . v) v`` pointwise, then the normal part spanned by
-    ``b_j = e_j - (e_j . v) v`` is removed by solving ``sum_k <b_j, b_k> c_k = <f, b_j>``.
-    Since ``sum_j c_j b_j(s) = c - (c . v(s)) v(s)``, the correction is a constant vector
-    ``c`` projected pointwise.
+    ``b_j / w`` (``b_j = e_j - (e_j . v) v``) is removed by solving
+    ``sum_k <b_j / w, b_k / w>_w c_k = <f, b_j / w>_w = int f_j ds``. Since
+    ``sum_j c_j b_j(s) = c - (c . v(s)) v(s)``, the correction is a constant vector ``c``
+    projected pointwise and divided by ``w``. ``w = 1``: the paper's projection.
 
     Parameters
     ----------
@@ -191,6 +241,8 @@ def project_tangent(v, f) -> np.ndarray:
         A curve (unit vectors; closure is not required).
     f : (..., N, 3) float
         A field along `v`.
+    w : (..., N) float, optional
+        Per-sample weights of the metric (default 1).
 
     Returns
     -------
@@ -199,9 +251,13 @@ def project_tangent(v, f) -> np.ndarray:
     """
     v = _as_curves(v, "v")
     f = _as_curves(f, "f")
+    w = check_weights(w, v.shape[-2])
     f = project_pointwise(v, f)
-    c = _solve3(_gram(v), f.mean(axis=-2))
-    return f - project_pointwise(v, np.broadcast_to(c[..., None, :], f.shape))
+    if w is not None:
+        w = np.broadcast_to(w, np.broadcast_shapes(w.shape, f.shape[:-1]))
+        v = np.broadcast_to(v, f.shape)
+    c = _solve3(_gram(v, w), f.mean(axis=-2))
+    return f - _normal_field(v, c, w)
 
 
 def sphere_exp(x, u) -> np.ndarray:
@@ -262,7 +318,7 @@ def sphere_log(x, y) -> np.ndarray:
     return scale * d
 
 
-def parallel_transport(f, v_to, v_from=None) -> np.ndarray:
+def parallel_transport(f, v_to, v_from=None, w=None) -> np.ndarray:
     """Approximate parallel transport of tangent vectors of C (method.md section 3).
 
     With `v_from`, each sample is first transported exactly along its great circle on S^2
@@ -278,11 +334,13 @@ def parallel_transport(f, v_to, v_from=None) -> np.ndarray:
         The curves to transport to.
     v_from : (..., N, 3) float, optional
         The curves `f` is tangent at (not antipodal to `v_to` at any sample).
+    w : (..., N) float, optional
+        Per-sample weights of the metric (projection and norms; default 1).
 
     Returns
     -------
     (..., N, 3) float
-        Vectors of ``T_{v_to} C`` with the norm of `f` (0 where the projection vanishes).
+        Vectors of ``T_{v_to} C`` with the w-norm of `f` (0 where the projection vanishes).
     """
     f = _as_curves(f, "f")
     v_to = np.asarray(v_to, dtype=np.float64)
@@ -292,16 +350,16 @@ def parallel_transport(f, v_to, v_from=None) -> np.ndarray:
         c = np.sum(x * v_to, axis=-1, keepdims=True)
         k = np.sum(v_to * f, axis=-1, keepdims=True) / np.maximum(1.0 + c, 1e-12)
         g = f - k * (x + v_to)
-    g = project_tangent(v_to, g)
-    n0 = norm(f)
-    n1 = norm(g)
+    g = project_tangent(v_to, g, w)
+    n0 = norm(f, w)
+    n1 = norm(g, w)
     with np.errstate(invalid="ignore", divide="ignore"):
         scale = np.where(n1 > 1e-300, n0 / np.where(n1 > 1e-300, n1, 1.0), 0.0)
     return g * scale[..., None, None]
 
 
 def project_to_curves(v, tol: float = CLOSURE_TOL, max_iter: int = 100,
-                      name: str = "v") -> np.ndarray:
+                      name: str = "v", w=None) -> np.ndarray:
     """Project samples of ``(S^2)^N`` onto the closed-curve space C (damped Newton).
 
     Repeat: ``rho = (1/N) sum_i v_i``; solve ``J beta = -rho`` with the Gram matrix of the
@@ -319,6 +377,9 @@ def project_to_curves(v, tol: float = CLOSURE_TOL, max_iter: int = 100,
         Most Newton steps.
     name : str
         Name of the array, for error messages.
+    w : (..., N) float, optional
+        Per-sample weights of the metric: the Newton steps go along the w-normal directions
+        ``b_j / w`` (default 1: along ``b_j``).
 
     Returns
     -------
@@ -338,19 +399,23 @@ def project_to_curves(v, tol: float = CLOSURE_TOL, max_iter: int = 100,
     if (lengths <= 1e-300).any():
         raise GeometryError(f"{name} has zero-length velocity samples")
     flat = (arr / lengths).reshape(-1, n, 3).copy()
+    wflat = check_weights(w, n, f"{name} weights")
+    if wflat is not None:
+        wflat = np.broadcast_to(wflat, shape[:-1]).reshape(-1, n)
     err = np.linalg.norm(flat.mean(axis=1), axis=-1)
     active = np.flatnonzero(err > tol)
     for _ in range(max_iter):
         if active.size == 0:
             break
         va = flat[active]
+        wa = None if wflat is None else wflat[active]
         rho = va.mean(axis=1)
         try:
-            beta = -_solve3(_gram(va), rho)
+            beta = -_solve3(_gram(va, wa), rho)
         except np.linalg.LinAlgError:
             raise GeometryError(f"{name}: a curve has all samples along one direction and "
                                 "cannot be closed") from None
-        u = project_pointwise(va, np.broadcast_to(beta[:, None, :], va.shape))
+        u = _normal_field(va, beta, wa)
         e0 = err[active]
         alpha = np.ones(active.size)
         out = va.copy()
@@ -386,14 +451,16 @@ def project_to_curves(v, tol: float = CLOSURE_TOL, max_iter: int = 100,
 # --------------------------------------------------------------------------------------------
 # paths, geodesics
 
-def path_length(path) -> np.ndarray:
-    """Length of discrete paths ``sum_tau || angle(phi_{tau-1}, phi_tau) ||`` (pointwise
-    great-circle angles, L2 norm over ``s``).
+def path_length(path, w=None) -> np.ndarray:
+    """Length of discrete paths ``sum_tau || angle(phi_{tau-1}, phi_tau) ||_w`` (pointwise
+    great-circle angles, weighted L2 norm over ``s``).
 
     Parameters
     ----------
     path : (..., T + 1, N, 3) float
         Paths in C.
+    w : (..., N) float, optional
+        Per-sample weights (default 1).
 
     Returns
     -------
@@ -403,10 +470,12 @@ def path_length(path) -> np.ndarray:
     path = _as_curves(path, "path")
     ang = sphere_angle(path[..., :-1, :, :], path[..., 1:, :, :])
     n = path.shape[-2]
-    return np.sqrt(np.sum(ang * ang, axis=-1) * (TWO_PI / n)).sum(axis=-1)
+    w = check_weights(w, n)
+    sq = ang * ang if w is None else w[..., None, :] * (ang * ang)
+    return np.sqrt(np.sum(sq, axis=-1) * (TWO_PI / n)).sum(axis=-1)
 
 
-def path_energy(path) -> np.ndarray:
+def path_energy(path, w=None) -> np.ndarray:
     """Energy ``(T / 2) sum_tau || angle(phi_{tau-1}, phi_tau) ||^2`` of discrete paths
     (the discretisation of ``E = 1/2 int <phi', phi'> dt``; ``E >= length^2 / 2`` with equality
     at constant speed), (...,) float, for `path` of shape (..., T + 1, N, 3)."""
@@ -414,7 +483,9 @@ def path_energy(path) -> np.ndarray:
     t_steps = path.shape[-3] - 1
     ang = sphere_angle(path[..., :-1, :, :], path[..., 1:, :, :])
     n = path.shape[-2]
-    return 0.5 * t_steps * (np.sum(ang * ang, axis=(-1, -2)) * (TWO_PI / n))
+    w = check_weights(w, n)
+    sq = ang * ang if w is None else w[..., None, :] * (ang * ang)
+    return 0.5 * t_steps * (np.sum(sq, axis=(-1, -2)) * (TWO_PI / n))
 
 
 @dataclass(frozen=True)
@@ -531,6 +602,8 @@ class CurveGeodesic:
     initial_length : (...,) float
         Length of the (great-circle or given) starting path.
     params : GeodesicParams
+    weights : (..., N) float or None
+        The per-sample weights of the metric used (None: ``w = 1``, the paper's).
     """
 
     length: np.ndarray
@@ -542,6 +615,7 @@ class CurveGeodesic:
     converged: np.ndarray
     initial_length: np.ndarray
     params: GeodesicParams
+    weights: np.ndarray | None = None
 
     def shooting_vector(self) -> np.ndarray:
         """The inverse exponential ``log_{v0}(v1)``: initial velocity of the straightened
@@ -549,17 +623,19 @@ class CurveGeodesic:
         if self.path is None:
             raise GeometryError("shooting_vector needs the path: call geodesic with "
                                 "store_path=True")
-        return shooting_vector(self.path, self.length)
+        return shooting_vector(self.path, self.length, self.weights)
 
 
-def shooting_vector(path, length=None) -> np.ndarray:
-    """Initial velocity of discrete paths: ``T log_{phi_0}(phi_1)`` pointwise, projected onto
-    ``T_{phi_0} C`` and rescaled to norm `length` (default: the path's length).
+def shooting_vector(path, length=None, w=None) -> np.ndarray:
+    """Initial velocity of discrete paths: ``T log_{phi_0}(phi_1)`` pointwise, w-projected
+    onto ``T_{phi_0} C`` and rescaled to w-norm `length` (default: the path's length).
 
     Parameters
     ----------
     path : (..., T + 1, N, 3) float
     length : (...,) float, optional
+    w : (..., N) float, optional
+        Per-sample weights of the metric (default 1).
 
     Returns
     -------
@@ -568,12 +644,12 @@ def shooting_vector(path, length=None) -> np.ndarray:
     """
     path = _as_curves(path, "path")
     if length is None:
-        length = path_length(path)
+        length = path_length(path, w)
     length = np.asarray(length, dtype=np.float64)
     t_steps = path.shape[-3] - 1
     v0 = path[..., 0, :, :]
-    f = project_tangent(v0, t_steps * sphere_log(v0, path[..., 1, :, :]))
-    nf = norm(f)
+    f = project_tangent(v0, t_steps * sphere_log(v0, path[..., 1, :, :]), w)
+    nf = norm(f, w)
     with np.errstate(invalid="ignore", divide="ignore"):
         scale = np.where(nf > 1e-300, length / np.where(nf > 1e-300, nf, 1.0), 0.0)
     return f * scale[..., None, None]
@@ -581,7 +657,8 @@ def shooting_vector(path, length=None) -> np.ndarray:
 
 def geodesic(v0, v1, T: int | None = None, step: float | None = None, tol: float | None = None,
              max_iter: int | None = None, *, params: GeodesicParams | dict | None = None,
-             initial_path=None, store_path: bool = True, names=("v0", "v1")) -> CurveGeodesic:
+             initial_path=None, store_path: bool = True, names=("v0", "v1"),
+             w=None) -> CurveGeodesic:
     """Geodesics in C between curve pairs by path straightening (method.md section 3).
 
     Each pair starts from the pointwise great-circle path (projected onto C; antipodal
@@ -604,6 +681,10 @@ def geodesic(v0, v1, T: int | None = None, step: float | None = None, tol: float
         Keep the paths (memory ``B (T + 1) N 3`` doubles); set False for distances only.
     names : (str, str)
         Array names for error messages.
+    w : (..., N) float, optional
+        Per-sample weights of the metric of C (``<f, g>_w``), broadcast against the pairs'
+        leading shape; default 1 (the paper's metric). Energy, gradient, projections and
+        transports all use it.
 
     Returns
     -------
@@ -617,9 +698,18 @@ def geodesic(v0, v1, T: int | None = None, step: float | None = None, tol: float
     _same_shape(a, b, names[0], names[1])
     lead = a.shape[:-2]
     n = a.shape[-2]
-    a = project_to_curves(a, tol=p.projection_tol, name=names[0]).reshape(-1, n, 3)
-    b = project_to_curves(b, tol=p.projection_tol, name=names[1]).reshape(-1, n, 3)
+    wts = check_weights(w, n, f"{names[0]}/{names[1]} metric weights")
+    if wts is not None:
+        try:
+            wts = np.broadcast_to(wts, lead + (n,))
+        except ValueError:
+            raise GeometryError(f"metric weights of shape {wts.shape} do not broadcast to the "
+                                f"pairs' shape {lead + (n,)}") from None
+    a = project_to_curves(a, tol=p.projection_tol, name=names[0], w=wts).reshape(-1, n, 3)
+    b = project_to_curves(b, tol=p.projection_tol, name=names[1], w=wts).reshape(-1, n, 3)
     count = a.shape[0]
+    kw = (np.ones((count, n)) if wts is None
+          else np.ascontiguousarray(wts.reshape(count, n), dtype=np.float64))
     t_steps = int(p.T)
     use_init = initial_path is not None
     if use_init:
@@ -634,8 +724,9 @@ def geodesic(v0, v1, T: int | None = None, step: float | None = None, tol: float
                                     f"curves differ from {nm}")
         init[:, 0] = a
         init[:, t_steps] = b
-        init[:, 1:t_steps] = project_to_curves(init[:, 1:t_steps], tol=p.projection_tol,
-                                               name="initial_path")
+        init[:, 1:t_steps] = project_to_curves(
+            init[:, 1:t_steps], tol=p.projection_tol, name="initial_path",
+            w=None if wts is None else kw[:, None, :])
         paths = init
     elif store_path:
         paths = np.empty((count, t_steps + 1, n, 3))
@@ -649,7 +740,7 @@ def geodesic(v0, v1, T: int | None = None, step: float | None = None, tol: float
     iters = np.zeros(count, dtype=np.int64)
     status = np.zeros(count, dtype=np.int64)
     if count:
-        kern.geodesic_batch(a, b, t_steps, float(p.step), bool(p.momentum), float(p.tol),
+        kern.geodesic_batch(a, b, kw, t_steps, float(p.step), bool(p.momentum), float(p.tol),
                             int(p.max_iter),
                             int(p.max_halvings), float(p.projection_tol),
                             int(p.projection_max_iter), bool(store_path), use_init, paths,
@@ -668,23 +759,24 @@ def geodesic(v0, v1, T: int | None = None, step: float | None = None, tol: float
         status=status.reshape(lead),
         converged=(status <= kern.STOP_ENERGY).reshape(lead),
         initial_length=init_lengths.reshape(lead),
-        params=p)
+        params=p,
+        weights=None if wts is None else np.array(wts))
 
 
 def distance(v0, v1, T: int | None = None, step: float | None = None, tol: float | None = None,
-             max_iter: int | None = None, *, params: GeodesicParams | dict | None = None
-             ) -> np.ndarray:
+             max_iter: int | None = None, *, params: GeodesicParams | dict | None = None,
+             w=None) -> np.ndarray:
     """Geodesic distances ``d_C(v0, v1)``, (...,) float, without keeping the paths.
 
-    Same parameters as `geodesic`.
+    Same parameters as `geodesic` (`w`: per-sample weights of the metric).
     """
     return geodesic(v0, v1, T=T, step=step, tol=tol, max_iter=max_iter, params=params,
-                    store_path=False).length
+                    store_path=False, w=w).length
 
 
 def log_map(v0, v1, T: int | None = None, step: float | None = None, tol: float | None = None,
-            max_iter: int | None = None, *, params: GeodesicParams | dict | None = None
-            ) -> np.ndarray:
+            max_iter: int | None = None, *, params: GeodesicParams | dict | None = None,
+            w=None) -> np.ndarray:
     """Inverse exponential map of C: the shooting vector from `v0` towards `v1`, (..., N, 3).
 
     The initial velocity of the straightened path, of norm ``d_C(v0, v1)``. The path is
@@ -694,26 +786,27 @@ def log_map(v0, v1, T: int | None = None, step: float | None = None, tol: float 
     if tol is None and not (isinstance(params, dict) and "tol" in params):
         tol = CURVE_LOG_TOL if not isinstance(params, GeodesicParams) else params.tol
     return geodesic(v0, v1, T=T, step=step, tol=tol, max_iter=max_iter,
-                    params=params).shooting_vector()
+                    params=params, w=w).shooting_vector()
 
 
-def _constrained_step(x: np.ndarray, a: np.ndarray, tol: float, max_iter: int = 60
-                      ) -> np.ndarray:
-    """``exp_x(a + sum_j c_j b_j(x))`` pointwise, with ``c`` (..., 3) chosen so that the
+def _constrained_step(x: np.ndarray, a: np.ndarray, tol: float, max_iter: int = 60,
+                      w: np.ndarray | None = None) -> np.ndarray:
+    """``exp_x(a + sum_j c_j b_j(x) / w)`` pointwise, with ``c`` (..., 3) chosen so that the
     result is closed: one step of the discrete geodesic equation of C (the normal force of
-    the closure constraint acts along ``b_j`` at the base curve `x`, as in SHAKE)."""
-    ginv = np.linalg.inv(_gram(x))
+    the closure constraint acts along the w-normal directions ``b_j / w`` at the base curve
+    `x`, as in SHAKE)."""
+    ginv = np.linalg.inv(_gram(x, w))
     c = np.zeros(x.shape[:-2] + (3,))
     for _ in range(max_iter):
-        y = sphere_exp(x, a + project_pointwise(x, np.broadcast_to(c[..., None, :], x.shape)))
+        y = sphere_exp(x, a + _normal_field(x, c, w))
         rho = y.mean(axis=-2)
         if np.linalg.norm(rho, axis=-1).max(initial=0.0) <= tol:
             return y
         c = c - np.einsum("...jk,...k->...j", ginv, rho)
-    return project_to_curves(y, tol=tol, name="exp_map step")
+    return project_to_curves(y, tol=tol, name="exp_map step", w=w)
 
 
-def exp_map(v, f, n_steps: int = 20, tol: float = CLOSURE_TOL) -> np.ndarray:
+def exp_map(v, f, n_steps: int = 20, tol: float = CLOSURE_TOL, w=None) -> np.ndarray:
     """Exponential map of C by small projected steps: the curve reached at time 1 along the
     geodesic from `v` with initial velocity `f`.
 
@@ -735,6 +828,9 @@ def exp_map(v, f, n_steps: int = 20, tol: float = CLOSURE_TOL) -> np.ndarray:
         Number of steps.
     tol : float
         Closure tolerance ``|sum v| / N`` of each step.
+    w : (..., N) float, optional
+        Per-sample weights of the metric (default 1): the normal corrections are
+        w-normal, so the curve follows the geodesic of ``<., .>_w``.
 
     Returns
     -------
@@ -746,11 +842,14 @@ def exp_map(v, f, n_steps: int = 20, tol: float = CLOSURE_TOL) -> np.ndarray:
     _same_shape(v, f, "v", "f")
     if int(n_steps) != n_steps or n_steps < 1:
         raise GeometryError(f"exp_map: n_steps must be a positive integer, got {n_steps}")
-    v = project_to_curves(v, tol=tol)
-    f = project_tangent(v, f)
+    w = check_weights(w, v.shape[-2])
+    if w is not None:
+        w = np.broadcast_to(w, v.shape[:-1])
+    v = project_to_curves(v, tol=tol, w=w)
+    f = project_tangent(v, f, w)
     prev = v
-    cur = _constrained_step(v, f / n_steps, tol)
+    cur = _constrained_step(v, f / n_steps, tol, w=w)
     for _ in range(int(n_steps) - 1):
-        nxt = _constrained_step(cur, -sphere_log(cur, prev), tol)
+        nxt = _constrained_step(cur, -sphere_log(cur, prev), tol, w=w)
         prev, cur = cur, nxt
     return cur

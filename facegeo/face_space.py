@@ -12,6 +12,21 @@ distance is in mm^3 for the start and length terms and mm rad^2 for the velocity
 paper weighs them equally (``weights = (1, 1, 1)``), the weights are parameters here and every
 result records the ones used.
 
+A `FaceMetric` generalises this product metric (method.md section 7, ours): per-level weights
+``a_k, b_k, c_k >= 0`` of the three parts, per-(level, sample) weights ``w_k(s) > 0`` of the
+metric of C (``<f, g>_w = int w f . g ds``, with ``s = 0`` at the start point on the
+symmetry plane, forehead side), and a per-part scale ``sigma`` (the unit each part is
+measured in):
+
+    d_H^2 = sum_part W_part / sigma_part^2 * part^2,
+    start^2 = sum_k dlambda a_k |p_a - p_b|^2,  velocity^2 = sum_k dlambda b_k d_{C,w_k}^2,
+    length^2 = sum_k dlambda c_k (l_a - l_b)^2,
+
+with ``W = weights`` (the three numbers above). Proposition 1 still gives the geodesic (the
+metric is a product over levels and parts), with each level's curve geodesic taken under its
+own ``w_k``. The paper's metric is ``FaceMetric.paper(K, N)``: every weight 1, no scale; with it
+every number is the same as without a metric.
+
 Pure numpy: arrays in, arrays out. No I/O, mesh or workflow code.
 """
 
@@ -20,7 +35,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -34,6 +49,7 @@ from facegeo.tolerances import CURVE_LOG_TOL
 __all__ = [
     "DEFAULT_WEIGHTS",
     "Face",
+    "FaceMetric",
     "FaceDistance",
     "FaceGeodesic",
     "PairwiseDistances",
@@ -44,6 +60,7 @@ __all__ = [
     "geodesic",
     "level_step",
     "pairwise_distances",
+    "resolve_metric",
     "surfaces_along",
 ]
 
@@ -71,6 +88,115 @@ def _weights(weights) -> tuple[float, float, float]:
         raise GeometryError(f"weights must be three finite numbers >= 0 (start, velocity, "
                             f"length), got {weights!r}")
     return w
+
+
+PARTS = ("start", "velocity", "length")
+
+
+@dataclass(frozen=True, eq=False)
+class FaceMetric:
+    """A Riemannian metric on H with weights over levels, curve samples and parts.
+
+    Attributes
+    ----------
+    weights : (3,) float
+        ``W``: weights of the start (mm), velocity (rad) and length (mm) parts in the total
+        (today's ``distance.weights``), >= 0.
+    level : (3, K) float
+        ``a_k, b_k, c_k``: per-level weights of the three parts, >= 0.
+    arc : (K, N) float or None
+        ``w_k(s_i)``: per-sample weights of the metric of C at each level, > 0; None: 1.
+    scale : (3,) float
+        ``sigma``: each part is divided by its scale before weighting (for instance its spread
+        over impostor pairs of a training set), > 0.
+    name : str
+        A label (``paper``, ``fitted``, ...).
+    info : dict
+        Provenance (training set, criterion, ...), JSON-ready; not used in computations.
+    """
+
+    weights: tuple[float, float, float]
+    level: np.ndarray
+    arc: np.ndarray | None = None
+    scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    name: str = "custom"
+    info: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "weights", _weights(self.weights))
+        level = np.array(self.level, dtype=np.float64)
+        if level.ndim != 2 or level.shape[0] != 3 or level.shape[1] < 1:
+            raise GeometryError(f"metric {self.name!r}: level weights must have shape (3, K), "
+                                f"got {level.shape}")
+        if not (np.isfinite(level).all() and (level >= 0).all()):
+            raise GeometryError(f"metric {self.name!r}: level weights must be finite and >= 0")
+        level.setflags(write=False)
+        object.__setattr__(self, "level", level)
+        if self.arc is not None:
+            arc = np.array(self.arc, dtype=np.float64)
+            if arc.ndim != 2 or arc.shape[0] != level.shape[1] or arc.shape[1] < 3:
+                raise GeometryError(f"metric {self.name!r}: arc weights must have shape "
+                                    f"(K, N) = ({level.shape[1]}, N), got {arc.shape}")
+            cs.check_weights(arc, arc.shape[1], f"metric {self.name!r} arc weights")
+            arc.setflags(write=False)
+            object.__setattr__(self, "arc", arc)
+        try:
+            scale = tuple(float(x) for x in self.scale)
+        except TypeError:
+            raise GeometryError(f"metric {self.name!r}: scale must be three numbers") from None
+        if len(scale) != 3 or not all(math.isfinite(x) and x > 0 for x in scale):
+            raise GeometryError(f"metric {self.name!r}: scale must be three finite numbers > 0, "
+                                f"got {self.scale!r}")
+        object.__setattr__(self, "scale", scale)
+
+    @classmethod
+    def paper(cls, n_levels: int, n_samples: int | None = None,
+              weights=DEFAULT_WEIGHTS) -> FaceMetric:
+        """The paper's metric (every level and sample weighted 1, no scale), with the three
+        part weights `weights`."""
+        return cls(weights=weights, level=np.ones((3, int(n_levels))), arc=None,
+                   name="paper")
+
+    @property
+    def n_levels(self) -> int:
+        return int(self.level.shape[1])
+
+    @property
+    def n_samples(self) -> int | None:
+        return None if self.arc is None else int(self.arc.shape[1])
+
+    def coefficients(self) -> np.ndarray:
+        """``W_part level_part,k / sigma_part^2``, (3, K): the factor of each level's squared
+        part (times ``dlambda``) in ``d_H^2``."""
+        return (np.asarray(self.weights)[:, None] * self.level
+                / np.asarray(self.scale)[:, None] ** 2)
+
+    def check(self, n_levels: int, n_samples: int, name: str = "faces") -> None:
+        """Raise `GeometryError` unless the metric fits faces with ``K`` levels, ``N`` samples."""
+        if self.n_levels != n_levels or (self.arc is not None and self.n_samples != n_samples):
+            raise GeometryError(
+                f"metric {self.name!r} is for K x N = {self.n_levels} x "
+                f"{self.n_samples if self.arc is not None else 'any'}, but {name} have "
+                f"{n_levels} x {n_samples}")
+
+    def as_dict(self) -> dict:
+        """JSON-ready description (the file format of `facegeo.metric` builds on it)."""
+        return {"name": self.name,
+                "weights": dict(zip(PARTS, self.weights)),
+                "scale": dict(zip(PARTS, self.scale)),
+                "level": {p: [float(x) for x in self.level[i]] for i, p in enumerate(PARTS)},
+                "arc": None if self.arc is None else [[float(x) for x in row]
+                                                      for row in self.arc],
+                "info": self.info}
+
+
+def resolve_metric(weights, n_levels: int, n_samples: int, name: str = "faces") -> FaceMetric:
+    """A `FaceMetric` from a metric (checked against ``K`` and ``N``) or three part weights
+    (the paper's metric with those weights)."""
+    if isinstance(weights, FaceMetric):
+        weights.check(n_levels, n_samples, name)
+        return weights
+    return FaceMetric.paper(n_levels, n_samples, weights)
 
 
 def check_compatible(a: Face, b: Face, name_a: str | None = None,
@@ -109,17 +235,23 @@ class FaceDistance:
     Attributes
     ----------
     total : float
-        ``sqrt(w_p start^2 + w_v velocity^2 + w_l length^2)``.
+        ``sqrt(W_p start^2 / sigma_p^2 + W_v velocity^2 / sigma_v^2 + W_l length^2 /
+        sigma_l^2)`` (``sigma = 1`` for the paper's metric).
     start : float
-        ``sqrt(sum_k dlambda |p_a - p_b|^2)``, mm^(3/2) (start points in mm).
+        ``sqrt(sum_k dlambda a_k |p_a - p_b|^2)``, mm^(3/2) (start points in mm; ``a_k = 1``
+        for the paper's metric).
     velocity : float
-        ``sqrt(sum_k dlambda d_C^2)``, mm^(1/2) rad (curve shapes in radians).
+        ``sqrt(sum_k dlambda b_k d_C^2)``, mm^(1/2) rad (curve shapes in radians; ``d_C``
+        under the level's weights ``w_k(s)``).
     length : float
-        ``sqrt(sum_k dlambda (l_a - l_b)^2)``, mm^(3/2) (lengths in mm).
+        ``sqrt(sum_k dlambda c_k (l_a - l_b)^2)``, mm^(3/2) (lengths in mm).
     weights : (float, float, float)
-        ``(w_p, w_v, w_l)`` used for `total`.
+        ``(W_p, W_v, W_l)`` used for `total`.
     curve_distances : (K,) float
-        ``d_C`` at each level, radians (``sqrt(2 pi)`` scale).
+        ``d_C`` at each level, radians (``sqrt(2 pi)`` scale); NaN at levels whose velocity
+        weight ``b_k`` is 0 (not computed).
+    metric : str
+        Name of the metric (``paper`` for three part weights).
     """
 
     total: float
@@ -128,6 +260,7 @@ class FaceDistance:
     length: float
     weights: tuple[float, float, float]
     curve_distances: np.ndarray
+    metric: str = "paper"
 
     def as_dict(self) -> dict:
         """JSON-ready dict (units named)."""
@@ -135,19 +268,39 @@ class FaceDistance:
                 "length": self.length, "weights": {"start": self.weights[0],
                                                    "velocity": self.weights[1],
                                                    "length": self.weights[2]},
+                "metric": self.metric,
                 "units": {"start": "mm", "velocity": "rad", "length": "mm",
                           "level_step": "mm"},
-                "curve_distances": [float(x) for x in self.curve_distances]}
+                "curve_distances": [float(x) if math.isfinite(x) else None
+                                    for x in self.curve_distances]}
 
 
-def _combine(dl: float, dp2: np.ndarray, dc2: np.ndarray, dlen2: np.ndarray, weights):
+def _combine(dl: float, dp2: np.ndarray, dc2: np.ndarray, dlen2: np.ndarray,
+             metric: FaceMetric):
     """Sum over the last (level) axis; returns total, start, velocity, length parts."""
-    wp, wv, wl = weights
-    s2 = dl * dp2.sum(axis=-1)
-    v2 = dl * dc2.sum(axis=-1)
-    l2 = dl * dlen2.sum(axis=-1)
-    total = np.sqrt(wp * s2 + wv * v2 + wl * l2)
+    lv = metric.level
+    wp, wv, wl = metric.weights
+    sp, sv, sl = metric.scale
+    s2 = dl * (lv[0] * dp2).sum(axis=-1)
+    v2 = dl * (lv[1] * np.where(lv[1] > 0, dc2, 0.0)).sum(axis=-1)
+    l2 = dl * (lv[2] * dlen2).sum(axis=-1)
+    total = np.sqrt(wp / (sp * sp) * s2 + wv / (sv * sv) * v2 + wl / (sl * sl) * l2)
     return total, np.sqrt(s2), np.sqrt(v2), np.sqrt(l2)
+
+
+def _curve_distances(va: np.ndarray, vb: np.ndarray, metric: FaceMetric, p: GeodesicParams,
+                     levels: np.ndarray | None = None) -> np.ndarray:
+    """``d_C`` of curve pairs (B, N, 3) at the given levels (B,) (default: one per level)
+    under the metric's weights ``w_k``; NaN (not computed) where ``b_k = 0``."""
+    k_levels = metric.n_levels
+    if levels is None:
+        levels = np.arange(k_levels)
+    out = np.full(len(levels), np.nan)
+    need = metric.level[1][levels] > 0
+    if need.any():
+        w = None if metric.arc is None else metric.arc[levels[need]]
+        out[need] = cs.distance(va[need], vb[need], params=p, w=w)
+    return out
 
 
 def distance(a: Face, b: Face, weights=DEFAULT_WEIGHTS, *, params=None, T=None, tol=None,
@@ -160,8 +313,9 @@ def distance(a: Face, b: Face, weights=DEFAULT_WEIGHTS, *, params=None, T=None, 
     ----------
     a, b : Face
         Faces with the same levels, ``K`` and ``N``.
-    weights : (w_p, w_v, w_l)
-        Weights of the start-point (mm), velocity (rad) and length (mm) terms.
+    weights : (W_p, W_v, W_l) or FaceMetric
+        Weights of the start-point (mm), velocity (rad) and length (mm) terms (the paper's
+        metric with those weights), or a whole metric.
     params : GeodesicParams or dict, optional
         Path-straightening parameters; `T`, `tol`, `max_iter` override single fields.
 
@@ -172,16 +326,17 @@ def distance(a: Face, b: Face, weights=DEFAULT_WEIGHTS, *, params=None, T=None, 
     Raises
     ------
     GeometryError
-        When the faces have different levels, ``K`` or ``N``, or bad velocity arrays.
+        When the faces have different levels, ``K`` or ``N``, bad velocity arrays, or a
+        metric for other ``K`` or ``N``.
     """
-    w = _weights(weights)
     check_compatible(a, b)
+    m = resolve_metric(weights, a.n_levels, a.n_samples)
     p = resolve_params(params, GeodesicParams().tol, T=T, tol=tol, max_iter=max_iter)
-    dc = cs.distance(a.velocity, b.velocity, params=p)
+    dc = _curve_distances(a.velocity, b.velocity, m, p)
     dl = level_step(a)
     total, s, v, ln = _combine(dl, np.sum((a.start - b.start) ** 2, axis=-1), dc ** 2,
-                               (a.length - b.length) ** 2, w)
-    return FaceDistance(float(total), float(s), float(v), float(ln), w, dc)
+                               (a.length - b.length) ** 2, m)
+    return FaceDistance(float(total), float(s), float(v), float(ln), m.weights, dc, m.name)
 
 
 @dataclass(frozen=True)
@@ -196,6 +351,7 @@ class PairwiseDistances:
         Indices into the list of faces.
     weights : (float, float, float)
     params : GeodesicParams
+    metric : FaceMetric
     """
 
     total: np.ndarray
@@ -206,6 +362,7 @@ class PairwiseDistances:
     cols: np.ndarray
     weights: tuple[float, float, float]
     params: GeodesicParams
+    metric: FaceMetric | None = None
 
 
 def pairwise_distances(faces: Sequence[Face], rows=None, cols=None, weights=DEFAULT_WEIGHTS,
@@ -226,7 +383,9 @@ def pairwise_distances(faces: Sequence[Face], rows=None, cols=None, weights=DEFA
         All with the same levels, ``K`` and ``N``.
     rows, cols : sequence of int, optional
         Indices of the block (default: all faces).
-    weights : (w_p, w_v, w_l)
+    weights : (W_p, W_v, W_l) or FaceMetric
+        Part weights of the paper's metric, or a whole metric (levels with ``b_k = 0`` skip
+        their curve geodesics).
     params : GeodesicParams or dict, optional
     chunk : int
         Curve pairs per kernel call.
@@ -239,12 +398,13 @@ def pairwise_distances(faces: Sequence[Face], rows=None, cols=None, weights=DEFA
     -------
     PairwiseDistances
     """
-    w = _weights(weights)
     faces = list(faces)
     if not faces:
         raise GeometryError("pairwise_distances: no faces")
     for i, f in enumerate(faces[1:], start=1):
         check_compatible(faces[0], f, _face_name(faces[0], 0), _face_name(f, i))
+    metric = resolve_metric(weights, faces[0].n_levels, faces[0].n_samples)
+    w = metric.weights
     n_faces = len(faces)
     rows = np.arange(n_faces) if rows is None else np.asarray(rows, dtype=np.int64).ravel()
     cols = np.arange(n_faces) if cols is None else np.asarray(cols, dtype=np.int64).ravel()
@@ -267,17 +427,18 @@ def pairwise_distances(faces: Sequence[Face], rows=None, cols=None, weights=DEFA
     start = np.stack([f.start for f in faces])            # (F, K, 3)
     length = np.stack([f.length for f in faces])          # (F, K)
     k_levels = vel.shape[1]
-    dc = np.zeros((len(keys), k_levels))
-    flat_a = np.repeat(pa, k_levels)
-    flat_k = np.tile(np.arange(k_levels), len(keys))
-    flat_b = np.repeat(pb, k_levels)
+    need = np.flatnonzero(metric.level[1] > 0)              # levels whose d_C is used
+    flat_a = np.repeat(pa, len(need))
+    flat_k = np.tile(need, len(keys))
+    flat_b = np.repeat(pb, len(need))
     total_pairs = len(flat_a)
     bounds = [(s, min(s + int(chunk), total_pairs)) for s in range(0, total_pairs, int(chunk))]
+    arc = metric.arc
 
     def run(bound):
         s, e = bound
         return cs.distance(vel[flat_a[s:e], flat_k[s:e]], vel[flat_b[s:e], flat_k[s:e]],
-                           params=p)
+                           params=p, w=None if arc is None else arc[flat_k[s:e]])
 
     out = np.empty(total_pairs)
     if workers == 1 or len(bounds) <= 1:
@@ -288,12 +449,13 @@ def pairwise_distances(faces: Sequence[Face], rows=None, cols=None, weights=DEFA
             for bound, res in zip(bounds, progress(pool.map(run, bounds), desc="curve geodesics",
                                                    total=len(bounds), enabled=show_progress)):
                 out[bound[0]:bound[1]] = res
-    dc = out.reshape(len(keys), k_levels)
+    dc = np.full((len(keys), k_levels), np.nan)
+    dc[:, need] = out.reshape(len(keys), len(need))
 
     dl = level_step(faces[0])
     tot_u, s_u, v_u, l_u = _combine(
         dl, np.sum((start[pa] - start[pb]) ** 2, axis=-1), dc ** 2,
-        (length[pa] - length[pb]) ** 2, w)
+        (length[pa] - length[pb]) ** 2, metric)
     result = {name: np.zeros((len(rows), len(cols))) for name in ("total", "start", "velocity",
                                                                   "length")}
     if len(keys):
@@ -303,7 +465,7 @@ def pairwise_distances(faces: Sequence[Face], rows=None, cols=None, weights=DEFA
                            ("length", l_u)):
             result[name][mask] = vals[index[mask]]
     return PairwiseDistances(result["total"], result["start"], result["velocity"],
-                             result["length"], rows, cols, w, p)
+                             result["length"], rows, cols, w, p, metric)
 
 
 # --------------------------------------------------------------------------------------------
@@ -318,12 +480,27 @@ class FaceGeodesic:
     a, b : Face
         The end faces.
     curves : CurveGeodesic
-        The ``K`` curve geodesics (path ``(K, T + 1, N, 3)``), one batched call.
+        The ``K`` curve geodesics (path ``(K, T + 1, N, 3)``), one batched call, each under
+        its level's weights ``w_k``.
+    metric : FaceMetric or None
+        The metric the geodesic was computed under (None: the paper's).
     """
 
     a: Face
     b: Face
     curves: CurveGeodesic
+    metric: FaceMetric | None = None
+
+    def _metric(self, weights) -> FaceMetric:
+        if weights is None:
+            weights = self.metric if self.metric is not None else DEFAULT_WEIGHTS
+        m = resolve_metric(weights, self.a.n_levels, self.a.n_samples)
+        own = self.metric.arc if self.metric is not None else None
+        if not ((m.arc is None and own is None) or (m.arc is not None and own is not None
+                                                    and np.array_equal(m.arc, own))):
+            raise GeometryError(f"metric {m.name!r} weighs the curve samples differently from "
+                                "the one this geodesic was computed under")
+        return m
 
     @property
     def T(self) -> int:
@@ -351,7 +528,7 @@ class FaceGeodesic:
             v = path[:, i + 1]
         else:
             v = cs.project_to_curves(cs.sphere_exp(path[:, i], frac * cs.sphere_log(
-                path[:, i], path[:, i + 1])))
+                path[:, i], path[:, i + 1])), w=self.curves.weights)
         start = (1.0 - t) * self.a.start + t * self.b.start
         length = (1.0 - t) * self.a.length + t * self.b.length
         face = Face(levels=self.a.levels.copy(), start=start, velocity=v, length=length,
@@ -359,31 +536,35 @@ class FaceGeodesic:
         face.points = face.curve_points()
         return face
 
-    def distance(self, weights=DEFAULT_WEIGHTS) -> FaceDistance:
-        """``d_H`` from the straightened paths (see `distance`)."""
-        w = _weights(weights)
+    def distance(self, weights=None) -> FaceDistance:
+        """``d_H`` from the straightened paths (see `distance`); `weights`: part weights or a
+        metric with the same curve weights (default: the geodesic's own metric)."""
+        m = self._metric(weights)
         dl = level_step(self.a)
         dc = self.curves.length
         total, s, v, ln = _combine(dl, np.sum((self.a.start - self.b.start) ** 2, axis=-1),
-                                   dc ** 2, (self.a.length - self.b.length) ** 2, w)
-        return FaceDistance(float(total), float(s), float(v), float(ln), w, dc)
+                                   dc ** 2, (self.a.length - self.b.length) ** 2, m)
+        return FaceDistance(float(total), float(s), float(v), float(ln), m.weights, dc, m.name)
 
-    def energy(self, weights=DEFAULT_WEIGHTS) -> np.ndarray:
+    def energy(self, weights=None) -> np.ndarray:
         """Path energy in H at each straightening iteration, ``(I + 1,)``:
-        ``sum_k dlambda (w_p |dp|^2 / 2 + w_v E_C,k + w_l dl^2 / 2)``, where a level that
-        stopped keeps its final curve energy ``E_C,k``."""
-        w = _weights(weights)
+        ``sum_k dlambda (A_k |dp|^2 / 2 + B_k E_C,k + C_k dl^2 / 2)`` (``A, B, C``: the
+        metric's coefficients, ``W`` for the paper's), where a level that stopped keeps its
+        final curve energy ``E_C,k``."""
+        m = self._metric(weights)
+        coef = m.coefficients()
         e = self.curves.energy.copy()                     # (K, I + 1), NaN after stopping
         for k in range(e.shape[0]):
             last = int(self.curves.iterations[k])
             e[k, last + 1:] = e[k, last]
         dl = level_step(self.a)
-        fixed = 0.5 * (w[0] * np.sum((self.a.start - self.b.start) ** 2, axis=-1)
-                       + w[2] * (self.a.length - self.b.length) ** 2)
-        return dl * (np.sum(fixed) + w[1] * e.sum(axis=0))
+        fixed = 0.5 * (coef[0] * np.sum((self.a.start - self.b.start) ** 2, axis=-1)
+                       + coef[2] * (self.a.length - self.b.length) ** 2)
+        return dl * (np.sum(fixed) + (coef[1][:, None] * e).sum(axis=0))
 
 
-def geodesic(a: Face, b: Face, *, params=None, T=None, tol=None, max_iter=None) -> FaceGeodesic:
+def geodesic(a: Face, b: Face, *, params=None, T=None, tol=None, max_iter=None,
+             metric=None) -> FaceGeodesic:
     """The geodesic in H from face `a` to face `b` (Proposition 1).
 
     Straight lines in ``p`` and ``l``; the ``K`` velocity curves straightened in one batched
@@ -396,16 +577,21 @@ def geodesic(a: Face, b: Face, *, params=None, T=None, tol=None, max_iter=None) 
         Faces with the same levels, ``K`` and ``N``.
     params : GeodesicParams or dict, optional
         `T`, `tol`, `max_iter` override single fields.
+    metric : FaceMetric, optional
+        Each level's curve geodesic is taken under its weights ``w_k`` (default: the paper's
+        metric). Every level is straightened, whatever its weight: the path is wanted.
 
     Returns
     -------
     FaceGeodesic
     """
     check_compatible(a, b)
+    m = None if metric is None else resolve_metric(metric, a.n_levels, a.n_samples)
     p = resolve_params(params, CURVE_LOG_TOL, T=T, tol=tol, max_iter=max_iter)
     curves = cs.geodesic(a.velocity, b.velocity, params=p,
-                         names=(f"{_face_name(a)} velocity", f"{_face_name(b)} velocity"))
-    return FaceGeodesic(a, b, curves)
+                         names=(f"{_face_name(a)} velocity", f"{_face_name(b)} velocity"),
+                         w=None if m is None else m.arc)
+    return FaceGeodesic(a, b, curves, m)
 
 
 def face_mesh(face: Face) -> tuple[np.ndarray, np.ndarray]:

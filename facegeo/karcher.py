@@ -7,6 +7,13 @@ straightened path for ``v``); ``g = sum_i f_i``; move for time ``epsilon <= 1/n`
 geodesic from ``mu`` with velocity ``g``; until ``|g|`` is small. ``V`` falls at every accepted
 step (a step that would raise it is halved). Only a local minimiser is guaranteed.
 
+Under a `facegeo.face_space.FaceMetric` the curve geodesics, shooting vectors and exponential
+maps of level ``k`` use its weights ``w_k(s)``, and ``V`` and ``|g|`` its level and part
+weights. The Riemannian gradient of ``V`` in each part is the sum of the shooting vectors
+whatever the level and part weights (they multiply both the differential and the metric), so
+those weights change the stopping rule and ``V`` but not the direction; a part with weight 0
+still moves to its own (unweighted) mean instead of staying where ``mu_0`` put it.
+
 Pure numpy: arrays in, arrays out.
 """
 
@@ -54,6 +61,7 @@ class KarcherResult:
     step : float
         The step ``epsilon`` at the end (``1 / n`` unless halved).
     weights : (float, float, float)
+    metric : FaceMetric
     """
 
     mean: Face
@@ -64,41 +72,56 @@ class KarcherResult:
     converged: bool
     step: float
     weights: tuple[float, float, float]
+    metric: fs.FaceMetric | None = None
 
 
-def _logs(mu: Face, faces: list[Face], params: GeodesicParams):
+def _arc(metric: fs.FaceMetric, n: int):
+    """The metric's curve weights broadcast over `n` faces, (n, K, N), or None."""
+    if metric.arc is None:
+        return None
+    return np.broadcast_to(metric.arc, (n,) + metric.arc.shape)
+
+
+def _logs(mu: Face, faces: list[Face], params: GeodesicParams, metric: fs.FaceMetric):
     """Shooting data from `mu` to every face: (du (n, K, 3), dv (n, K, N, 3), dl (n, K),
     curve distances (n, K))."""
     n = len(faces)
     vel = np.stack([f.velocity for f in faces])
     base = np.broadcast_to(mu.velocity, vel.shape)
-    res = cs.geodesic(base, vel, params=params, names=("mean velocity", "face velocity"))
+    res = cs.geodesic(base, vel, params=params, names=("mean velocity", "face velocity"),
+                      w=_arc(metric, n))
     dv = res.shooting_vector()
     du = np.stack([f.start for f in faces]) - mu.start[None]
     dl = np.stack([f.length for f in faces]) - mu.length[None]
     return du, dv, dl, res.length.reshape(n, -1)
 
 
-def _norm2(dlam: float, w, du, dv, dl) -> np.ndarray:
-    """Squared weighted H norm of tangent vectors (..., K, ...) -> (...)."""
-    return dlam * (w[0] * np.sum(du ** 2, axis=(-1, -2)) + w[1] * cs.inner(dv, dv).sum(axis=-1)
-                   + w[2] * np.sum(dl ** 2, axis=-1))
+def _sq_dist(dlam: float, coef: np.ndarray, du, dc, dl) -> np.ndarray:
+    """Squared H distances (n,) from the parts: du (n, K, 3), dc (n, K), dl (n, K)."""
+    return dlam * (np.sum(coef[0] * np.sum(du ** 2, axis=-1), axis=-1)
+                   + np.sum(coef[1] * dc ** 2, axis=-1) + np.sum(coef[2] * dl ** 2, axis=-1))
+
+
+def _norm2(dlam: float, coef: np.ndarray, arc, du, dv, dl) -> np.ndarray:
+    """Squared H norm of tangent vectors (m, K, ...) -> (m,) under the metric."""
+    return dlam * (np.sum(coef[0] * np.sum(du ** 2, axis=-1), axis=-1)
+                   + np.sum(coef[1] * cs.inner(dv, dv, arc), axis=-1)
+                   + np.sum(coef[2] * dl ** 2, axis=-1))
 
 
 def variance(mu: Face, faces: Sequence[Face], weights=fs.DEFAULT_WEIGHTS, *,
              params=None) -> float:
-    """``V(mu) = sum_i d_H(mu, S_i)^2`` (all curve pairs in one batched call)."""
+    """``V(mu) = sum_i d_H(mu, S_i)^2`` (all curve pairs in one batched call); `weights`:
+    three part weights or a `FaceMetric`."""
     faces = list(faces)
     p = resolve_params(params, GeodesicParams().tol)
-    w = fs._weights(weights)
+    m = fs.resolve_metric(weights, mu.n_levels, mu.n_samples)
     vel = np.stack([f.velocity for f in faces])
-    dc = cs.distance(np.broadcast_to(mu.velocity, vel.shape), vel, params=p)
+    dc = cs.distance(np.broadcast_to(mu.velocity, vel.shape), vel, params=p,
+                     w=_arc(m, len(faces)))
     du = np.stack([f.start for f in faces]) - mu.start[None]
     dl = np.stack([f.length for f in faces]) - mu.length[None]
-    d2 = fs.level_step(mu) * (w[0] * np.sum(du ** 2, axis=(-1, -2))
-                              + w[1] * np.sum(dc ** 2, axis=-1)
-                              + w[2] * np.sum(dl ** 2, axis=-1))
-    return float(d2.sum())
+    return float(_sq_dist(fs.level_step(mu), m.coefficients(), du, dc, dl).sum())
 
 
 def karcher_mean(faces: Sequence[Face], weights=fs.DEFAULT_WEIGHTS, *, step: float | None = None,
@@ -110,8 +133,9 @@ def karcher_mean(faces: Sequence[Face], weights=fs.DEFAULT_WEIGHTS, *, step: flo
     ----------
     faces : sequence of Face
         ``n >= 1`` faces with the same levels, ``K`` and ``N``.
-    weights : (w_p, w_v, w_l)
-        Weights of the metric's three terms (start mm, velocity rad, length mm).
+    weights : (w_p, w_v, w_l) or FaceMetric
+        Weights of the metric's three terms (start mm, velocity rad, length mm), or a whole
+        metric (level, sample and part weights).
     step : float, optional
         ``epsilon``, at most ``1 / n`` (the default).
     tol : float
@@ -135,7 +159,10 @@ def karcher_mean(faces: Sequence[Face], weights=fs.DEFAULT_WEIGHTS, *, step: flo
     for i, f in enumerate(faces[1:], start=1):
         fs.check_compatible(faces[0], f, fs._face_name(faces[0], 0), fs._face_name(f, i))
     n = len(faces)
-    w = fs._weights(weights)
+    metric = fs.resolve_metric(weights, faces[0].n_levels, faces[0].n_samples)
+    w = metric.weights
+    coef = metric.coefficients()
+    arc = None if metric.arc is None else metric.arc[None]
     eps = 1.0 / n if step is None else float(step)
     if not (0.0 < eps <= 1.0 / n + 1e-15):
         raise GeometryError(f"karcher_mean: step must lie in (0, 1/n] = (0, {1.0 / n:g}], "
@@ -146,12 +173,12 @@ def karcher_mean(faces: Sequence[Face], weights=fs.DEFAULT_WEIGHTS, *, step: flo
     first = faces[0]
     mu = Face(levels=first.levels.copy(), start=first.start.copy(),
               velocity=first.velocity.copy(), length=first.length.copy())
-    du, dv, dl, dc = _logs(mu, faces, p)
-    d2 = dlam * (w[0] * np.sum(du ** 2, axis=(-1, -2)) + w[1] * np.sum(dc ** 2, axis=-1)
-                 + w[2] * np.sum(dl ** 2, axis=-1))
+    du, dv, dl, dc = _logs(mu, faces, p, metric)
+    d2 = _sq_dist(dlam, coef, du, dc, dl)
     var = float(d2.sum())
     g = (du.sum(axis=0), dv.sum(axis=0), dl.sum(axis=0))
-    gnorm = math.sqrt(max(float(_norm2(dlam, w, g[0][None], g[1][None], g[2][None])[0]), 0.0))
+    gnorm = math.sqrt(max(float(_norm2(dlam, coef, arc, g[0][None], g[1][None],
+                                       g[2][None])[0]), 0.0))
     variances, gnorms = [var], [gnorm]
     converged = False
     iterations = 0
@@ -164,11 +191,11 @@ def karcher_mean(faces: Sequence[Face], weights=fs.DEFAULT_WEIGHTS, *, step: flo
         accepted = False
         for _ in range(max_halvings + 1):
             cand = Face(levels=mu.levels.copy(), start=mu.start + eps * g[0],
-                        velocity=cs.exp_map(mu.velocity, eps * g[1], n_steps=exp_steps),
+                        velocity=cs.exp_map(mu.velocity, eps * g[1], n_steps=exp_steps,
+                                            w=metric.arc),
                         length=mu.length + eps * g[2])
-            c_du, c_dv, c_dl, c_dc = _logs(cand, faces, p)
-            c_d2 = dlam * (w[0] * np.sum(c_du ** 2, axis=(-1, -2))
-                           + w[1] * np.sum(c_dc ** 2, axis=-1) + w[2] * np.sum(c_dl ** 2, axis=-1))
+            c_du, c_dv, c_dl, c_dc = _logs(cand, faces, p, metric)
+            c_d2 = _sq_dist(dlam, coef, c_du, c_dc, c_dl)
             c_var = float(c_d2.sum())
             if c_var < var:
                 accepted = True
@@ -178,8 +205,8 @@ def karcher_mean(faces: Sequence[Face], weights=fs.DEFAULT_WEIGHTS, *, step: flo
             break
         mu, du, dv, dl, dc, d2, var = cand, c_du, c_dv, c_dl, c_dc, c_d2, c_var
         g = (du.sum(axis=0), dv.sum(axis=0), dl.sum(axis=0))
-        gnorm = math.sqrt(max(float(_norm2(dlam, w, g[0][None], g[1][None], g[2][None])[0]),
-                              0.0))
+        gnorm = math.sqrt(max(float(_norm2(dlam, coef, arc, g[0][None], g[1][None],
+                                           g[2][None])[0]), 0.0))
         iterations += 1
         variances.append(var)
         gnorms.append(gnorm)
@@ -187,8 +214,8 @@ def karcher_mean(faces: Sequence[Face], weights=fs.DEFAULT_WEIGHTS, *, step: flo
     names = [f.attrs.get("scan_id") for f in faces if f.attrs and "scan_id" in f.attrs]
     mu.attrs = {"karcher_mean": {"n_faces": n, "members": names, "iterations": iterations,
                                  "converged": converged, "variance": var,
-                                 "weights": list(w), "step": eps,
+                                 "weights": list(w), "metric": metric.name, "step": eps,
                                  "geodesic": {"T": p.T, "tol": p.tol}}}
     return KarcherResult(mean=mu, variance=np.array(variances), gradient_norm=np.array(gnorms),
                          distances=np.sqrt(d2), iterations=iterations, converged=converged,
-                         step=eps, weights=w)
+                         step=eps, weights=w, metric=metric)

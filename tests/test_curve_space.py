@@ -172,18 +172,33 @@ def _ref_dot(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
+# The weights of the metric (method.md section 7): the reference keeps them in a module-level
+# list (None: w = 1) so that the unweighted code below reads as before; the normal space is
+# spanned by b_j / w and the Gram matrix is sum_i (I - v_i v_i^T) / w_i / N.
+_REF_W = [None]
+
+
+def _rw(i):
+    w = _REF_W[0]
+    return 1.0 if w is None else float(w[i])
+
+
 def _ref_inner(f, g):
-    return TWO_PI / len(f) * sum(_ref_dot(f[i], g[i]) for i in range(len(f)))
+    return TWO_PI / len(f) * sum(_rw(i) * _ref_dot(f[i], g[i]) for i in range(len(f)))
+
+
+def _ref_gram(v):
+    n = len(v)
+    return [[sum(((1.0 if j == k else 0.0) - v[i][j] * v[i][k]) / _rw(i) for i in range(n)) / n
+             for k in range(3)] for j in range(3)]
 
 
 def _ref_project_tangent(v, f):
     n = len(v)
     f = [[f[i][k] - _ref_dot(f[i], v[i]) * v[i][k] for k in range(3)] for i in range(n)]
-    a = [[(1.0 if j == k else 0.0) - sum(v[i][j] * v[i][k] for i in range(n)) / n
-          for k in range(3)] for j in range(3)]
     rhs = [sum(f[i][j] for i in range(n)) / n for j in range(3)]
-    c = list(np.linalg.solve(np.array(a), np.array(rhs)))
-    return [[f[i][k] - (c[k] - _ref_dot(c, v[i]) * v[i][k]) for k in range(3)]
+    c = list(np.linalg.solve(np.array(_ref_gram(v)), np.array(rhs)))
+    return [[f[i][k] - (c[k] - _ref_dot(c, v[i]) * v[i][k]) / _rw(i) for k in range(3)]
             for i in range(n)]
 
 
@@ -213,10 +228,9 @@ def _ref_project_curve(v, tol=1e-12):
         err = math.sqrt(_ref_dot(rho, rho))
         if err <= tol:
             return v
-        a = [[(1.0 if j == k else 0.0) - sum(v[i][j] * v[i][k] for i in range(n)) / n
-              for k in range(3)] for j in range(3)]
-        beta = list(-np.linalg.solve(np.array(a), np.array(rho)))
-        u = [[beta[k] - _ref_dot(beta, v[i]) * v[i][k] for k in range(3)] for i in range(n)]
+        beta = list(-np.linalg.solve(np.array(_ref_gram(v)), np.array(rho)))
+        u = [[(beta[k] - _ref_dot(beta, v[i]) * v[i][k]) / _rw(i) for k in range(3)]
+             for i in range(n)]
         alpha = 1.0
         while True:
             cand = [_ref_exp(v[i], [alpha * c for c in u[i]]) for i in range(n)]
@@ -237,17 +251,26 @@ def _ref_angle(x, y):
 def _ref_energy(path):
     t_steps = len(path) - 1
     n = len(path[0])
-    sq = [sum(_ref_angle(path[t][i], path[t - 1][i])[0] ** 2 for i in range(n)) * TWO_PI / n
-          for t in range(1, t_steps + 1)]
+    sq = [sum(_rw(i) * _ref_angle(path[t][i], path[t - 1][i])[0] ** 2 for i in range(n))
+          * TWO_PI / n for t in range(1, t_steps + 1)]
     return 0.5 * t_steps * sum(sq), sum(math.sqrt(q) for q in sq)
 
 
 def reference_geodesic(v0, v1, t_steps, step=1.0, tol=1e-6, max_iter=100, max_halvings=12,
-                       momentum=True):
-    """Plain path straightening, method.md section 3, one pair (no antipodal samples).
+                       momentum=True, w=None):
+    """Plain path straightening, method.md section 3, one pair (no antipodal samples), under
+    the metric with per-sample weights `w` (None: the paper's).
 
     The covariant integral is written through the velocity's jumps, as in the fast kernel
     (see facegeo._curve_kernels.straighten)."""
+    _REF_W[0] = None if w is None else [float(x) for x in w]
+    try:
+        return _reference_geodesic(v0, v1, t_steps, step, tol, max_iter, max_halvings, momentum)
+    finally:
+        _REF_W[0] = None
+
+
+def _reference_geodesic(v0, v1, t_steps, step, tol, max_iter, max_halvings, momentum):
     n = len(v0)
     v0 = [list(map(float, x)) for x in v0]
     v1 = [list(map(float, x)) for x in v1]
@@ -309,7 +332,7 @@ def reference_geodesic(v0, v1, t_steps, step=1.0, tol=1e-6, max_iter=100, max_ha
             break
         beta = 0.0
         if momentum and k_mom > 0:
-            uphill = sum(_ref_dot(w[t][i], mom[t][i]) for t in range(1, t_steps)
+            uphill = sum(_rw(i) * _ref_dot(w[t][i], mom[t][i]) for t in range(1, t_steps)
                          for i in range(n)) >= 0
             if uphill:
                 k_mom = 0
@@ -351,17 +374,32 @@ def reference_geodesic(v0, v1, t_steps, step=1.0, tol=1e-6, max_iter=100, max_ha
     return _ref_energy(path)[1], np.array(path), np.array(energies)
 
 
-@pytest.mark.parametrize("momentum", [True, False])
-def test_fast_geodesic_matches_plain_reference(momentum):
+def smooth_weights(rng, shape, n, low=0.2, high=3.0):
+    """Positive, clearly non-uniform weights over s: a few random Fourier modes, mapped into
+    [low, high]."""
+    s = TWO_PI * np.arange(n) / n
+    out = np.zeros(tuple(shape) + (n,))
+    for k in range(1, 4):
+        out += (rng.normal(size=tuple(shape) + (1,)) * np.cos(k * s)
+                + rng.normal(size=tuple(shape) + (1,)) * np.sin(k * s))
+    lo, hi = out.min(axis=-1, keepdims=True), out.max(axis=-1, keepdims=True)
+    return low + (high - low) * (out - lo) / (hi - lo)
+
+
+@pytest.mark.parametrize("momentum,weighted", [(True, False), (False, False), (True, True),
+                                               (False, True)])
+def test_fast_geodesic_matches_plain_reference(momentum, weighted):
     rng = np.random.default_rng(10)
     n, t_steps = 12, 6
     v0 = random_curves(rng, (2,), n, amplitude=0.4)
     v1 = random_curves(rng, (2,), n, amplitude=0.4)
-    fast = cs.geodesic(v0, v1, params={"T": t_steps, "tol": 1e-12, "momentum": momentum})
+    w = smooth_weights(rng, (2,), n) if weighted else None
+    fast = cs.geodesic(v0, v1, params={"T": t_steps, "tol": 1e-12, "momentum": momentum}, w=w)
     assert fast.iterations.min() >= 2  # the comparison exercises straightening
     for b in range(2):
         length, path, energies = reference_geodesic(v0[b], v1[b], t_steps, tol=1e-12,
-                                                    momentum=momentum)
+                                                    momentum=momentum,
+                                                    w=None if w is None else w[b])
         assert fast.length[b] == pytest.approx(length, rel=1e-9)
         np.testing.assert_allclose(fast.path[b], path, atol=1e-8)
         k = fast.iterations[b]
@@ -565,3 +603,125 @@ def test_momentum_and_plain_steps_reach_the_same_geodesic():
     assert fast.converged.all() and plain.converged.all()
     np.testing.assert_allclose(fast.length, plain.length, rtol=1e-7)
     assert fast.iterations.sum() < plain.iterations.sum()
+
+
+# --------------------------------------------------------------------------------------------
+# the weighted metric of C (method.md section 7)
+
+def test_unit_weights_reproduce_the_paper_metric_exactly():
+    rng = np.random.default_rng(30)
+    v0 = random_curves(rng, (8,), 50)
+    v1 = random_curves(rng, (8,), 50)
+    plain = cs.geodesic(v0, v1)
+    ones = cs.geodesic(v0, v1, w=np.ones(50))
+    np.testing.assert_allclose(ones.length, plain.length, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(ones.path, plain.path, rtol=0, atol=1e-10)
+    np.testing.assert_array_equal(ones.iterations, plain.iterations)
+    np.testing.assert_allclose(cs.log_map(v0, v1, w=np.ones((8, 50))), cs.log_map(v0, v1),
+                               atol=1e-10)
+    f = rng.normal(size=(8, 50, 3))
+    np.testing.assert_allclose(cs.project_tangent(v0, f, np.ones(50)), cs.project_tangent(v0, f),
+                               atol=1e-12)
+
+
+def test_weighted_projection_is_w_orthogonal():
+    rng = np.random.default_rng(31)
+    n = 40
+    v = random_curves(rng, (3,), n)
+    w = smooth_weights(rng, (3,), n)
+    f = rng.normal(size=(3, n, 3))
+    p = cs.project_tangent(v, f, w)
+    assert np.abs(np.sum(p * v, axis=-1)).max() < 1e-13
+    assert np.abs(p.sum(axis=-2)).max() < 1e-12
+    np.testing.assert_allclose(cs.project_tangent(v, p, w), p, atol=1e-12)
+    g = cs.project_tangent(v, rng.normal(size=(3, n, 3)), w)
+    # orthogonal for <., .>_w, and not for the plain L2 product (the weights matter)
+    assert np.abs(cs.inner(f - p, g, w)).max() < 1e-12
+    assert np.abs(cs.inner(f - p, g)).max() > 1e-3
+    # the closest tangent vector in the w-norm: no other tangent vector is closer to f
+    for scale in (1e-3, 1e-1):
+        assert np.all(cs.norm(f - p, w) < cs.norm(f - (p + scale * g), w))
+
+
+def test_weighted_projection_onto_curves_moves_light_samples_more():
+    rng = np.random.default_rng(32)
+    n = 60
+    v = random_curves(rng, (), n, amplitude=0.3)
+    off = cs.sphere_exp(v, cs.project_pointwise(v, np.broadcast_to(
+        np.array([0.05, -0.03, 0.02]), v.shape)))  # no longer closed
+    w = np.where(np.arange(n) < n // 2, 10.0, 0.1)
+    on = cs.project_to_curves(off, w=w, tol=1e-13)
+    assert closure(on) < 1e-13
+    move = cs.sphere_angle(off, on)
+    assert move[: n // 2].max() < 0.2 * move[n // 2:].max()
+
+
+@pytest.mark.parametrize("theta", [0.4, 1.2, 2.2])
+def test_shifted_circle_under_weights(theta):
+    """Every sample turns by theta along its own great circle, which no path in C can beat
+    sample by sample, so d_C = theta sqrt(int w ds) for any weights (method.md section 7)."""
+    n, t_steps = 100, 20
+    rng = np.random.default_rng(int(theta * 100))
+    v0, v1 = circle(n), circle(n, theta)
+    w = smooth_weights(rng, (), n, 0.1, 4.0)
+    exact = theta * math.sqrt(TWO_PI / n * w.sum())
+    assert cs.distance(v0, v1, w=w) == pytest.approx(exact, rel=1e-12)
+    start = perturbed_start(v0, v1, t_steps, rng)
+    assert cs.path_length(start, w) > 1.02 * exact
+    res = cs.geodesic(v0, v1, T=t_steps, initial_path=start, w=w)
+    assert res.converged
+    assert res.length == pytest.approx(exact, rel=1e-3)
+    assert closure(res.path).max() < 1e-9
+
+
+def test_weighted_symmetry_identity_triangle_and_scaling():
+    rng = np.random.default_rng(33)
+    n = 50
+    a, b, c = (random_curves(rng, (6,), n) for _ in range(3))
+    w = smooth_weights(rng, (6,), n)
+    dab, dbc, dac = (cs.distance(x, y, w=w) for x, y in ((a, b), (b, c), (a, c)))
+    np.testing.assert_allclose(cs.distance(b, a, w=w), dab, rtol=1e-6)
+    np.testing.assert_array_equal(cs.distance(a, a, w=w), 0.0)
+    assert np.all(dac <= dab + dbc) and np.all(dab <= dac + dbc) and np.all(dbc <= dab + dac)
+    # a constant factor on w scales lengths by its square root and leaves geodesics alone
+    np.testing.assert_allclose(cs.distance(a, b, w=4.0 * w), 2.0 * dab, rtol=1e-6)
+    # and the weights do change the distance
+    assert np.abs(dab - cs.distance(a, b)).max() > 1e-2
+
+
+def test_weighted_paths_stay_on_c_energy_falls_and_exp_log_round_trip():
+    rng = np.random.default_rng(34)
+    n = 60
+    # amplitude 0.4: no nearly antipodal samples (at amplitude 0.6 one pair has a sample
+    # 0.06 rad from antipodal, where exp(log) is ill-conditioned with or without weights)
+    v0 = random_curves(rng, (4,), n, amplitude=0.4)
+    v1 = random_curves(rng, (4,), n, amplitude=0.4)
+    w = smooth_weights(rng, (4,), n)
+    res = cs.geodesic(v0, v1, w=w)
+    assert res.converged.all() and res.iterations.max() >= 2
+    assert closure(res.path).max() < 1e-9
+    steps = np.diff(res.energy, axis=-1)
+    assert np.all(steps[np.isfinite(steps)] < 0)
+    np.testing.assert_allclose(cs.path_length(res.path, w), res.length, rtol=1e-12)
+    f = cs.log_map(v0, v1, w=w)
+    np.testing.assert_allclose(cs.norm(f, w), cs.distance(v0, v1, w=w), rtol=1e-4)
+    np.testing.assert_allclose(cs.project_tangent(v0, f, w), f, atol=1e-12)
+    # the initial velocity of the straightened path, before log_map rescales it to the
+    # path's length (the discrete speed varies by up to 0.1% along the path), retraces the
+    # path: the exponential takes the same w-normal corrections as the straightening
+    path = cs.geodesic(v0, v1, w=w, tol=1e-14, max_iter=3000).path
+    g = cs.project_tangent(v0, 20 * cs.sphere_log(v0, path[:, 1]), w)
+    landed = cs.exp_map(v0, g, n_steps=20, w=w)
+    assert cs.norm(landed - v1).max() < 1e-5
+    assert cs.norm(cs.exp_map(v0, f, n_steps=20, w=w) - v1).max() < 5e-3
+    # the unweighted exponential of the same vector goes elsewhere
+    assert cs.norm(cs.exp_map(v0, g, n_steps=20) - v1).max() > 1e-2
+    g = cs.parallel_transport(f, v1, v0, w=w)
+    np.testing.assert_allclose(cs.norm(g, w), cs.norm(f, w), rtol=1e-12)
+
+
+def test_bad_weights_raise():
+    v = circle(20)
+    for bad in (np.zeros(20), -np.ones(20), np.ones(19), np.full(20, np.nan)):
+        with pytest.raises(GeometryError, match="weights|shape"):
+            cs.geodesic(v, circle(20, 0.2), w=bad)

@@ -194,3 +194,111 @@ def test_store_round_trip_keeps_distances(tmp_path, faces):
     back = read_face(path)
     assert fs.distance(back, faces[0]).total == 0.0
     assert fs.distance(back, faces[1]).total == fs.distance(faces[0], faces[1]).total
+
+
+# --------------------------------------------------------------------------------------------
+# weighted metrics (method.md section 7)
+
+def random_metric(seed: int, k_levels: int = 5, n: int = 50, zero_level: int | None = None,
+                  name: str = "test") -> fs.FaceMetric:
+    """Random level weights (one velocity level weight optionally 0), non-uniform smooth
+    curve weights per level, and part scales."""
+    rng = np.random.default_rng(seed)
+    level = rng.uniform(0.2, 3.0, size=(3, k_levels))
+    if zero_level is not None:
+        level[1, zero_level] = 0.0
+    s = TWO_PI * np.arange(n) / n
+    arc = np.exp(0.8 * (rng.normal(size=(k_levels, 1)) * np.cos(s)
+                        + rng.normal(size=(k_levels, 1)) * np.sin(2 * s)))
+    return fs.FaceMetric(weights=(1.0, 2.0, 0.5), level=level, arc=arc, scale=(3.0, 0.5, 2.0),
+                         name=name)
+
+
+def test_paper_metric_object_gives_the_same_numbers(faces):
+    a, b = faces[0], faces[1]
+    for weights in ((1.0, 1.0, 1.0), (0.5, 2.0, 0.0)):
+        plain = fs.distance(a, b, weights=weights)
+        metric = fs.distance(a, b, weights=fs.FaceMetric.paper(a.n_levels, a.n_samples,
+                                                               weights))
+        ones = fs.FaceMetric(weights=weights, level=np.ones((3, a.n_levels)),
+                             arc=np.ones((a.n_levels, a.n_samples)))
+        explicit = fs.distance(a, b, weights=ones)
+        for d in (metric, explicit):
+            for part in ("total", "start", "velocity", "length"):
+                assert getattr(d, part) == pytest.approx(getattr(plain, part), rel=0, abs=1e-10)
+    block = fs.pairwise_distances(faces)
+    block_m = fs.pairwise_distances(faces, weights=fs.FaceMetric.paper(5, 50))
+    np.testing.assert_allclose(block_m.total, block.total, rtol=0, atol=1e-10)
+
+
+def test_weighted_distance_follows_the_formula(faces):
+    a, b = faces[0], faces[2]
+    m = random_metric(1)
+    d = fs.distance(a, b, weights=m)
+    dl = a.max_level / a.n_levels
+    dc = np.array([cs.distance(a.velocity[k], b.velocity[k], w=m.arc[k]) for k in range(5)])
+    np.testing.assert_allclose(d.curve_distances, dc, rtol=1e-12)
+    s2 = dl * np.sum(m.level[0] * np.sum((a.start - b.start) ** 2, axis=-1))
+    v2 = dl * np.sum(m.level[1] * dc ** 2)
+    l2 = dl * np.sum(m.level[2] * (a.length - b.length) ** 2)
+    assert d.start == pytest.approx(math.sqrt(s2), rel=1e-12)
+    assert d.velocity == pytest.approx(math.sqrt(v2), rel=1e-12)
+    assert d.length == pytest.approx(math.sqrt(l2), rel=1e-12)
+    assert d.total == pytest.approx(math.sqrt(s2 / 9.0 + 2.0 * v2 / 0.25 + 0.5 * l2 / 4.0),
+                                    rel=1e-12)
+    # the curve weights change d_C
+    assert np.abs(dc - cs.distance(a.velocity, b.velocity)).max() > 1e-3
+    assert d.as_dict()["metric"] == "test"
+
+
+def test_weighted_metric_properties(faces):
+    m = random_metric(2)
+    a, b, c = faces[:3]
+    assert fs.distance(a, a, weights=m).total == 0.0
+    dab = fs.distance(a, b, weights=m).total
+    dbc = fs.distance(b, c, weights=m).total
+    dac = fs.distance(a, c, weights=m).total
+    assert fs.distance(b, a, weights=m).total == pytest.approx(dab, rel=1e-6)
+    assert dac <= dab + dbc and dab <= dac + dbc and dbc <= dab + dac
+
+
+def test_weighted_pairwise_matches_pairs_and_skips_zero_levels(faces):
+    m = random_metric(3, zero_level=2)
+    block = fs.pairwise_distances(faces, weights=m)
+    for i in range(len(faces)):
+        for j in range(len(faces)):
+            if i != j:  # each unordered pair is straightened once, from the lower index
+                d = fs.distance(faces[min(i, j)], faces[max(i, j)], weights=m)
+                assert block.total[i, j] == pytest.approx(d.total, rel=1e-9)
+                assert block.velocity[i, j] == pytest.approx(d.velocity, rel=1e-9)
+    d = fs.distance(faces[0], faces[1], weights=m)
+    assert math.isnan(d.curve_distances[2]) and np.isfinite(np.delete(d.curve_distances, 2)).all()
+    assert d.as_dict()["curve_distances"][2] is None
+
+
+def test_weighted_geodesic_is_consistent_with_the_distance(faces):
+    m = random_metric(4)
+    a, b = faces[0], faces[1]
+    geo = fs.geodesic(a, b, metric=m)
+    d = fs.distance(a, b, weights=m)
+    assert geo.distance().total == pytest.approx(d.total, rel=1e-6)
+    # the energy at convergence is d^2 / 2 (constant speed in every part)
+    assert geo.energy()[-1] == pytest.approx(0.5 * d.total ** 2, rel=1e-3)
+    # the midpoint halves the distance under the metric
+    mid = geo.at(0.5)
+    assert fs.distance(a, mid, weights=m).total == pytest.approx(0.5 * d.total, rel=1e-3)
+    with pytest.raises(GeometryError, match="differently"):
+        geo.distance(random_metric(5))
+
+
+def test_metric_validation():
+    with pytest.raises(GeometryError, match="shape"):
+        fs.FaceMetric(weights=(1, 1, 1), level=np.ones((2, 5)))
+    with pytest.raises(GeometryError, match=">= 0"):
+        fs.FaceMetric(weights=(1, 1, 1), level=-np.ones((3, 5)))
+    with pytest.raises(GeometryError, match="> 0"):
+        fs.FaceMetric(weights=(1, 1, 1), level=np.ones((3, 5)), arc=np.zeros((5, 50)))
+    with pytest.raises(GeometryError, match="scale"):
+        fs.FaceMetric(weights=(1, 1, 1), level=np.ones((3, 5)), scale=(1, 0, 1))
+    with pytest.raises(GeometryError, match="K x N"):
+        fs.distance(synthetic_face(0), synthetic_face(1), weights=random_metric(0, k_levels=4))

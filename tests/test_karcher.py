@@ -67,3 +67,27 @@ def test_karcher_rejects_bad_input(faces):
         karcher.karcher_mean(faces, step=0.5)
     with pytest.raises(GeometryError, match="levels"):
         karcher.karcher_mean([faces[0], synthetic_face(1, k_levels=4, n=40, max_level=20)])
+
+
+def test_mean_under_a_weighted_metric():
+    from test_face_space import random_metric
+
+    faces = [synthetic_face(s, k_levels=4, n=40) for s in range(10, 14)]
+    m = random_metric(7, k_levels=4, n=40)
+    res = karcher.karcher_mean(faces, weights=m)
+    assert res.converged and res.metric is m
+    assert np.all(np.diff(res.variance) < 0)
+    v_mean = karcher.variance(res.mean, faces, weights=m)
+    assert v_mean == pytest.approx(res.variance[-1], rel=1e-3)
+    assert v_mean < min(karcher.variance(f, faces, weights=m) for f in faces)
+    # the unweighted mean is not the minimiser under the weighted metric
+    plain = karcher.karcher_mean(faces).mean
+    assert v_mean < karcher.variance(plain, faces, weights=m)
+    np.testing.assert_allclose(res.distances,
+                               [fs.distance(res.mean, f, weights=m).total for f in faces],
+                               rtol=1e-3)
+    # two faces: the weighted midpoint
+    two = karcher.karcher_mean(faces[:2], weights=m)
+    d = fs.distance(faces[0], faces[1], weights=m, params={"tol": 1e-10}).total
+    assert two.distances[0] == pytest.approx(two.distances[1], rel=1e-2)
+    assert two.distances.sum() == pytest.approx(d, rel=1e-2)
