@@ -47,6 +47,7 @@ from scipy.spatial import cKDTree
 
 from facegeo.errors import BaselineError
 from facegeo.mesh import Mesh
+from facegeo.topology import vertex_normals
 
 METHODS = ("point_to_plane", "point_to_point")
 
@@ -160,13 +161,7 @@ class PreparedMesh:
 
 def _vertex_normals(mesh: Mesh) -> np.ndarray:
     """Area-weighted vertex normals, (n, 3), unit (zero for isolated vertices)."""
-    v, t = mesh.vertices, mesh.triangles.astype(np.int64)
-    fn = np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]])
-    n = np.zeros_like(v)
-    for k in range(3):
-        np.add.at(n, t[:, k], fn)
-    norm = np.linalg.norm(n, axis=1, keepdims=True)
-    return np.divide(n, norm, out=np.zeros_like(n), where=norm > 0)
+    return vertex_normals(mesh.vertices, mesh.triangles)
 
 
 def prepare(mesh: Mesh, params: BaselineParams | None = None,

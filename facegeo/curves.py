@@ -63,6 +63,7 @@ from scipy.sparse.csgraph import (connected_components, depth_first_order, dijks
                                   minimum_spanning_tree)
 from scipy.spatial import cKDTree
 
+from facegeo import topology as _topology
 from facegeo.curve_space import project_to_curves
 from facegeo.errors import LevelCurveError
 from facegeo.face import Face
@@ -98,95 +99,8 @@ STRIP_FRONT_FRACTION = 0.9
 # --------------------------------------------------------------------------------------------
 # mesh topology, computed once per mesh
 
-@dataclass
-class MeshTopology:
-    """Edge structure of a triangle mesh used by level-set extraction.
-
-    Attributes
-    ----------
-    edges : (E, 2) int64
-        Unique undirected edges, ``edges[:, 0] < edges[:, 1]``.
-    triangle_edges : (m, 3) int64
-        ``triangle_edges[t, j]`` is the id of edge ``(T[t, j], T[t, (j + 1) % 3])``.
-    edge_triangles : (E,) int64
-        How many triangles hold each edge (1: boundary, 2: interior, more: non-manifold).
-    boundary_vertex : (n,) bool
-        Vertex on a boundary edge.
-    nonmanifold_vertex : (n,) bool
-        Vertex on a non-manifold edge, or whose triangles form more than one fan.
-    boundary_loop : (n,) int64
-        For boundary vertices, the id of their boundary component (``-1`` elsewhere).
-    outer_loop : int
-        Id of the outer rim: the boundary component farthest (mean distance) from the origin.
-    """
-
-    edges: np.ndarray
-    triangle_edges: np.ndarray
-    edge_triangles: np.ndarray
-    boundary_vertex: np.ndarray
-    nonmanifold_vertex: np.ndarray
-    boundary_loop: np.ndarray
-    outer_loop: int
-
-    @classmethod
-    def of(cls, mesh: Mesh) -> "MeshTopology":
-        t = mesh.triangles.astype(np.int64)
-        n, m = mesh.n_vertices, len(t)
-        half = np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]])  # (3m, 2), j-major
-        half_sorted = np.sort(half, axis=1)
-        keys, inverse, counts = np.unique(half_sorted[:, 0] * n + half_sorted[:, 1],
-                                          return_inverse=True, return_counts=True)
-        edges = np.stack([keys // n, keys % n], axis=1)
-        inverse = inverse.reshape(-1)
-        triangle_edges = inverse.reshape(3, m).T.copy()
-        boundary = counts == 1
-        boundary_vertex = np.zeros(n, dtype=bool)
-        boundary_vertex[edges[boundary].ravel()] = True
-        nonmanifold = np.zeros(n, dtype=bool)
-        nonmanifold[edges[counts > 2].ravel()] = True
-        # Fans: corners (t, j) of one vertex joined across the interior edges holding it.
-        corner = lambda tri, j: tri * 3 + j  # noqa: E731
-        order = np.argsort(inverse, kind="stable")
-        e_sorted = inverse[order]
-        first = np.r_[True, e_sorted[1:] != e_sorted[:-1]]
-        starts = np.flatnonzero(first)
-        pair_ok = (counts[e_sorted[starts]] == 2)
-        h1 = order[starts[pair_ok]]
-        h2 = order[starts[pair_ok] + 1]
-        # half-edge index h = j * m + tri; its endpoints are corners j and (j + 1) % 3 of tri.
-        tri1, j1 = h1 % m, h1 // m
-        tri2, j2 = h2 % m, h2 // m
-        a1 = t[tri1, j1]
-        a2 = t[tri2, j2]
-        # Match corners holding the same vertex in both triangles.
-        same = a1 == a2
-        ca1 = corner(tri1, j1)
-        cb1 = corner(tri1, (j1 + 1) % 3)
-        ca2 = np.where(same, corner(tri2, j2), corner(tri2, (j2 + 1) % 3))
-        cb2 = np.where(same, corner(tri2, (j2 + 1) % 3), corner(tri2, j2))
-        rows = np.concatenate([ca1, cb1])
-        cols = np.concatenate([ca2, cb2])
-        graph = sp.coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(3 * m, 3 * m))
-        _, fan = connected_components(graph, directed=False)
-        corner_vertex = t.reshape(-1)
-        pairs = np.unique(corner_vertex * (3 * m) + fan)
-        fans = np.bincount(pairs // (3 * m), minlength=n)
-        nonmanifold |= fans > 1
-        # Boundary components.
-        bedges = edges[boundary]
-        boundary_loop = np.full(n, -1, dtype=np.int64)
-        outer = -1
-        if len(bedges):
-            g = sp.coo_matrix((np.ones(len(bedges)), (bedges[:, 0], bedges[:, 1])), shape=(n, n))
-            _, labels = connected_components(g, directed=False)
-            bverts = np.flatnonzero(boundary_vertex)
-            _, comp = np.unique(labels[bverts], return_inverse=True)
-            boundary_loop[bverts] = comp
-            radius = np.linalg.norm(mesh.vertices[bverts], axis=1)
-            mean_radius = np.bincount(comp, radius) / np.bincount(comp)
-            outer = int(np.argmax(mean_radius))
-        return cls(edges, triangle_edges, counts, boundary_vertex, nonmanifold, boundary_loop,
-                   outer)
+#: Edge structure computed once per mesh (`facegeo.topology.MeshTopology`).
+MeshTopology = _topology.MeshTopology
 
 
 def _check_distance(mesh: Mesh, distance: Any) -> np.ndarray:
@@ -608,7 +522,7 @@ def isoline_orientation(mesh: Mesh, distance: np.ndarray, points: np.ndarray,
         +1 or -1.
     """
     V, T = mesh.vertices, mesh.triangles.astype(np.int64)
-    normals = np.cross(V[T[:, 1]] - V[T[:, 0]], V[T[:, 2]] - V[T[:, 0]])
+    normals = _topology.triangle_normals(V, T)
     near = np.linalg.norm(V[T].mean(axis=1), axis=1) < NEAR_TIP_RADIUS
     facing = normals[near][:, 2].sum() if near.any() else normals[:, 2].sum()
     normals = normals * (1.0 if facing >= 0 else -1.0)

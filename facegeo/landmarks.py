@@ -49,6 +49,7 @@ import scipy.sparse.linalg as spla
 from scipy.spatial import cKDTree
 
 from facegeo._open3d import open3d
+from facegeo import topology as _topology
 from facegeo.errors import LandmarkError
 from facegeo.mesh import Mesh
 from facegeo.tolerances import (FRAME_RADIUS, NOSE_AMBIGUITY_MARGIN, NOSE_AMBIGUITY_RATIO,
@@ -133,11 +134,7 @@ def outward_normals(mesh: Mesh) -> tuple[np.ndarray, bool]:
         True when the triangles wind inwards (the normals were negated).
     """
     V, F = mesh.vertices, mesh.triangles.astype(np.int64)
-    av = _triangle_area_vectors(V, F)
-    N = np.stack([np.bincount(F.reshape(-1), weights=np.repeat(av[:, j], 3), minlength=len(V))
-                  for j in range(3)], axis=1)
-    norm = np.linalg.norm(N, axis=1, keepdims=True)
-    N = N / np.where(norm > 0, norm, 1.0)
+    N = _topology.vertex_normals(V, F)
     mass = _lumped_mass(V, F)
     c = (mass[:, None] * V).sum(axis=0) / mass.sum()
     flipped = float(np.sum(mass * np.einsum("ij,ij->i", N, V - c))) < 0
@@ -145,12 +142,8 @@ def outward_normals(mesh: Mesh) -> tuple[np.ndarray, bool]:
 
 
 def _boundary_vertices(F, n):
-    a = F.reshape(-1)
-    b = np.roll(F, -1, axis=1).reshape(-1)
-    lo, hi = np.minimum(a, b), np.maximum(a, b)
-    keys, counts = np.unique(lo * n + hi, return_counts=True)
-    k = keys[counts == 1]
-    return np.unique(np.concatenate([k // n, k % n]))
+    table = _topology.edge_table(F, n)
+    return np.unique(table.edges[table.boundary])
 
 
 def _check_mesh(mesh: Mesh) -> None:
@@ -160,15 +153,7 @@ def _check_mesh(mesh: Mesh) -> None:
         raise LandmarkError(f"{mesh.name}: mesh has only {mesh.n_vertices} vertices")
 
 
-def _closest_on_mesh(V, F, points):
-    o3d = open3d()
-    points = np.atleast_2d(points)
-    origin = points.mean(axis=0)       # open3d works in float32: keep coordinates small
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor((V - origin).astype(np.float32)),
-                        o3d.core.Tensor(F.astype(np.uint32)))
-    res = scene.compute_closest_points(o3d.core.Tensor((points - origin).astype(np.float32)))
-    return res["points"].numpy().astype(np.float64) + origin
+_closest_on_mesh = _topology.closest_points
 
 
 # --------------------------------------------------------------------------- nose tip
@@ -372,9 +357,7 @@ def _frontal_direction(V, mass, N, centre, radius):
 
 def _hill_climb(F, n, g, j):
     """Follow the mesh edges from vertex `j` to a local maximum of `g`."""
-    a = F.reshape(-1)
-    b = np.roll(F, -1, axis=1).reshape(-1)
-    A = sp.csr_matrix((np.ones(2 * len(a)), (np.r_[a, b], np.r_[b, a])), shape=(n, n))
+    A = _topology.adjacency(_topology.edges(F, n), n)
     for _ in range(n):
         nb = A.indices[A.indptr[j]:A.indptr[j + 1]]
         k = int(nb[np.argmax(g[nb])]) if len(nb) else j

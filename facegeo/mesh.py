@@ -73,10 +73,9 @@ class Mesh:
 
     def edges(self) -> np.ndarray:
         """Unique undirected edges, (e, 2) int64 with ``edges[:, 0] < edges[:, 1]``."""
-        t = self.triangles.astype(np.int64)
-        e = np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]])
-        e.sort(axis=1)
-        return np.unique(e, axis=0)
+        from facegeo.topology import edges
+
+        return edges(self.triangles, self.n_vertices)
 
     def edge_lengths(self) -> np.ndarray:
         """Lengths of the unique edges, (e,) float64, mm."""

@@ -40,6 +40,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from facegeo._open3d import open3d
+from facegeo import topology as _topology
 from facegeo.errors import PreprocessError
 from facegeo.mesh import Mesh
 from facegeo.tolerances import (PREPROCESS_COLLAPSE_MAX_NORMAL_TURN,
@@ -111,32 +112,12 @@ class PreprocessOptions:
 
 
 def _edge_table(F: np.ndarray, n: int):
-    """Unique edges of triangles `F`.
-
-    Returns
-    -------
-    E : (e, 2) int64, sorted pairs
-    he2e : (3m,) int64
-        Edge of half-edge ``3 t + k`` (from ``F[t, k]`` to ``F[t, (k + 1) % 3]``).
-    count : (e,) int64
-        Number of triangles on each edge.
-    """
-    F = F.astype(np.int64, copy=False)
-    a = F.reshape(-1)
-    b = np.roll(F, -1, axis=1).reshape(-1)
-    lo, hi = np.minimum(a, b), np.maximum(a, b)
-    keys, he2e, count = np.unique(lo * n + hi, return_inverse=True, return_counts=True)
-    E = np.stack([keys // n, keys % n], axis=1)
-    return E, he2e.reshape(-1), count
+    """``(E, he2e, count)`` of `facegeo.topology.edge_table` (half-edge ``3 t + k``)."""
+    t = _topology.edge_table(F, n)
+    return t.edges, t.he2e, t.count
 
 
-def _adjacency(E: np.ndarray, n: int) -> sp.csr_matrix:
-    """Symmetric 0/1 vertex adjacency, (n, n) CSR with sorted indices."""
-    data = np.ones(2 * len(E), dtype=np.float64)
-    A = sp.csr_matrix((data, (np.r_[E[:, 0], E[:, 1]], np.r_[E[:, 1], E[:, 0]])), shape=(n, n))
-    A.sum_duplicates()
-    A.sort_indices()
-    return A
+_adjacency = _topology.adjacency
 
 
 def _row_min(A: sp.csr_matrix, values: np.ndarray) -> np.ndarray:
@@ -149,19 +130,8 @@ def _row_min(A: sp.csr_matrix, values: np.ndarray) -> np.ndarray:
     return out
 
 
-def _triangle_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    """Unnormalised triangle normals (twice the area vector), (m, 3)."""
-    return np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-
-
-def _vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    """Area-weighted unit vertex normals, (n, 3)."""
-    tn = _triangle_normals(V, F)
-    idx = F.reshape(-1)
-    N = np.stack([np.bincount(idx, weights=np.repeat(tn[:, j], 3), minlength=len(V))
-                  for j in range(3)], axis=1)
-    norm = np.linalg.norm(N, axis=1, keepdims=True)
-    return N / np.where(norm > 0, norm, 1.0)
+_triangle_normals = _topology.triangle_normals
+_vertex_normals = _topology.vertex_normals
 
 
 def _compact(V: np.ndarray, F: np.ndarray, flags: np.ndarray | None = None):
@@ -176,52 +146,8 @@ def _compact(V: np.ndarray, F: np.ndarray, flags: np.ndarray | None = None):
     return V, F, flags
 
 
-def boundary_loops(mesh_or_triangles, n_vertices: int | None = None) -> list[np.ndarray]:
-    """Boundary loops of a triangle mesh, as ordered vertex indices.
-
-    Parameters
-    ----------
-    mesh_or_triangles : Mesh or (m, 3) int array
-    n_vertices : int, optional
-        Number of vertices, when triangles are given.
-
-    Returns
-    -------
-    list of (k,) int64
-        One array per closed boundary loop, in the direction of the boundary half-edges
-        (the surface lies on the left for a counter-clockwise oriented mesh). Chains that do
-        not close (at non-manifold boundary vertices) are left out. The loops are sorted by
-        their smallest vertex index, so the order is deterministic.
-    """
-    if isinstance(mesh_or_triangles, Mesh):
-        F = mesh_or_triangles.triangles.astype(np.int64)
-        n = mesh_or_triangles.n_vertices
-    else:
-        F = np.asarray(mesh_or_triangles, dtype=np.int64).reshape(-1, 3)
-        n = int(n_vertices if n_vertices is not None else (F.max() + 1 if F.size else 0))
-    if len(F) == 0:
-        return []
-    E, he2e, count = _edge_table(F, n)
-    bhe = np.flatnonzero(count[he2e] == 1)
-    src = F.reshape(-1)[bhe]
-    dst = np.roll(F, -1, axis=1).reshape(-1)[bhe]
-    succ = np.full(n, -1, dtype=np.int64)
-    succ[src[::-1]] = dst[::-1]          # first half-edge wins where several leave a vertex
-    visited = np.zeros(n, dtype=bool)
-    loops = []
-    for s in np.unique(src):
-        if visited[s]:
-            continue
-        loop = [s]
-        visited[s] = True
-        v = succ[s]
-        while v >= 0 and v != s and not visited[v]:
-            loop.append(v)
-            visited[v] = True
-            v = succ[v]
-        if v == s and len(loop) >= 3:
-            loops.append(np.asarray(loop, dtype=np.int64))
-    return loops
+#: Boundary loops (ordered vertex loops; contract in `facegeo.topology`).
+boundary_loops = _topology.boundary_loops
 
 
 def _loop_length(V: np.ndarray, loop: np.ndarray) -> float:
@@ -516,21 +442,8 @@ def _flip_pass(V, F):
     return F, int(len(idx))
 
 
-class _Projector:
-    """Closest points on a fixed reference triangle mesh (open3d ray-casting scene)."""
-
-    def __init__(self, V, F):
-        o3d = open3d()
-        self._o3d = o3d
-        self.origin = V.mean(axis=0)   # open3d works in float32: keep coordinates small
-        self.scene = o3d.t.geometry.RaycastingScene()
-        self.scene.add_triangles(o3d.core.Tensor((V - self.origin).astype(np.float32)),
-                                 o3d.core.Tensor(F.astype(np.uint32)))
-
-    def __call__(self, P):
-        q = self._o3d.core.Tensor((P - self.origin).astype(np.float32))
-        res = self.scene.compute_closest_points(q)
-        return res["points"].numpy().astype(np.float64) + self.origin
+#: Closest points on a fixed reference triangle mesh (open3d ray-casting scene).
+_Projector = _topology.ClosestPoints
 
 
 def _relax(V, F, project=None):
@@ -594,7 +507,7 @@ def _uniform_laplacian(F, n):
 
 def _fill_holes(V, F, target):
     """Close every boundary loop but the longest with a refined, faired patch."""
-    loops = boundary_loops(F, len(V))
+    loops = sorted(boundary_loops(F, len(V)), key=lambda lp: int(lp[0]))  # by smallest vertex
     if len(loops) == 0:
         return V, F, [], 0
     lengths = [_loop_length(V, lp) for lp in loops]

@@ -25,6 +25,7 @@ from scipy.sparse.csgraph import connected_components as _cc
 from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
+from facegeo import topology as _topology
 from facegeo._atomic import write_text
 from facegeo.errors import ConfigError
 from facegeo.mesh import Mesh
@@ -151,15 +152,13 @@ class ScanResult:
 # --------------------------------------------------------------------------- topology
 
 def _edge_table(triangles: np.ndarray):
-    """Half-edges of `triangles`: (3m, 2) vertex pairs, their undirected edge ids, the
-    unique undirected edges (e, 2) and how many triangles use each edge."""
+    """Half-edges of `triangles` ((3m, 2) vertex pairs, half-edge ``3 t + k``), their
+    undirected edge ids, the unique undirected edges (e, 2) and how many triangles use each
+    edge (`facegeo.topology.edge_table`)."""
     t = np.asarray(triangles, dtype=np.int64)
-    half = np.stack([t, np.roll(t, -1, axis=1)], axis=2).reshape(-1, 2)
-    lo, hi = np.minimum(half[:, 0], half[:, 1]), np.maximum(half[:, 0], half[:, 1])
-    n = int(hi.max()) + 1 if len(hi) else 1
-    keys, inverse, counts = np.unique(lo * n + hi, return_inverse=True, return_counts=True)
-    edges = np.stack([keys // n, keys % n], axis=1)
-    return half, inverse.ravel(), edges, counts
+    table = _topology.edge_table(t)
+    half = np.stack(_topology.half_edges(t), axis=1)
+    return half, table.he2e, table.edges, table.count
 
 
 def connected_components(mesh: Mesh) -> tuple[int, np.ndarray]:
@@ -190,30 +189,14 @@ def connected_components(mesh: Mesh) -> tuple[int, np.ndarray]:
 
 
 def boundary_loops(mesh: Mesh) -> list[np.ndarray]:
-    """The boundary loops of a mesh, as sets of vertex indices.
-
-    A boundary edge is used by exactly one triangle; a loop is a connected component of
-    the graph of boundary edges. On an edge-manifold mesh without pinched vertices each
-    loop is one closed boundary curve.
+    """The closed boundary loops of a mesh, as ordered vertex indices, largest loop first
+    (`facegeo.topology.boundary_loops`, which also says how pinched vertices are treated).
 
     Returns
     -------
     list of (k,) int64 arrays
-        Sorted vertex indices of each loop, longest loop first.
     """
-    _, _, edges, counts = _edge_table(mesh.triangles)
-    b = edges[counts == 1]
-    if len(b) == 0:
-        return []
-    verts, local = np.unique(b, return_inverse=True)
-    local = local.reshape(-1, 2)
-    k = len(verts)
-    graph = coo_matrix((np.ones(len(local), dtype=np.int8), (local[:, 0], local[:, 1])),
-                       shape=(k, k))
-    n, labels = _cc(graph, directed=False)
-    loops = [verts[labels == i] for i in range(n)]
-    loops.sort(key=lambda a: (-len(a), int(a[0])))
-    return loops
+    return _topology.boundary_loops(mesh.triangles, mesh.n_vertices)
 
 
 def _compact(vertices: np.ndarray, triangles: np.ndarray):
@@ -262,19 +245,13 @@ def _remove_pinches(triangles: np.ndarray, n_vertices: int, max_iter: int = 10) 
     return tris[_largest_edge_component(tris)]
 
 
-def _triangle_normals(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
-    v = vertices[triangles]
-    return np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
+_triangle_normals = _topology.triangle_normals
 
 
 def vertex_normals(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
-    """Area-weighted unit vertex normals, (n, 3); zero for unused vertices."""
-    fn = _triangle_normals(vertices, triangles)
-    vn = np.zeros_like(vertices)
-    for k in range(3):
-        np.add.at(vn, triangles[:, k], fn)
-    norm = np.linalg.norm(vn, axis=1, keepdims=True)
-    return np.divide(vn, norm, out=np.zeros_like(vn), where=norm > 0)
+    """Area-weighted unit vertex normals, (n, 3); zero for unused vertices
+    (`facegeo.topology.vertex_normals`)."""
+    return _topology.vertex_normals(vertices, triangles)
 
 
 def rotation_matrix(angles_deg: np.ndarray) -> np.ndarray:
@@ -406,7 +383,7 @@ def _trim_rim(vertices, triangles, nose_tip, depth_max, rng):
 
 def _edge_graph(vertices, triangles):
     """Sparse symmetric graph of the mesh edges weighted by length (mm)."""
-    e = Mesh(vertices, triangles).edges()
+    e = _topology.edges(triangles)
     length = np.linalg.norm(vertices[e[:, 0]] - vertices[e[:, 1]], axis=1)
     nv = len(vertices)
     return coo_matrix((length, (e[:, 0], e[:, 1])), shape=(nv, nv)).tocsr(), float(np.median(length))

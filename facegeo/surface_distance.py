@@ -37,6 +37,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components, dijkstra
 from scipy.spatial import cKDTree
 
+from facegeo import topology as _topology
 from facegeo.errors import SurfaceDistanceError
 from facegeo.mesh import Mesh
 
@@ -58,11 +59,7 @@ _PYGEODESIC_INF = 1e99
 
 
 def _mesh_edges(triangles: np.ndarray) -> np.ndarray:
-    e = np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]])
-    e = np.sort(e.astype(np.int64), axis=1)
-    n = int(e.max()) + 1
-    keys = np.unique(e[:, 0] * n + e[:, 1])
-    return np.stack([keys // n, keys % n], axis=1)
+    return _topology.edges(triangles)
 
 
 def _check_method(method: str) -> str:

@@ -1,0 +1,145 @@
+"""facegeo.topology: edges, half-edges, normals, boundary loops, fans, closest points."""
+
+import numpy as np
+import pytest
+
+from facegeo import topology as tp
+from facegeo.mesh import Mesh
+
+
+def grid(nx, ny, hole=None):
+    """A counter-clockwise triangulated grid of nx * ny vertices in the plane z = 0;
+    `hole` (i0, i1, j0, j1) removes the cells in that index range."""
+    x, y = np.meshgrid(np.arange(nx, dtype=float), np.arange(ny, dtype=float), indexing="ij")
+    V = np.stack([x.ravel(), y.ravel(), np.zeros(nx * ny)], axis=1)
+    idx = np.arange(nx * ny).reshape(nx, ny)
+    F = []
+    for i in range(nx - 1):
+        for j in range(ny - 1):
+            if hole and hole[0] <= i < hole[1] and hole[2] <= j < hole[3]:
+                continue
+            a, b, c, d = idx[i, j], idx[i + 1, j], idx[i + 1, j + 1], idx[i, j + 1]
+            F += [[a, b, c], [a, c, d]]
+    return V, np.asarray(F)
+
+
+def octahedron():
+    V = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], float)
+    F = np.array([[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4],
+                  [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]])
+    return V, F
+
+
+def test_edge_table_counts_and_numbering():
+    V, F = grid(5, 4)
+    t = tp.edge_table(F, len(V))
+    # Euler characteristic of a disc
+    assert len(V) - len(t.edges) + len(F) == 1
+    assert (t.edges[:, 0] < t.edges[:, 1]).all()
+    np.testing.assert_array_equal(t.edges, np.unique(np.sort(
+        np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1), axis=0))
+    src, dst = tp.half_edges(F)
+    np.testing.assert_array_equal(np.sort(np.stack([src, dst], 1), axis=1), t.edges[t.he2e])
+    # boundary edges: the rim of a 4 x 3 cell grid
+    assert int(t.boundary.sum()) == 2 * (4 + 3)
+    assert set(np.unique(t.count)) == {1, 2}
+    np.testing.assert_array_equal(Mesh(V, F).edges(), t.edges)
+
+
+def test_twins_are_an_involution_between_opposite_half_edges():
+    V, F = grid(4, 4)
+    twin = tp.twins(F)
+    src, dst = tp.half_edges(F)
+    has = twin >= 0
+    np.testing.assert_array_equal(twin[twin[has]], np.flatnonzero(has))
+    np.testing.assert_array_equal(src[twin[has]], dst[has])
+    assert (~has).sum() == tp.edge_table(F).boundary.sum()
+    # a flipped triangle has no twins across its edges
+    F2 = F.copy()
+    F2[0] = F2[0, ::-1]
+    assert (tp.twins(F2)[:3] == -1).all()
+
+
+def test_vertex_normals_analytic():
+    V, F = octahedron()
+    np.testing.assert_allclose(tp.vertex_normals(V, F), V, atol=1e-15)
+    np.testing.assert_allclose(tp.vertex_normals(V, F[:, ::-1]), -V, atol=1e-15)
+    V, F = grid(3, 3)
+    np.testing.assert_allclose(tp.vertex_normals(V, F), np.tile([0, 0, 1.0], (len(V), 1)))
+    V2 = np.vstack([V, [[5, 5, 5]]])            # an unused vertex gets a zero normal
+    assert (tp.vertex_normals(V2, F)[-1] == 0).all()
+
+
+def _check_loop(F, loop):
+    """Consecutive loop vertices are joined by a boundary half-edge in loop direction."""
+    src, dst = tp.half_edges(F)
+    t = tp.edge_table(F)
+    b = t.count[t.he2e] == 1
+    directed = set(zip(src[b].tolist(), dst[b].tolist()))
+    for u, v in zip(loop, np.roll(loop, -1)):
+        assert (int(u), int(v)) in directed
+
+
+def test_boundary_loops_disc_and_annulus():
+    V, F = grid(6, 6)
+    (loop,) = tp.boundary_loops(F, len(V))
+    assert len(loop) == 20 and loop[0] == loop.min()
+    _check_loop(F, loop)
+    # counter-clockwise mesh: the boundary runs counter-clockwise (positive signed area)
+    p = V[loop]
+    area = 0.5 * np.sum(p[:, 0] * np.roll(p[:, 1], -1) - np.roll(p[:, 0], -1) * p[:, 1])
+    assert area == pytest.approx(25.0)
+    V, F = grid(7, 7, hole=(2, 4, 2, 4))
+    loops = tp.boundary_loops(Mesh(V, F))
+    assert [len(lp) for lp in loops] == [24, 8]     # largest first
+    for lp in loops:
+        _check_loop(F, lp)
+    p = V[loops[1]]
+    area = 0.5 * np.sum(p[:, 0] * np.roll(p[:, 1], -1) - np.roll(p[:, 0], -1) * p[:, 1])
+    assert area == pytest.approx(-4.0)               # the hole runs the other way
+    assert tp.boundary_loops(*octahedron()[1:]) == []
+
+
+def test_pinched_vertex_belongs_to_each_loop_and_is_non_manifold():
+    # two fans (squares of two triangles) sharing only vertex 0
+    V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0],
+                  [-1, 0, 0], [-1, -1, 0], [0, -1, 0]], float)
+    F = np.array([[0, 1, 2], [0, 2, 3], [0, 4, 5], [0, 5, 6]])
+    loops = tp.boundary_loops(F, len(V))
+    assert len(loops) == 2
+    assert all(lp[0] == 0 and list(lp).count(0) == 1 and len(lp) == 4 for lp in loops)
+    for lp in loops:
+        _check_loop(F, lp)
+    nm = tp.nonmanifold_vertices(F, len(V))
+    np.testing.assert_array_equal(np.flatnonzero(nm), [0])
+    np.testing.assert_array_equal(tp.fan_count(F, len(V)), [2, 1, 1, 1, 1, 1, 1])
+    comp = tp.boundary_components(F, len(V))
+    assert set(comp.tolist()) == {0}                # one component through the pinch
+    topo = tp.MeshTopology.of(Mesh(V, F))
+    np.testing.assert_array_equal(topo.nonmanifold_vertex, nm)
+
+
+def test_open_fan_is_one_loop_through_its_centre():
+    V = np.array([[0, 0, 0], [2, 0, 0], [2, 2, 0], [0, 2, 0], [1, 1, 0]], float)
+    F = np.array([[0, 1, 4], [1, 2, 4], [2, 3, 4]])   # a fan round 4, open between 3 and 0
+    (loop,) = tp.boundary_loops(F, len(V))
+    _check_loop(F, loop)
+    np.testing.assert_array_equal(loop, [0, 1, 2, 3, 4])
+    assert not tp.nonmanifold_vertices(F, len(V)).any()
+
+
+def test_non_manifold_edge_flagged_and_open_chains_left_out():
+    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1]], float)
+    F = np.array([[0, 1, 2], [1, 0, 3], [0, 1, 4]])   # edge (0, 1) on three triangles
+    nm = tp.nonmanifold_vertices(F, len(V))
+    assert nm[0] and nm[1] and not nm[2:].any()
+    for lp in tp.boundary_loops(F, len(V)):
+        _check_loop(F, lp)
+
+
+def test_closest_points_on_a_square():
+    V, F = grid(3, 3)
+    P = np.array([[0.5, 0.7, 3.0], [1.2, 1.9, -2.0], [-1.0, 1.0, 0.5]])
+    want = np.array([[0.5, 0.7, 0.0], [1.2, 1.9, 0.0], [0.0, 1.0, 0.0]])
+    np.testing.assert_allclose(tp.closest_points(V, F, P), want, atol=1e-5)
+    np.testing.assert_allclose(tp.ClosestPoints(V, F)(P), want, atol=1e-5)
