@@ -33,6 +33,13 @@ class Face:
         The resampled curve points (for display; derivable from the other three).
     attrs : dict
         Metadata (scan id, subject, expression, provenance, parameters); JSON-serialisable.
+    valid : (K,) bool, optional
+        Which levels the scan really has (default: all). A missing level (``False``: beyond
+        where the scan's curves break, e.g. at an unfillable hole or where the scan is cut
+        short) still holds finite placeholder arrays, so vectorised code never sees NaN:
+        by convention (`fill_missing`) a copy of the nearest valid level below it (or, when
+        no level below is valid, the nearest valid level above it). Distances, geodesics
+        and means should use only the levels valid in every face involved.
     """
 
     levels: np.ndarray
@@ -41,6 +48,7 @@ class Face:
     length: np.ndarray
     points: np.ndarray | None = None
     attrs: dict[str, Any] = field(default_factory=dict)
+    valid: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.levels = np.asarray(self.levels, dtype=np.float64)
@@ -59,6 +67,26 @@ class Face:
             if self.points.shape != self.velocity.shape:
                 raise GeometryError(
                     f"points must have shape {self.velocity.shape}, got {self.points.shape}")
+        if self.valid is None:
+            self.valid = np.ones(k, dtype=bool)
+        else:
+            valid = np.asarray(self.valid)
+            if valid.shape != (k,):
+                raise GeometryError(f"valid must have shape {(k,)}, got {valid.shape}")
+            if valid.dtype != bool:
+                if not np.all(np.isin(valid, (0, 1))):
+                    raise GeometryError("valid must hold booleans (or 0/1)")
+            self.valid = valid.astype(bool)
+
+    @property
+    def n_valid(self) -> int:
+        """Number of valid (present) levels."""
+        return int(np.count_nonzero(self.valid))
+
+    @property
+    def all_valid(self) -> bool:
+        """True when every level is present."""
+        return bool(np.all(self.valid))
 
     @property
     def n_levels(self) -> int:
@@ -80,3 +108,39 @@ class Face:
         cumulative = np.concatenate([np.zeros_like(steps[:, :1]), np.cumsum(steps, axis=1)[:, :-1]],
                                     axis=1)
         return self.start[:, None, :] + cumulative
+
+
+def fill_missing(valid: np.ndarray, *arrays: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Placeholder values for missing levels: copy the nearest valid level below.
+
+    Levels before the first valid one copy the first valid level. The copies are finite
+    and (for velocities) points of C, so vectorised code over all K levels stays finite;
+    their values mean nothing and must be masked out with `valid`.
+
+    Parameters
+    ----------
+    valid : (K,) bool
+        At least one True.
+    *arrays : (K, ...) arrays
+        Per-level arrays (e.g. ``start (K, 3)``, ``velocity (K, N, 3)``, ``length (K,)``);
+        the entries at missing levels are ignored (they may be NaN).
+
+    Returns
+    -------
+    tuple of (K, ...) arrays
+        New arrays with the missing levels replaced.
+    """
+    valid = np.asarray(valid, dtype=bool)
+    if not valid.any():
+        raise GeometryError("fill_missing: no valid level to copy from")
+    k = valid.shape[0]
+    idx = np.where(valid, np.arange(k), -1)
+    idx = np.maximum.accumulate(idx)
+    idx[idx < 0] = int(np.flatnonzero(valid)[0])
+    out = []
+    for arr in arrays:
+        arr = np.asarray(arr)
+        if arr.shape[:1] != (k,):
+            raise GeometryError(f"fill_missing: array of shape {arr.shape} does not have K = {k}")
+        out.append(arr[idx].copy())
+    return tuple(out)

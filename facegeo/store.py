@@ -7,6 +7,8 @@ Layout (zarr v3 group, consolidated metadata)::
     velocity  (K, N, 3)  float64  unit vectors, projected onto C
     length    (K,)       float64  mm
     points    (K, N, 3)  float64  mm, canonical frame (resampled curves)
+    valid     (K,)       bool     level present (False: missing, placeholder values);
+                                  a store without it reads as all valid
     attrs: scan_id, subject, expression, source {path, sha256}, nose_tip (3,),
            frame (4 x 4 scan -> canonical), parameters, preprocessing, facegeo_version
 
@@ -17,8 +19,8 @@ a store either exists complete or not at all.
 stores): one ``(n, n)`` array per matrix, the scan table as attributes.
 
 `write_faces` / `read_faces` handle the gathered store of a whole data set (``faces.zarr``):
-the same arrays stacked along a first scan axis, plus ``frame (n, 4, 4)`` and
-``nose_tip (n, 3)``, with the scan table as attributes.
+the same arrays stacked along a first scan axis (``valid (n, K)`` bool among them), plus
+``frame (n, 4, 4)`` and ``nose_tip (n, 3)``, with the scan table as attributes.
 """
 
 from __future__ import annotations
@@ -41,6 +43,8 @@ if TYPE_CHECKING:
     import pandas as pd
 
 ARRAYS = ("levels", "start", "velocity", "length", "points")
+#: Optional boolean per-level mask; absent in older stores (read as all True).
+VALID = "valid"
 REQUIRED_ARRAYS = ("levels", "start", "velocity", "length")
 
 
@@ -69,12 +73,14 @@ def jsonable(value: Any) -> Any:
 
 
 def _write_group(tmp: Path, arrays: dict[str, np.ndarray], attrs: dict[str, Any]) -> None:
-    """Write float64 arrays (one chunk each, uncompressed) and attributes; consolidate."""
+    """Write arrays (float64, or bool for boolean masks; one chunk each, uncompressed) and
+    attributes; consolidate."""
     import zarr
 
     group = zarr.open_group(str(tmp), mode="w", zarr_format=3)
     for name, data in arrays.items():
-        arr = group.create_array(name, shape=data.shape, dtype="float64",
+        dtype = "bool" if np.asarray(data).dtype == bool else "float64"
+        arr = group.create_array(name, shape=data.shape, dtype=dtype,
                                  chunks=data.shape, compressors=None)
         arr[...] = data
     group.attrs.update(jsonable(attrs))
@@ -123,6 +129,7 @@ def write_face(path: str | os.PathLike, face: Face, overwrite: bool = True) -> P
               "length": face.length}
     if face.points is not None:
         arrays["points"] = face.points
+    arrays[VALID] = np.asarray(face.valid, dtype=bool)
     attrs = dict(face.attrs)
     attrs["facegeo_version"] = __version__
     with atomic_output(path, directory=True) as tmp:
@@ -145,7 +152,8 @@ def read_face(path: str | os.PathLike) -> Face:
         missing = [name for name in REQUIRED_ARRAYS if name not in members]
         if missing:
             raise StoreError(f"{path}: not a facegeo curve store, missing arrays {missing}")
-        data = {name: np.asarray(group[name][...]) for name in ARRAYS if name in members}
+        data = {name: np.asarray(group[name][...]) for name in (*ARRAYS, VALID)
+                if name in members}
         attrs = json.loads(json.dumps(dict(group.attrs)))
     except StoreError:
         raise
@@ -153,7 +161,8 @@ def read_face(path: str | os.PathLike) -> Face:
         raise StoreError(f"{path}: cannot read curve store ({type(exc).__name__}: {exc})") from exc
     try:
         return Face(levels=data["levels"], start=data["start"], velocity=data["velocity"],
-                    length=data["length"], points=data.get("points"), attrs=attrs)
+                    length=data["length"], points=data.get("points"), attrs=attrs,
+                    valid=data.get(VALID))
     except Exception as exc:
         raise StoreError(f"{path}: inconsistent curve store: {exc}") from exc
 
@@ -167,8 +176,8 @@ def write_faces(path: str | os.PathLike, faces: list[Face]) -> Path:
 
     Layout (zarr v3, consolidated): ``levels (n, K)``, ``start (n, K, 3)``,
     ``velocity (n, K, N, 3)``, ``length (n, K)``, ``points (n, K, N, 3)`` (when every face
-    has points), ``frame (n, 4, 4)``, ``nose_tip (n, 3)``; attributes ``scan_id``,
-    ``subject``, ``expression`` (lists in stacking order), ``parameters`` (of the first face)
+    has points), ``valid (n, K)`` bool, ``frame (n, 4, 4)``, ``nose_tip (n, 3)``;
+    attributes ``scan_id``, ``subject``, ``expression`` (lists in stacking order), ``parameters`` (of the first face)
     and ``facegeo_version``.
 
     Parameters
@@ -191,6 +200,7 @@ def write_faces(path: str | os.PathLike, faces: list[Face]) -> Path:
             raise StoreError(f"{path}: face {f.attrs.get('scan_id', '?')!r} lacks {missing}")
     arrays = {name: np.stack([getattr(f, name) for f in faces]) for name in ARRAYS
               if all(getattr(f, name) is not None for f in faces)}
+    arrays[VALID] = np.stack([np.asarray(f.valid, dtype=bool) for f in faces])
     for name in STACKED_ATTRS:
         arrays[name] = np.stack([np.asarray(f.attrs[name], dtype=np.float64) for f in faces])
     attrs = {key: [f.attrs[key] for f in faces] for key in ("scan_id", "subject", "expression")}
@@ -227,7 +237,8 @@ def read_faces(path: str | os.PathLike, ids: list[str] | None = None) -> list[Fa
         meta.update({name: data[name][j] for name in STACKED_ATTRS if name in data})
         faces.append(Face(levels=data["levels"][j], start=data["start"][j],
                           velocity=data["velocity"][j], length=data["length"][j],
-                          points=data["points"][j] if "points" in data else None, attrs=meta))
+                          points=data["points"][j] if "points" in data else None, attrs=meta,
+                          valid=data[VALID][j] if VALID in data else None))
     return faces
 
 
