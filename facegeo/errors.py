@@ -83,3 +83,7 @@ class ReportError(FacegeoError):
 
 class OutputError(FacegeoError):
     """An output path cannot be written (exists with foreign content, clashes with another)."""
+
+
+class MetricError(FacegeoError):
+    """A metric file that cannot be read or used, or a fit that cannot be made."""

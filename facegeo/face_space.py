@@ -55,6 +55,7 @@ __all__ = [
     "PairwiseDistances",
     "check_compatible",
     "deformation_field",
+    "effective_coefficients",
     "distance",
     "face_mesh",
     "geodesic",
@@ -249,9 +250,12 @@ class FaceDistance:
         ``(W_p, W_v, W_l)`` used for `total`.
     curve_distances : (K,) float
         ``d_C`` at each level, radians (``sqrt(2 pi)`` scale); NaN at levels whose velocity
-        weight ``b_k`` is 0 (not computed).
+        weight ``b_k`` is 0 or that are missing in either face (not computed).
     metric : str
         Name of the metric (``paper`` for three part weights).
+    levels_used : int or None
+        Levels valid in both faces (``Face.valid``): each part sums over those only and is
+        rescaled by its total level weight over its weight on them (all valid: no change).
     """
 
     total: float
@@ -261,6 +265,7 @@ class FaceDistance:
     weights: tuple[float, float, float]
     curve_distances: np.ndarray
     metric: str = "paper"
+    levels_used: int | None = None
 
     def as_dict(self) -> dict:
         """JSON-ready dict (units named)."""
@@ -268,7 +273,7 @@ class FaceDistance:
                 "length": self.length, "weights": {"start": self.weights[0],
                                                    "velocity": self.weights[1],
                                                    "length": self.weights[2]},
-                "metric": self.metric,
+                "metric": self.metric, "levels_used": self.levels_used,
                 "units": {"start": "mm", "velocity": "rad", "length": "mm",
                           "level_step": "mm"},
                 "curve_distances": [float(x) if math.isfinite(x) else None
@@ -276,16 +281,59 @@ class FaceDistance:
 
 
 def _combine(dl: float, dp2: np.ndarray, dc2: np.ndarray, dlen2: np.ndarray,
-             metric: FaceMetric):
-    """Sum over the last (level) axis; returns total, start, velocity, length parts."""
+             metric: FaceMetric, mask: np.ndarray | None = None):
+    """Sum over the last (level) axis; returns total, start, velocity, length parts.
+
+    `mask` (..., K) bool: the levels valid in both faces. Each part sums over them only and
+    is rescaled by (its total level weight) / (its level weight over the valid levels), so
+    that with every level valid the numbers are exactly the unmasked ones; a part with no
+    weight on any valid level contributes 0.
+    """
     lv = metric.level
     wp, wv, wl = metric.weights
     sp, sv, sl = metric.scale
-    s2 = dl * (lv[0] * dp2).sum(axis=-1)
-    v2 = dl * (lv[1] * np.where(lv[1] > 0, dc2, 0.0)).sum(axis=-1)
-    l2 = dl * (lv[2] * dlen2).sum(axis=-1)
+    if mask is None:
+        mask = np.ones(dp2.shape[-1], dtype=bool)
+    mask = np.asarray(mask, dtype=bool)
+    parts = []
+    for i, term in enumerate((dp2, np.where(lv[1] > 0, dc2, 0.0), dlen2)):
+        use = mask & (lv[i] > 0)
+        sq = dl * np.where(use, lv[i] * np.where(use, term, 0.0), 0.0).sum(axis=-1)
+        if not mask.all():
+            full = lv[i].sum()
+            valid = np.where(mask, lv[i], 0.0).sum(axis=-1)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                sq = np.where(valid > 0, sq * (full / np.where(valid > 0, valid, 1.0)), 0.0)
+        parts.append(sq)
+    s2, v2, l2 = parts
     total = np.sqrt(wp / (sp * sp) * s2 + wv / (sv * sv) * v2 + wl / (sl * sl) * l2)
     return total, np.sqrt(s2), np.sqrt(v2), np.sqrt(l2)
+
+
+def effective_coefficients(metric: FaceMetric, mask: np.ndarray | None = None) -> np.ndarray:
+    """Per-level factors of ``dlambda * term`` in ``d_H^2`` under `metric` when only the
+    levels in `mask` (..., K) are used: ``coefficients() * mask * full / valid`` per part
+    (see `_combine`), shape (..., 3, K). All valid: exactly ``metric.coefficients()``."""
+    coef = metric.coefficients()
+    if mask is None:
+        return coef
+    mask = np.asarray(mask, dtype=bool)
+    if mask.all():
+        return np.broadcast_to(coef, mask.shape[:-1] + coef.shape).copy()
+    lv = metric.level
+    full = lv.sum(axis=-1)                                            # (3,)
+    valid = np.where(mask[..., None, :], lv, 0.0).sum(axis=-1)        # (..., 3)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        factor = np.where(valid > 0, full / np.where(valid > 0, valid, 1.0), 0.0)
+    return np.where(mask[..., None, :], coef * factor[..., None], 0.0)
+
+
+def _common_valid(a: Face, b: Face) -> np.ndarray:
+    """Levels valid in both faces, (K,) bool; GeometryError when there is none."""
+    mask = np.asarray(a.valid, dtype=bool) & np.asarray(b.valid, dtype=bool)
+    if not mask.any():
+        raise GeometryError(f"{_face_name(a)} and {_face_name(b)} have no level valid in both")
+    return mask
 
 
 def _curve_distances(va: np.ndarray, vb: np.ndarray, metric: FaceMetric, p: GeodesicParams,
@@ -332,11 +380,15 @@ def distance(a: Face, b: Face, weights=DEFAULT_WEIGHTS, *, params=None, T=None, 
     check_compatible(a, b)
     m = resolve_metric(weights, a.n_levels, a.n_samples)
     p = resolve_params(params, GeodesicParams().tol, T=T, tol=tol, max_iter=max_iter)
-    dc = _curve_distances(a.velocity, b.velocity, m, p)
+    mask = _common_valid(a, b)
+    dc = np.full(a.n_levels, np.nan)
+    dc[mask] = _curve_distances(a.velocity[mask], b.velocity[mask], m, p,
+                                np.flatnonzero(mask))
     dl = level_step(a)
     total, s, v, ln = _combine(dl, np.sum((a.start - b.start) ** 2, axis=-1), dc ** 2,
-                               (a.length - b.length) ** 2, m)
-    return FaceDistance(float(total), float(s), float(v), float(ln), m.weights, dc, m.name)
+                               (a.length - b.length) ** 2, m, mask)
+    return FaceDistance(float(total), float(s), float(v), float(ln), m.weights, dc, m.name,
+                        int(mask.sum()))
 
 
 @dataclass(frozen=True)
@@ -352,6 +404,9 @@ class PairwiseDistances:
     weights : (float, float, float)
     params : GeodesicParams
     metric : FaceMetric
+    levels_used : (R, C) int
+        Levels valid in both faces of each pair (``K`` when every level is valid; the
+        diagonal holds the face's own count).
     """
 
     total: np.ndarray
@@ -363,6 +418,7 @@ class PairwiseDistances:
     weights: tuple[float, float, float]
     params: GeodesicParams
     metric: FaceMetric | None = None
+    levels_used: np.ndarray | None = None
 
 
 def pairwise_distances(faces: Sequence[Face], rows=None, cols=None, weights=DEFAULT_WEIGHTS,
@@ -426,11 +482,17 @@ def pairwise_distances(faces: Sequence[Face], rows=None, cols=None, weights=DEFA
     vel = np.stack([f.velocity for f in faces])           # (F, K, N, 3)
     start = np.stack([f.start for f in faces])            # (F, K, 3)
     length = np.stack([f.length for f in faces])          # (F, K)
+    valid = np.stack([np.asarray(f.valid, dtype=bool) for f in faces])   # (F, K)
     k_levels = vel.shape[1]
-    need = np.flatnonzero(metric.level[1] > 0)              # levels whose d_C is used
-    flat_a = np.repeat(pa, len(need))
-    flat_k = np.tile(need, len(keys))
-    flat_b = np.repeat(pb, len(need))
+    common = valid[pa] & valid[pb]                                   # (P, K)
+    if len(keys) and not common.any(axis=1).all():
+        q = int(np.flatnonzero(~common.any(axis=1))[0])
+        raise GeometryError(f"{_face_name(faces[pa[q]], int(pa[q]))} and "
+                            f"{_face_name(faces[pb[q]], int(pb[q]))} have no level valid in both")
+    need = common & (metric.level[1] > 0)[None, :]                   # d_C used
+    pair_i, flat_k = np.nonzero(need)
+    flat_a = pa[pair_i]
+    flat_b = pb[pair_i]
     total_pairs = len(flat_a)
     bounds = [(s, min(s + int(chunk), total_pairs)) for s in range(0, total_pairs, int(chunk))]
     arc = metric.arc
@@ -450,12 +512,12 @@ def pairwise_distances(faces: Sequence[Face], rows=None, cols=None, weights=DEFA
                                                    total=len(bounds), enabled=show_progress)):
                 out[bound[0]:bound[1]] = res
     dc = np.full((len(keys), k_levels), np.nan)
-    dc[:, need] = out.reshape(len(keys), len(need))
+    dc[pair_i, flat_k] = out
 
     dl = level_step(faces[0])
     tot_u, s_u, v_u, l_u = _combine(
         dl, np.sum((start[pa] - start[pb]) ** 2, axis=-1), dc ** 2,
-        (length[pa] - length[pb]) ** 2, metric)
+        (length[pa] - length[pb]) ** 2, metric, common)
     result = {name: np.zeros((len(rows), len(cols))) for name in ("total", "start", "velocity",
                                                                   "length")}
     if len(keys):
@@ -464,8 +526,9 @@ def pairwise_distances(faces: Sequence[Face], rows=None, cols=None, weights=DEFA
         for name, vals in (("total", tot_u), ("start", s_u), ("velocity", v_u),
                            ("length", l_u)):
             result[name][mask] = vals[index[mask]]
+    used = (valid[rr] & valid[cc]).sum(axis=-1).astype(np.int64)
     return PairwiseDistances(result["total"], result["start"], result["velocity"],
-                             result["length"], rows, cols, w, p, metric)
+                             result["length"], rows, cols, w, p, metric, used)
 
 
 # --------------------------------------------------------------------------------------------
@@ -532,7 +595,8 @@ class FaceGeodesic:
         start = (1.0 - t) * self.a.start + t * self.b.start
         length = (1.0 - t) * self.a.length + t * self.b.length
         face = Face(levels=self.a.levels.copy(), start=start, velocity=v, length=length,
-                    attrs={"geodesic_time": t})
+                    attrs={"geodesic_time": t},
+                    valid=np.asarray(self.a.valid, bool) & np.asarray(self.b.valid, bool))
         face.points = face.curve_points()
         return face
 
@@ -540,11 +604,13 @@ class FaceGeodesic:
         """``d_H`` from the straightened paths (see `distance`); `weights`: part weights or a
         metric with the same curve weights (default: the geodesic's own metric)."""
         m = self._metric(weights)
+        mask = _common_valid(self.a, self.b)
         dl = level_step(self.a)
-        dc = self.curves.length
+        dc = np.where(mask, self.curves.length, np.nan)
         total, s, v, ln = _combine(dl, np.sum((self.a.start - self.b.start) ** 2, axis=-1),
-                                   dc ** 2, (self.a.length - self.b.length) ** 2, m)
-        return FaceDistance(float(total), float(s), float(v), float(ln), m.weights, dc, m.name)
+                                   dc ** 2, (self.a.length - self.b.length) ** 2, m, mask)
+        return FaceDistance(float(total), float(s), float(v), float(ln), m.weights, dc, m.name,
+                            int(mask.sum()))
 
     def energy(self, weights=None) -> np.ndarray:
         """Path energy in H at each straightening iteration, ``(I + 1,)``:
@@ -552,7 +618,7 @@ class FaceGeodesic:
         metric's coefficients, ``W`` for the paper's), where a level that stopped keeps its
         final curve energy ``E_C,k``."""
         m = self._metric(weights)
-        coef = m.coefficients()
+        coef = effective_coefficients(m, _common_valid(self.a, self.b))
         e = self.curves.energy.copy()                     # (K, I + 1), NaN after stopping
         for k in range(e.shape[0]):
             last = int(self.curves.iterations[k])
@@ -560,6 +626,7 @@ class FaceGeodesic:
         dl = level_step(self.a)
         fixed = 0.5 * (coef[0] * np.sum((self.a.start - self.b.start) ** 2, axis=-1)
                        + coef[2] * (self.a.length - self.b.length) ** 2)
+        e = np.where(coef[1][:, None] > 0, e, 0.0)
         return dl * (np.sum(fixed) + (coef[1][:, None] * e).sum(axis=0))
 
 

@@ -97,9 +97,18 @@ def _logs(mu: Face, faces: list[Face], params: GeodesicParams, metric: fs.FaceMe
 
 
 def _sq_dist(dlam: float, coef: np.ndarray, du, dc, dl) -> np.ndarray:
-    """Squared H distances (n,) from the parts: du (n, K, 3), dc (n, K), dl (n, K)."""
-    return dlam * (np.sum(coef[0] * np.sum(du ** 2, axis=-1), axis=-1)
-                   + np.sum(coef[1] * dc ** 2, axis=-1) + np.sum(coef[2] * dl ** 2, axis=-1))
+    """Squared H distances (n,) from the parts: du (n, K, 3), dc (n, K), dl (n, K); coef
+    (3, K) or per face (n, 3, K) (`face_space.effective_coefficients`: 0 at missing
+    levels)."""
+    c0, c1, c2 = coef[..., 0, :], coef[..., 1, :], coef[..., 2, :]
+    return dlam * (np.sum(c0 * np.sum(du ** 2, axis=-1), axis=-1)
+                   + np.sum(c1 * np.where(c1 > 0, dc, 0.0) ** 2, axis=-1)
+                   + np.sum(c2 * dl ** 2, axis=-1))
+
+
+def _masks(faces: list[Face]) -> np.ndarray:
+    """(n, K) bool: the levels each face has."""
+    return np.stack([np.asarray(f.valid, dtype=bool) for f in faces])
 
 
 def _norm2(dlam: float, coef: np.ndarray, arc, du, dv, dl) -> np.ndarray:
@@ -121,7 +130,8 @@ def variance(mu: Face, faces: Sequence[Face], weights=fs.DEFAULT_WEIGHTS, *,
                      w=_arc(m, len(faces)))
     du = np.stack([f.start for f in faces]) - mu.start[None]
     dl = np.stack([f.length for f in faces]) - mu.length[None]
-    return float(_sq_dist(fs.level_step(mu), m.coefficients(), du, dc, dl).sum())
+    coef = fs.effective_coefficients(m, _masks(faces) & np.asarray(mu.valid, bool)[None])
+    return float(_sq_dist(fs.level_step(mu), coef, du, dc, dl).sum())
 
 
 def karcher_mean(faces: Sequence[Face], weights=fs.DEFAULT_WEIGHTS, *, step: float | None = None,
@@ -161,7 +171,19 @@ def karcher_mean(faces: Sequence[Face], weights=fs.DEFAULT_WEIGHTS, *, step: flo
     n = len(faces)
     metric = fs.resolve_metric(weights, faces[0].n_levels, faces[0].n_samples)
     w = metric.weights
-    coef = metric.coefficients()
+    valid = _masks(faces)
+    if not valid.any(axis=0).all():
+        k = int(np.flatnonzero(~valid.any(axis=0))[0])
+        raise GeometryError(f"karcher_mean: level {k} is missing in every face")
+    # per face: its levels' factors in d^2 (0 where it misses a level, the others rescaled);
+    # the gradient of V in each part at level k sums f_i weighted by the face's factor over
+    # the metric's own (1 when every level is valid)
+    coef = fs.effective_coefficients(metric, valid)                 # (n, 3, K)
+    base = metric.coefficients()
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rel = np.where(base > 0, coef / np.where(base > 0, base, 1.0),
+                       valid[:, None, :].astype(float))            # (n, 3, K)
+    all_valid = bool(valid.all())
     arc = None if metric.arc is None else metric.arc[None]
     eps = 1.0 / n if step is None else float(step)
     if not (0.0 < eps <= 1.0 / n + 1e-15):
@@ -176,8 +198,14 @@ def karcher_mean(faces: Sequence[Face], weights=fs.DEFAULT_WEIGHTS, *, step: flo
     du, dv, dl, dc = _logs(mu, faces, p, metric)
     d2 = _sq_dist(dlam, coef, du, dc, dl)
     var = float(d2.sum())
-    g = (du.sum(axis=0), dv.sum(axis=0), dl.sum(axis=0))
-    gnorm = math.sqrt(max(float(_norm2(dlam, coef, arc, g[0][None], g[1][None],
+    def grad(du, dv, dl):
+        if all_valid:
+            return du.sum(axis=0), dv.sum(axis=0), dl.sum(axis=0)
+        return ((rel[:, 0, :, None] * du).sum(axis=0), (rel[:, 1, :, None, None] * dv).sum(axis=0),
+                (rel[:, 2] * dl).sum(axis=0))
+
+    g = grad(du, dv, dl)
+    gnorm = math.sqrt(max(float(_norm2(dlam, base, arc, g[0][None], g[1][None],
                                        g[2][None])[0]), 0.0))
     variances, gnorms = [var], [gnorm]
     converged = False
@@ -204,12 +232,13 @@ def karcher_mean(faces: Sequence[Face], weights=fs.DEFAULT_WEIGHTS, *, step: flo
         if not accepted:
             break
         mu, du, dv, dl, dc, d2, var = cand, c_du, c_dv, c_dl, c_dc, c_d2, c_var
-        g = (du.sum(axis=0), dv.sum(axis=0), dl.sum(axis=0))
-        gnorm = math.sqrt(max(float(_norm2(dlam, coef, arc, g[0][None], g[1][None],
+        g = grad(du, dv, dl)
+        gnorm = math.sqrt(max(float(_norm2(dlam, base, arc, g[0][None], g[1][None],
                                            g[2][None])[0]), 0.0))
         iterations += 1
         variances.append(var)
         gnorms.append(gnorm)
+    mu.valid = valid.any(axis=0)
     mu.points = mu.curve_points()
     names = [f.attrs.get("scan_id") for f in faces if f.attrs and "scan_id" in f.attrs]
     mu.attrs = {"karcher_mean": {"n_faces": n, "members": names, "iterations": iterations,

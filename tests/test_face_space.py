@@ -302,3 +302,55 @@ def test_metric_validation():
         fs.FaceMetric(weights=(1, 1, 1), level=np.ones((3, 5)), scale=(1, 0, 1))
     with pytest.raises(GeometryError, match="K x N"):
         fs.distance(synthetic_face(0), synthetic_face(1), weights=random_metric(0, k_levels=4))
+
+
+# --------------------------------------------------------------------------------------------
+# missing levels (Face.valid)
+
+def with_missing(face: fs.Face, missing) -> fs.Face:
+    valid = np.ones(face.n_levels, dtype=bool)
+    valid[list(missing)] = False
+    # placeholders: scrambled values at the missing levels, which must not matter
+    start = face.start.copy()
+    start[~valid] += 100.0
+    length = face.length.copy()
+    length[~valid] *= 3.0
+    vel = face.velocity.copy()
+    vel[~valid] = vel[~valid][:, ::-1]
+    return fs.Face(levels=face.levels, start=start, velocity=cs.project_to_curves(vel),
+                   length=length, attrs=dict(face.attrs), valid=valid)
+
+
+@pytest.mark.parametrize("metric_seed", [None, 6])
+def test_distance_uses_common_levels_rescaled(faces, metric_seed):
+    a, b = faces[0], faces[1]
+    m = fs.FaceMetric.paper(5, 50) if metric_seed is None else random_metric(metric_seed)
+    am, bm = with_missing(a, [4]), with_missing(b, [1, 4])
+    d = fs.distance(am, bm, weights=m)
+    assert d.levels_used == 3 and fs.distance(a, b, weights=m).levels_used == 5
+    keep = np.array([0, 2, 3])
+    dl = a.max_level / a.n_levels
+    dc = np.array([cs.distance(a.velocity[k], b.velocity[k],
+                               w=None if m.arc is None else m.arc[k]) for k in keep])
+    lv = m.level
+    fac = lv.sum(axis=1) / lv[:, keep].sum(axis=1)
+    s2 = fac[0] * dl * np.sum(lv[0, keep] * np.sum((a.start - b.start)[keep] ** 2, axis=-1))
+    v2 = fac[1] * dl * np.sum(lv[1, keep] * dc ** 2)
+    l2 = fac[2] * dl * np.sum(lv[2, keep] * (a.length - b.length)[keep] ** 2)
+    assert d.start == pytest.approx(math.sqrt(s2), rel=1e-12)
+    assert d.velocity == pytest.approx(math.sqrt(v2), rel=1e-12)
+    assert d.length == pytest.approx(math.sqrt(l2), rel=1e-12)
+    c = m.coefficients().sum(axis=1) / m.level.sum(axis=1)
+    assert d.total == pytest.approx(math.sqrt(c[0] * s2 + c[1] * v2 + c[2] * l2), rel=1e-12)
+    assert np.isnan(d.curve_distances[[1, 4]]).all()
+    # the pairwise block agrees and reports the levels used
+    block = fs.pairwise_distances([am, bm, faces[2]], weights=m)
+    assert block.total[0, 1] == pytest.approx(d.total, rel=1e-9)
+    np.testing.assert_array_equal(block.levels_used, [[4, 3, 4], [3, 3, 3], [4, 3, 5]])
+    # the geodesic's distance and the face at t carry the mask
+    geo = fs.geodesic(am, bm, metric=m if metric_seed is not None else None)
+    assert geo.distance(m).total == pytest.approx(d.total, rel=1e-6)
+    np.testing.assert_array_equal(geo.at(0.5).valid, [True, False, True, True, False])
+    none_common = with_missing(a, [0, 2, 3])
+    with pytest.raises(GeometryError, match="no level valid in both"):
+        fs.distance(none_common, with_missing(b, [1, 4]))

@@ -91,3 +91,26 @@ def test_mean_under_a_weighted_metric():
     d = fs.distance(faces[0], faces[1], weights=m, params={"tol": 1e-10}).total
     assert two.distances[0] == pytest.approx(two.distances[1], rel=1e-2)
     assert two.distances.sum() == pytest.approx(d, rel=1e-2)
+
+
+def test_mean_with_missing_levels():
+    from test_face_space import with_missing
+
+    faces = [synthetic_face(s, k_levels=4, n=40) for s in range(10, 14)]
+    holed = [with_missing(faces[0], [3])] + faces[1:]
+    res = karcher.karcher_mean(holed)
+    assert res.converged and np.all(np.diff(res.variance) < 0)
+    assert res.mean.valid.all()
+    # in the flat parts the level-3 mean is the mean of the faces that have level 3
+    np.testing.assert_allclose(res.mean.start[3], np.mean([f.start[3] for f in faces[1:]], 0),
+                               atol=1e-3 * np.abs(res.mean.start).max())
+    # and at the other levels the weighted mean: face 0's distance is rescaled by 4 / 3 (its
+    # level weight over the levels it has), so it counts 4 / 3
+    wts = np.array([4.0 / 3.0, 1.0, 1.0, 1.0])
+    np.testing.assert_allclose(res.mean.length[:3],
+                               np.average([f.length[:3] for f in faces], axis=0, weights=wts),
+                               rtol=1e-4)
+    np.testing.assert_allclose(res.distances,
+                               [fs.distance(res.mean, f).total for f in holed], rtol=1e-3)
+    with pytest.raises(GeometryError, match="missing in every face"):
+        karcher.karcher_mean([with_missing(f, [2]) for f in faces[:2]])
