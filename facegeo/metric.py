@@ -30,9 +30,11 @@ Genuine against impostor pairs by logistic regression on the squared distance:
 ``d^2 = sum_j beta_j x_j`` is the squared distance of a Riemannian metric: non-negative
 weights), the classes weighed equally (there are about 20 impostor pairs per genuine one),
 plus an L2 penalty toward uniform weights within each part,
-``(lambda / 2) sum_part sum_{j in part} (beta_j - u_part)^2`` with the three ``u_part`` free:
-as ``lambda`` grows the fit tends to the paper's metric with three tuned part weights, and with
-``lambda = 0`` every level and arc is free. ``lambda`` is chosen by cross-validation over
+``(lambda / 2) (sum_part sum_{j in part} (beta_j - u_part)^2 + RIDGE sum_j beta_j^2)`` with
+the three ``u_part`` free: as ``lambda`` grows the fit tends to the paper's metric with three
+tuned part weights, and with ``lambda = 0`` every level and arc is free. The small ridge term
+(`RIDGE`) keeps the problem bounded when the training pairs are separable (the scale of the
+squared distance would otherwise grow without end). ``lambda`` is chosen by cross-validation over
 training *subjects* (folds of whole identities, so that a fold's genuine pairs are never seen),
 on the held-out balanced log-loss, from a fixed grid. Optimiser: L-BFGS-B with exact gradients.
 
@@ -89,15 +91,18 @@ VERSION = 1
 #: Smallest per-sample weight of C's metric, relative to the level's mean weight.
 ARC_FLOOR = 0.05
 
+#: Relative weight of the ridge term (toward 0) beside the penalty toward uniform weights.
+RIDGE = 0.01
+
 #: Regularisation strengths tried by cross-validation (penalty on the mean loss).
-LAMBDA_GRID = (1e-4, 1e-3, 3e-3, 1e-2, 3e-2, 1e-1, 1.0)
+LAMBDA_GRID = (1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0)
 
 CRITERION = ("class-balanced logistic regression, genuine against impostor pairs of the "
              "training set, on per-level, per-arc, per-part squared differences "
              "(P(genuine) = sigmoid(b - sum_j beta_j x_j), beta >= 0)")
-REGULARISER = ("L2 toward uniform weights within each part: (lambda / 2) sum_part "
-               "sum_j (beta_j - u_part)^2, u_part free; lambda by cross-validation over "
-               "training subjects (held-out balanced log-loss)")
+REGULARISER = ("L2 toward uniform weights within each part: (lambda / 2) (sum_part "
+               "sum_j (beta_j - u_part)^2 + 0.01 sum_j beta_j^2), u_part free; lambda by "
+               "cross-validation over training subjects (held-out balanced log-loss)")
 
 
 # --------------------------------------------------------------------------------------------
@@ -192,10 +197,10 @@ def _fit_logistic(x: np.ndarray, y: np.ndarray, groups: np.ndarray, lam: float,
         m = sign * z                                 # margin: large when correct
         loss_i = np.logaddexp(0.0, -m)
         dev = beta - u[groups]
-        f = float(sw @ loss_i) + 0.5 * lam * float(dev @ dev)
+        f = float(sw @ loss_i) + 0.5 * lam * (float(dev @ dev) + RIDGE * float(beta @ beta))
         r = -sw * sign * (1.0 / (1.0 + np.exp(np.clip(m, -700, 700))))   # d loss / d z
         g_b = r.sum()
-        g_beta = -(x.T @ r) + lam * dev
+        g_beta = -(x.T @ r) + lam * (dev + RIDGE * beta)
         g_u = -lam * np.bincount(groups, weights=dev, minlength=n_groups)
         return f, np.concatenate([[g_b], g_beta, g_u])
 

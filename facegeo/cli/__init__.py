@@ -14,6 +14,7 @@ COMMAND_MODULES = (
     "facegeo.cli.data",       # synth, morph
     "facegeo.cli.curves",     # curves, show
     "facegeo.cli.geometry",   # distance, geodesic, mean
+    "facegeo.cli.metric",     # fit-metric
 )
 
 

@@ -45,6 +45,9 @@ def register(subparsers) -> None:
     p.add_argument("b", metavar="B.zarr", help="curve store of the second face")
     p.add_argument("--weights", type=float, nargs=3, default=(1.0, 1.0, 1.0),
                    metavar=("W_START", "W_VELOCITY", "W_LENGTH"), help=_WEIGHTS_HELP)
+    p.add_argument("--metric", metavar="METRIC.json",
+                   help="a fitted metric file (facegeo fit-metric): its level, arc and part "
+                        "weights replace --weights")
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
     _add_geodesic_args(p)
     p.set_defaults(func=_distance)
@@ -93,7 +96,13 @@ def _distance(args) -> int:
     a, b = read_face(args.a), read_face(args.b)
     params = GeodesicParams.from_mapping(None, T=args.T, tol=args.tol, max_iter=args.max_iter,
                                          step=args.step)
-    d = fs.distance(a, b, weights=_weights(args), params=params)
+    weights = _weights(args)
+    if args.metric:
+        from facegeo.metric import check_levels, read_metric
+
+        weights, levels, _doc = read_metric(args.metric)
+        check_levels(levels, a, args.metric)
+    d = fs.distance(a, b, weights=weights, params=params)
     if args.json:
         out = {"a": str(args.a), "b": str(args.b), **d.as_dict(),
                "geodesic": {"T": params.T, "tol": params.tol, "max_iter": params.max_iter,
@@ -101,8 +110,11 @@ def _distance(args) -> int:
         print(json.dumps(out, indent=2))
     else:
         w = d.weights
-        print(f"distance  {d.total:.6g}   (weights start {w[0]:g}, velocity {w[1]:g}, "
-              f"length {w[2]:g})")
+        if args.metric:
+            print(f"distance  {d.total:.6g}   (metric {args.metric})")
+        else:
+            print(f"distance  {d.total:.6g}   (weights start {w[0]:g}, velocity {w[1]:g}, "
+                  f"length {w[2]:g})")
         print(f"start     {d.start:.6g}   (start points, mm)")
         print(f"velocity  {d.velocity:.6g}   (curve shapes in C, rad)")
         print(f"length    {d.length:.6g}   (curve lengths, mm)")

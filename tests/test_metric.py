@@ -1,0 +1,186 @@
+"""Tests of facegeo.metric: features, the fit on training identities, the metric file."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from test_face_space import synthetic_face
+
+from facegeo import curve_space as cs
+from facegeo import face_space as fs
+from facegeo import metric as fm
+from facegeo.errors import MetricError
+from facegeo.recognition import evaluate
+
+TWO_PI = 2.0 * math.pi
+K, N = 6, 48
+START_NOISE = 1.0  # mm: expressions move the start points too
+
+
+def expression_face(identity: fs.Face, rng, strength: float = 0.5, name: str = "") -> fs.Face:
+    """`identity` with an "expression": a large random bend of the lower arc (s near pi, the
+    chin side) of every curve and random changes of the outer curves' lengths, plus a little
+    noise everywhere. The upper arcs and inner lengths are what identifies the subject."""
+    s = TWO_PI * np.arange(N) / N
+    bump = np.exp(-((s - math.pi) / 0.6) ** 2)[:, None]              # (N, 1) lower arc
+    vel = identity.velocity.copy()
+    for k in range(K):
+        field = strength * bump * rng.normal(size=3) + 0.01 * rng.normal(size=(N, 3))
+        vel[k] = cs.sphere_exp(vel[k], cs.project_pointwise(vel[k], field))
+    vel = cs.project_to_curves(vel)
+    length = identity.length * (1.0 + np.where(np.arange(K) >= K // 2, 0.15, 0.0)
+                                * rng.normal(size=K))
+    start = identity.start + START_NOISE * rng.normal(size=(K, 3))
+    return fs.Face(levels=identity.levels, start=start, velocity=vel, length=length,
+                   attrs={"scan_id": name})
+
+
+def data_set(seed: int, n_subjects: int, n_expr: int = 4):
+    rng = np.random.default_rng(seed)
+    faces, subjects, expressions = [], [], []
+    for i in range(n_subjects):
+        ident = synthetic_face(1000 * seed + i, k_levels=K, n=N, amplitude=0.08)
+        for e in range(n_expr):
+            faces.append(ident if e == 0 else expression_face(ident, rng, name=f"{i}-{e}"))
+            subjects.append(f"s{i:02d}")
+            expressions.append("neutral" if e == 0 else f"e{e}")
+    return faces, subjects, expressions
+
+
+@pytest.fixture(scope="module")
+def fitted():
+    faces, subjects, expressions = data_set(1, 8)
+    return fm.fit_metric(faces, subjects, expressions, n_arcs=8, n_folds=4, seed=0,
+                         training={"kind": "test synthetic"}, impostor_sample=60)
+
+
+def test_arc_index_is_centred_on_the_start_point():
+    arcs = fm.arc_index(48, 8)
+    assert arcs[0] == 0 and arcs[-1] == 0 and arcs[2] == 0 and arcs[3] == 1
+    assert arcs[24] == 4  # the opposite point (chin side)
+    np.testing.assert_array_equal(np.bincount(arcs), 6)
+    with pytest.raises(MetricError):
+        fm.arc_index(10, 11)
+
+
+def test_features_sum_to_the_great_circle_parts():
+    faces, _, _ = data_set(2, 2)
+    feat = fm.pair_features(faces, np.array([[0, 1], [2, 5]]), n_arcs=8)
+    a, b = faces[2], faces[5]
+    dl = a.max_level / K
+    ang = cs.sphere_angle(a.velocity, b.velocity)
+    np.testing.assert_allclose(feat["velocity"][1].sum(axis=-1),
+                               dl * TWO_PI / N * (ang ** 2).sum(axis=-1), rtol=1e-12)
+    np.testing.assert_allclose(feat["start"][1], dl * ((a.start - b.start) ** 2).sum(-1))
+    np.testing.assert_allclose(feat["length"][1], dl * (a.length - b.length) ** 2)
+    # under the paper's metric the great-circle start is within 1% of the geodesic here
+    d = fs.distance(a, b)
+    assert feat["velocity"][1].sum() == pytest.approx(d.velocity ** 2, rel=2e-2)
+
+
+def test_fit_down_weights_what_expressions_move(fitted):
+    m = fitted.metric
+    rec = fitted.record
+    beta = np.array(rec["arc_coefficients"])                          # (K, 8)
+    # the lower arc (4, centred where the "chin" bend is) weighs less than the upper one (0)
+    assert beta[:, 4].sum() < 0.5 * beta[:, 0].sum()
+    # and the outer lengths (randomised by expressions) less than the inner ones
+    assert m.level[2, K // 2:].sum() < 0.5 * m.level[2, :K // 2].sum()
+    assert m.arc.shape == (K, N) and np.all(m.arc >= fm.ARC_FLOOR * 0.99)
+    np.testing.assert_allclose(m.arc.mean(axis=1)[m.level[1] > 0], 1.0)
+    assert rec["lambda"] in fm.LAMBDA_GRID
+    assert rec["training"]["n_subjects"] == 8 and rec["training"]["kind"] == "test synthetic"
+    assert rec["impostor_stats"]["n_pairs"] == 60 and rec["impostor_stats"]["std"] > 0
+
+
+def test_fitted_metric_beats_the_paper_on_unseen_identities(fitted):
+    faces, subjects, expressions = data_set(3, 8)
+    import pandas as pd
+
+    scans = pd.DataFrame({"scan_id": [f"x{i}" for i in range(len(faces))], "subject": subjects,
+                          "expression": expressions})
+    paper = fs.pairwise_distances(faces).total
+    fit = fs.pairwise_distances(faces, weights=fitted.metric).total
+    sp, *_ = evaluate(paper, scans)
+    sf, *_ = evaluate(fit, scans)
+    assert sf["eer"] < 0.5 * sp["eer"]
+    assert sf["rank1"] >= sp["rank1"]
+
+
+def test_metric_file_round_trip(tmp_path, fitted):
+    path = tmp_path / "metric.json"
+    levels = synthetic_face(0, k_levels=K, n=N).levels
+    fm.write_metric(path, fitted.metric, levels, fitted.record)
+    doc = json.loads(path.read_text())
+    assert doc["format"] == "facegeo-metric" and doc["facegeo_version"]
+    assert doc["criterion"] and doc["regulariser"] and doc["training"]["n_scans"] == 32
+    m, lv, _ = fm.read_metric(path)
+    np.testing.assert_array_equal(m.level, fitted.metric.level)
+    np.testing.assert_array_equal(m.arc, fitted.metric.arc)
+    assert m.scale == fitted.metric.scale
+    np.testing.assert_array_equal(lv, levels)
+    faces, _, _ = data_set(4, 2)
+    assert fs.distance(faces[0], faces[5], weights=m).total == \
+        fs.distance(faces[0], faces[5], weights=fitted.metric).total
+    fm.check_levels(lv, faces[0])
+    with pytest.raises(MetricError, match="levels"):
+        fm.check_levels(lv[:-1], faces[0])
+
+
+@pytest.mark.parametrize("text,match", [("{", "not valid JSON"), ('{"format": "x"}', "not a "),
+                                        ('{"format": "facegeo-metric", "version": 9}',
+                                         "version"),
+                                        ('{"format": "facegeo-metric", "version": 1}',
+                                         "missing")])
+def test_bad_metric_files(tmp_path, text, match):
+    path = tmp_path / "bad.json"
+    path.write_text(text)
+    with pytest.raises(MetricError, match=match) as err:
+        fm.read_metric(path)
+    assert "bad.json" in str(err.value)
+    with pytest.raises(MetricError, match="cannot read"):
+        fm.read_metric(tmp_path / "absent.json")
+
+
+def test_fit_rejects_too_little_data():
+    faces, subjects, _ = data_set(5, 2, n_expr=2)
+    with pytest.raises(MetricError, match="2 training subjects"):
+        fm.fit_metric(faces, ["a"] * len(faces))
+    with pytest.raises(MetricError, match="genuine"):
+        fm.fit_metric(faces, [str(i) for i in range(len(faces))])
+
+
+def test_cli_fit_metric_and_distance(tmp_path, capsys):
+    from facegeo.cli import main
+    from facegeo.store import write_face, write_faces
+
+    faces, subjects, expressions = data_set(6, 6)
+    for f, s, e in zip(faces, subjects, expressions):
+        f.attrs = {**f.attrs, "subject": s, "expression": e, "scan_id": f"{s}_{e}",
+                   "frame": np.eye(4).tolist(), "nose_tip": [0.0, 0.0, 0.0]}
+    store = write_faces(tmp_path / "faces.zarr", faces)
+    out = tmp_path / "metric.json"
+    assert main(["fit-metric", str(store), "--out", str(out), "--exclude-expression", "e3",
+                 "--impostor-sample", "20", "--description", "six synthetic subjects"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["training"]["n_scans"] == 18            # 6 subjects x 3 expressions left
+    doc = json.loads(out.read_text())
+    assert doc["training"]["excluded_expressions"] == ["e3"]
+    assert doc["training"]["description"] == "six synthetic subjects"
+    a = write_face(tmp_path / "a.zarr", faces[0])
+    b = write_face(tmp_path / "b.zarr", faces[5])
+    assert main(["distance", str(a), str(b), "--metric", str(out), "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    m, _, _ = fm.read_metric(out)
+    assert res["total"] == pytest.approx(fs.distance(faces[0], faces[5], weights=m).total,
+                                         rel=1e-12)
+    assert res["metric"] == "fitted"
+    # a metric for other levels is refused with one line naming the file
+    other = synthetic_face(0, k_levels=K, n=N, max_level=30.0)
+    c = write_face(tmp_path / "c.zarr", other)
+    assert main(["distance", str(c), str(c), "--metric", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "metric.json" in err and "levels" in err and err.count("\n") == 1
