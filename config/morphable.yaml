@@ -12,3 +12,12 @@ dataset:
   subjects: 20
   expressions: [neutral, smile, frown, angry, squint, scared]
   seed: 0
+
+# The fitted metric: trained on 12 other ICT identities (seed 101), never on the 20 tested.
+metric:
+  train:
+    kind: morphable
+    model: ../shared/data/ict-facekit/ict_face_region.npz
+    subjects: 12
+    expressions: [neutral, smile, frown, angry, squint, scared]
+    seed: 101

@@ -26,3 +26,13 @@ baseline:
 
 figures:
   path_steps: 3
+
+metric:
+  train:
+    kind: synthetic
+    subjects: 4
+    expressions: [neutral, smile, frown]
+    seed: 7
+    n_vertices: 5000
+  impostor_pairs: 40
+  icp_pairs: 20

@@ -12,6 +12,9 @@ dataset:
   seed: 3
   n_vertices: 8000
 
+# no fitted metric per combination (each would fit its own; the sweep compares the paper's)
+metric: {train: null}
+
 sweep:
   parameters:
     curves:

@@ -489,3 +489,88 @@ def preprocess_figure(before, after, out: str | os.PathLike, view=None,
         fig.suptitle(title)
     fig.tight_layout()
     return save(fig, out)
+
+
+# --------------------------------------------------------------------------- fitted metric
+
+
+def metric_weights_figure(points: np.ndarray, coefficients: np.ndarray, arc: np.ndarray | None,
+                          out: str | os.PathLike, levels: np.ndarray | None = None,
+                          title: str = "Fitted metric weights") -> list[Path]:
+    """The fitted metric painted on the curves of a (mean) face, viewed from the front.
+
+    Left: every level curve coloured sample by sample by the velocity weight of the metric
+    there, ``B_k w_k(s)`` (``B_k``: the level's coefficient of ``d_C^2`` in ``d_H^2``;
+    ``w_k``: the per-sample weights of C's metric), on a logarithmic scale, with each start
+    point (s = 0, forehead side) marked by a dot whose size grows with the start-point weight
+    of its level. Right: the three parts' coefficients per level (their share of the total).
+
+    Parameters
+    ----------
+    points : (K, N, 3) float, mm
+        Curves in the canonical frame (x right, y up, z out of the face).
+    coefficients : (3, K) float
+        ``FaceMetric.coefficients()``: start, velocity, length factor of each level.
+    arc : (K, N) float or None
+        ``w_k(s_i)`` (None: 1).
+    out : path-like
+    levels : (K,) float, mm, optional
+        Level values for the right panel's axis (default 1..K).
+    """
+    from matplotlib.collections import LineCollection
+    from matplotlib.colors import LogNorm
+
+    pts = np.asarray(points, dtype=np.float64)
+    coef = np.asarray(coefficients, dtype=np.float64)
+    if pts.ndim != 3 or pts.shape[2] != 3:
+        raise ReportError(f"metric weights: points must have shape (K, N, 3), got {pts.shape}")
+    k_levels, n = pts.shape[:2]
+    if coef.shape != (3, k_levels):
+        raise ReportError(f"metric weights: coefficients must have shape (3, {k_levels}), "
+                          f"got {coef.shape}")
+    w = np.ones((k_levels, n)) if arc is None else np.asarray(arc, dtype=np.float64)
+    if w.shape != (k_levels, n):
+        raise ReportError(f"metric weights: arc weights must have shape ({k_levels}, {n})")
+    vel = coef[1][:, None] * w                                       # (K, N)
+    positive = vel[vel > 0]
+    lo = float(positive.min()) if positive.size else 1e-3
+    hi = float(vel.max()) if positive.size else 1.0
+    lo = max(lo, hi * 1e-3)
+    norm = LogNorm(vmin=lo, vmax=max(hi, lo * 1.0001))
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(9.5, 5.0),
+                                 gridspec_kw={"width_ratios": [1.25, 1.0]})
+    segs, vals = [], []
+    for k in range(k_levels):
+        c = np.concatenate([pts[k], pts[k][:1]])[:, :2]
+        # segment i joins samples i and i + 1 and carries the weight of sample i
+        segs.extend(np.stack([c[:-1], c[1:]], axis=1))
+        vals.extend(np.maximum(vel[k], lo))
+    lc = LineCollection(segs, cmap="viridis", norm=norm, linewidths=2.0)
+    lc.set_array(np.asarray(vals))
+    ax.add_collection(lc)
+    zero = np.flatnonzero(coef[1] <= 0)
+    for k in zero:  # levels the metric ignores in v: thin grey
+        c = np.concatenate([pts[k], pts[k][:1]])
+        ax.plot(c[:, 0], c[:, 1], color="0.75", lw=0.6, ls=":")
+    sp = coef[0] / coef[0].max() if coef[0].max() > 0 else np.zeros(k_levels)
+    ax.scatter(pts[:, 0, 0], pts[:, 0, 1], s=4 + 60 * sp, c="crimson", zorder=3,
+               label="start point (size: its weight)")
+    ax.set_aspect("equal")
+    ax.autoscale_view()
+    ax.set_xlabel("x, mm")
+    ax.set_ylabel("y, mm")
+    ax.legend(loc="lower right", fontsize=7)
+    fig.colorbar(lc, ax=ax, shrink=0.8, label="velocity weight B_k w_k(s) (log)")
+    ax.set_title("velocity weight on each level and arc")
+    lv = np.arange(1, k_levels + 1) if levels is None else np.asarray(levels, dtype=np.float64)
+    share = coef / np.maximum(coef.sum(axis=1, keepdims=True), 1e-300)
+    for i, (name, colour) in enumerate((("start", "crimson"), ("velocity", "tab:green"),
+                                        ("length", "tab:blue"))):
+        bx.plot(lv, share[i], "o-", color=colour, ms=3, label=name)
+    bx.set_xlabel("level, mm" if levels is not None else "level")
+    bx.set_ylabel("share of the part's total weight")
+    bx.set_title("weight of each level, per part")
+    bx.legend(fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return save(fig, out)

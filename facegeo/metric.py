@@ -307,7 +307,8 @@ def fit_metric(faces: Sequence[Face], subjects: Sequence[str], expressions: Sequ
                              np.full(k_levels, 2)])
 
     # cross-validation over subjects
-    folds = _subject_folds(subjects, max(2, min(int(n_folds), n_sub)), seed)
+    # folds of at least 2 subjects each, so that every held-out fold has impostor pairs
+    folds = _subject_folds(subjects, max(2, min(int(n_folds), n_sub // 2)), seed)
     cv = []
     for lam in lambdas:
         losses = []

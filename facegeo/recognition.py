@@ -434,6 +434,61 @@ def verification(distances: np.ndarray, scans: pd.DataFrame,
 # --------------------------------------------------------------------------- one method
 
 
+def rank1_by_expression(ranks: pd.DataFrame, scans: pd.DataFrame) -> dict[str, float]:
+    """Rank-1 rate of the probes of each expression.
+
+    Parameters
+    ----------
+    ranks : DataFrame
+        ``scan_id``, ``rank`` of every probe (`identification`).
+    scans : DataFrame
+        ``scan_id``, ``expression`` of every scan.
+
+    Returns
+    -------
+    dict
+        Expression -> fraction of its probes ranked first, in the order expressions first
+        appear in `scans`.
+    """
+    expr = dict(zip(scans["scan_id"].astype(str), scans["expression"].astype(str)))
+    table = pd.DataFrame({"expression": [expr[str(s)] for s in ranks["scan_id"]],
+                          "hit": np.asarray(ranks["rank"]) == 1})
+    order = [e for e in dict.fromkeys(scans["expression"].astype(str)) if e in
+             set(table["expression"])]
+    rates = table.groupby("expression")["hit"].mean()
+    return {e: float(rates[e]) for e in order}
+
+
+def z_normalise(distances: np.ndarray, mean: float, std: float) -> np.ndarray:
+    """``(d - mean) / std``: a score normalised by impostor statistics (of a training set)."""
+    if not (np.isfinite(mean) and np.isfinite(std) and std > 0):
+        raise RecognitionError(f"z-normalisation needs a finite mean and a positive standard "
+                               f"deviation, got {mean}, {std}")
+    return (np.asarray(distances, dtype=np.float64) - mean) / std
+
+
+def fuse(matrices, stats) -> np.ndarray:
+    """Score-level fusion: the sum of the z-normalised distance matrices (method.md section
+    7), each normalised by the (mean, std) of its impostor pairs on a training set.
+
+    Parameters
+    ----------
+    matrices : sequence of (n, n) float
+    stats : sequence of (mean, std)
+
+    Returns
+    -------
+    (n, n) float
+        With a zero diagonal (a scan against itself).
+    """
+    matrices = [_check_matrix(m, "fusion input") for m in matrices]
+    if len(matrices) != len(stats) or not matrices:
+        raise RecognitionError("fusion: one (mean, std) per matrix is needed")
+    out = sum(z_normalise(m, *st) for m, st in zip(matrices, stats))
+    np.fill_diagonal(out, 0.0)
+    return out
+
+
 def evaluate(distances: np.ndarray, scans: pd.DataFrame, gallery_expression: str = "neutral",
              far_target: float = 0.001
              ) -> tuple[dict[str, Any], pd.DataFrame, pd.DataFrame, pd.DataFrame]:
@@ -442,7 +497,8 @@ def evaluate(distances: np.ndarray, scans: pd.DataFrame, gallery_expression: str
     Returns
     -------
     summary : dict
-        ``rank1``, ``eer``, ``vr_at_far_<target>`` (e.g. ``vr_at_far_0.001``), ``n_gallery``,
+        ``rank1``, ``rank1_by_expression`` (expression -> rank-1 of its probes), ``eer``,
+        ``vr_at_far_<target>`` (e.g. ``vr_at_far_0.001``), ``n_gallery``,
         ``n_probes``, ``n_probes_excluded``, ``n_pairs``, ``n_genuine``, ``n_impostor``,
         ``gallery_expression``; plain Python types (JSON-ready).
     cmc : DataFrame
@@ -456,6 +512,7 @@ def evaluate(distances: np.ndarray, scans: pd.DataFrame, gallery_expression: str
     verif = verification(distances, scans, far_target)
     summary = {
         "rank1": ident["rank1"],
+        "rank1_by_expression": rank1_by_expression(ident["ranks"], scans),
         "eer": verif["eer"],
         f"vr_at_far_{far_target:g}": verif["vr_at_far"],
         "n_gallery": ident["n_gallery"],

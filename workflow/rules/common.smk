@@ -17,6 +17,36 @@ validate(config, schema="../schemas/config.schema.yaml")
 
 DATASET = config["dataset"]
 
+
+def _train_dataset():
+    """metric.train with the dataset defaults filled in (None when no fit)."""
+    import yaml
+
+    train = config["metric"]["train"]
+    if train is None:
+        return None
+    with open(workflow.source_path("../schemas/config.schema.yaml")) as fh:
+        props = yaml.safe_load(fh)["properties"]["dataset"]["properties"]
+    out = {k: v["default"] for k, v in props.items() if "default" in v}
+    out.update(train)
+    for key, kind in (("model", "morphable"), ("manifest", "folder")):
+        if out["kind"] == kind and key not in out:
+            raise ValueError(f"config metric.train: kind {kind} needs {key}")
+    same = out["kind"] == DATASET["kind"] and (
+        out.get("manifest") == DATASET.get("manifest") if out["kind"] == "folder" else
+        out["seed"] == DATASET["seed"] and out.get("model") == DATASET.get("model"))
+    if same:
+        raise ValueError("config metric.train: the training data set would hold the evaluated "
+                         "identities (same kind and seed, or the same manifest); fit on other "
+                         "identities (e.g. another seed)")
+    return out
+
+
+TRAIN = _train_dataset()
+# The fitted metric: a given file, or the one fitted on metric.train (None: paper only).
+METRIC_FILE = (config["distance"]["metric"] if config["distance"]["metric"] is not None
+               else ("results/metric/fitted.json" if TRAIN is not None else None))
+
 # Scan ids and subject labels become file names and wildcard values; facegeo.dataset allows
 # exactly these scan ids, and the data rule rejects subject labels outside this pattern.
 ID_PATTERN = SCAN_ID_PATTERN.pattern
@@ -153,6 +183,11 @@ def input_baseline_blocks(wildcards):
 def input_distance_blocks(wildcards):
     size = config["distance"]["block_size"]
     return [f"results/distances/blocks/{r}_{c}.npz" for r, c in block_pairs(size)]
+
+
+def input_fitted_distance_blocks(wildcards):
+    size = config["distance"]["block_size"]
+    return [f"results/distances_fitted/blocks/{r}_{c}.npz" for r, c in block_pairs(size)]
 
 
 def params_distance_rows(wildcards):
@@ -305,9 +340,12 @@ def params_figure_subject_members(wildcards):
 
 # ---------------------------------------------------------------------------- recognition
 
-# Each recognition method and the matrix store holding its (n, n) distances ("total").
+# Each recognition method and the matrix store holding its (n, n) distances ("total"):
+# paper (the seed's equal weights, distance.weights), fitted (the fitted metric, when there is
+# one), icp. karcher and fusion are computed by the recognition rule from other inputs.
 MATRIX_STORES = {
-    "geodesic": "results/distances.zarr",
+    "paper": "results/distances.zarr",
+    **({"fitted": "results/distances_fitted.zarr"} if METRIC_FILE is not None else {}),
     "icp": "results/baseline.zarr",
 }
 
@@ -319,7 +357,22 @@ def input_recognition(wildcards):
     inputs = {f"matrix_{name}": path for name, path in MATRIX_STORES.items()}
     inputs["karcher"] = "results/recognition/karcher_distances.csv"
     inputs["scans"] = "results/data/scans.csv"
+    if METRIC_FILE is not None:
+        inputs["metric"] = METRIC_FILE
     return inputs
+
+
+def input_metric(wildcards):
+    """The fitted metric file, for rules that work under it (none: the paper's weights)."""
+    return [METRIC_FILE] if METRIC_FILE is not None else []
+
+
+def input_train_model(wildcards):
+    return [TRAIN["model"]] if TRAIN is not None and TRAIN["kind"] == "morphable" else []
+
+
+def input_train_manifest(wildcards):
+    return [TRAIN["manifest"]] if TRAIN is not None and TRAIN["kind"] == "folder" else []
 
 
 def input_matrix_store(wildcards):
@@ -390,6 +443,13 @@ FIGURE_CAPTIONS = {
     "results/figures/preprocess.png": "One scan before and after pre-processing, seen in its "
                                       "canonical frame (cf. paper Fig. 2).",
 }
+
+
+if METRIC_FILE is not None:
+    FIGURE_CAPTIONS["results/figures/metric_weights.png"] = (
+        "The fitted metric painted on the curves of the mean face: the velocity weight of "
+        "every level and arc (colour, log scale), the start-point weight of every level (dot "
+        "size), and each part's weight per level.")
 
 
 def input_report_figures(wildcards):

@@ -7,6 +7,7 @@ rule mean_subject:
     input:
         faces="results/faces.zarr",
         scans="results/data/scans.csv",
+        metric=input_metric,
     output:
         store=directory("results/means/{subject}.zarr"),
         mesh="results/means/{subject}.ply",
@@ -29,6 +30,7 @@ rule mean_loo:
     input:
         faces="results/faces.zarr",
         scans="results/data/scans.csv",
+        metric=input_metric,
     output:
         store=directory("results/means/loo/{scan}.zarr"),
         mesh="results/means/loo/{scan}.ply",
@@ -50,6 +52,7 @@ rule mean_loo:
 rule mean_all:
     input:
         stores=input_subject_means,
+        metric=input_metric,
     output:
         store=directory("results/means/_all.zarr"),
         mesh="results/means/_all.ply",
@@ -74,6 +77,7 @@ rule karcher_distances:
         scans="results/data/scans.csv",
         means=input_subject_means,
         loo=input_loo_means,
+        metric=input_metric,
     output:
         csv="results/recognition/karcher_distances.csv",
     params:

@@ -162,6 +162,76 @@ properties:
         type: integer
         minimum: 1
         default: 20
+      metric:
+        description: >
+          A fitted metric file (facegeo fit-metric, or results/metric/fitted.json of an
+          earlier run): its level, arc and part weights give the `fitted` method instead of
+          fitting on metric.train. null: fit on metric.train when it is set.
+        type: [string, "null"]
+        default: null
+
+  metric:
+    description: >
+      The fitted face metric (method.md section 7): weights over levels, arcs of the curve
+      parameter and parts, fitted on a training data set of other identities. When train
+      (or distance.metric) is set the run reports the `fitted`, `fusion` methods and Karcher
+      means under the fitted metric beside the paper's.
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      train:
+        description: >
+          The training data set, with the same keys as `dataset` (missing keys take the
+          dataset defaults); processed by the same pipeline steps (pre-processing, frame,
+          curves at the evaluated set's levels) in one job, never the evaluated set. Its
+          identities must differ from the evaluated ones (another generator seed, or other
+          people's scans). null: no fit.
+        type: [object, "null"]
+        default: null
+        additionalProperties: false
+        properties:
+          kind: {type: string, enum: [synthetic, morphable, folder]}
+          subjects: {type: integer, minimum: 2}
+          expressions:
+            type: array
+            items: {type: string, pattern: "^[A-Za-z0-9][A-Za-z0-9_-]*$"}
+            minItems: 1
+            uniqueItems: true
+          seed: {type: integer, minimum: 0}
+          n_vertices: {type: integer, minimum: 100}
+          n_modes: {type: [integer, "null"], minimum: 1}
+          model: {type: string}
+          manifest: {type: string}
+      arcs:
+        description: Arcs of the curve parameter s with a weight of their own per level.
+        type: integer
+        minimum: 1
+        default: 8
+      folds:
+        description: Cross-validation folds over training subjects (choice of lambda).
+        type: integer
+        minimum: 2
+        default: 4
+      seed:
+        description: Seed of the folds and of the impostor subsamples.
+        type: integer
+        minimum: 0
+        default: 0
+      impostor_pairs:
+        description: >
+          Training impostor pairs whose fitted distances give the mean and spread used to
+          z-normalise the fitted score for fusion.
+        type: integer
+        minimum: 2
+        default: 400
+      icp_pairs:
+        description: >
+          Training impostor pairs whose ICP distances give the mean and spread used to
+          z-normalise the ICP score for fusion (a uniform random subsample).
+        type: integer
+        minimum: 2
+        default: 200
 
   karcher:
     description: Karcher means per subject (facegeo.karcher.karcher_mean).

@@ -81,3 +81,18 @@ def geodesic_params(cfg, tol=None):
 def weights(cfg):
     """(w_p, w_v, w_l) from the config's `distance.weights`."""
     return (float(cfg["start"]), float(cfg["velocity"]), float(cfg["length"]))
+
+
+def metric_or_weights(smk, faces=None):
+    """The metric a rule works under: the fitted metric file named by its `metric` input
+    (checked against the faces' levels), else the config's three `distance.weights`."""
+    files = getattr(smk.input, "metric", [])
+    files = [files] if isinstance(files, str) else list(files)
+    if not files:
+        return weights(smk.params.weights)
+    from facegeo.metric import check_levels, read_metric
+
+    metric, levels, _doc = read_metric(files[0])
+    if faces:
+        check_levels(levels, faces[0], files[0])
+    return metric

@@ -4,7 +4,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from _helpers import geodesic_params, log_to, read_faces, step, weights, write_csv
+from _helpers import geodesic_params, log_to, metric_or_weights, read_faces, step, write_csv
 
 log_to(snakemake)  # noqa: F821
 smk = snakemake  # noqa: F821
@@ -20,7 +20,7 @@ means = [read_face(p) for p in smk.input.means]
 subjects = [m.attrs["subject"] for m in means]
 faces = read_faces(smk.input.faces, probes["scan_id"].tolist())
 loo_means = [read_face(loo[s]) for s in probes["scan_id"]]
-w = weights(smk.params.weights)
+w = metric_or_weights(smk, faces)
 params = geodesic_params(smk.params.geodesic)
 n, s = len(faces), len(means)
 with step("distances to the means", f"{n} scans x {s} subjects"):

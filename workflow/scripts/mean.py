@@ -1,6 +1,6 @@
 """mean: Karcher mean of a set of faces (a subject, a subject without one scan, or all means)."""
 
-from _helpers import geodesic_params, log_to, read_faces, step, weights, write_json
+from _helpers import geodesic_params, log_to, metric_or_weights, read_faces, step, write_json
 
 log_to(snakemake)  # noqa: F821
 smk = snakemake  # noqa: F821
@@ -23,7 +23,7 @@ else:
     faces = read_faces(smk.input.faces, members)
 k = dict(smk.params.karcher)
 with step("Karcher mean", label):
-    result = karcher_mean(faces, weights(smk.params.weights), tol=k["tol"],
+    result = karcher_mean(faces, metric_or_weights(smk, faces), tol=k["tol"],
                           max_iter=k["max_iter"], max_halvings=k["max_halvings"],
                           exp_steps=k["exp_steps"],
                           params=geodesic_params(smk.params.geodesic, tol=CURVE_LOG_TOL))
@@ -38,6 +38,6 @@ write_json(smk.output.summary, {
     "label": label, "members": members, "variance": result.variance,
     "gradient_norm": result.gradient_norm, "distances": dict(zip(members, result.distances)),
     "iterations": result.iterations, "converged": result.converged, "step": result.step,
-    "weights": result.weights})
+    "weights": result.weights, "metric": result.metric.name})
 print(f"{label}: {len(members)} faces, {result.iterations} iterations, converged "
       f"{result.converged}, variance {result.variance[0]:.4g} -> {result.variance[-1]:.4g}")

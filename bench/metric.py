@@ -1,0 +1,172 @@
+"""The fitted face metric against the paper's, ICP and their fusion (method.md section 7).
+
+Fits the metric on a training faces store (identities never tested), evaluates paper /
+fitted / icp / fusion / fitted-karcher-free protocols on a test faces store with its ICP
+baseline matrix, times the fit and the distances (fitted against paper, per face pair, in one
+run), and refits with each expression left out of the training set to measure rank-1 on the
+unseen expression. Prints a markdown table and writes a JSON of every number.
+
+    python bench/metric.py --train TRAIN/results/faces.zarr \
+        --train-meshes TRAIN/results/canonical --test TEST/results/faces.zarr \
+        --test-baseline TEST/results/baseline.zarr --out bench_metric.json
+
+Timings are wall-clock on whatever machine runs it (the README names it); the ratio of the
+fitted metric's cost to the paper's is measured on the same faces in the same run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from facegeo import face_space as fs
+from facegeo.baseline import BaselineParams, pair_distance, prepare
+from facegeo.io import read_mesh
+from facegeo.metric import fit_metric
+from facegeo.recognition import evaluate, fuse, genuine_ranks, choose_gallery
+from facegeo.store import read_faces, read_matrices
+
+
+def table_of(faces):
+    return pd.DataFrame({"scan_id": [f.attrs["scan_id"] for f in faces],
+                         "subject": [f.attrs["subject"] for f in faces],
+                         "expression": [f.attrs["expression"] for f in faces]})
+
+
+def icp_impostor_stats(faces, mesh_dir: Path, n_pairs: int, seed: int):
+    ids = [f.attrs["scan_id"] for f in faces]
+    subj = [f.attrs["subject"] for f in faces]
+    i, j = np.triu_indices(len(ids), k=1)
+    imp = np.flatnonzero([subj[a] != subj[b] for a, b in zip(i, j)])
+    rng = np.random.default_rng(seed)
+    pick = np.sort(rng.choice(imp, size=min(n_pairs, len(imp)), replace=False))
+    params = BaselineParams()
+    need = sorted({int(i[p]) for p in pick} | {int(j[p]) for p in pick})
+    prepared = {k: prepare(read_mesh(mesh_dir / f"{ids[k]}.ply"), params) for k in need}
+    d = np.array([pair_distance(prepared[int(i[p])], prepared[int(j[p])], params)
+                  for p in pick])
+    return {"mean": float(d.mean()), "std": float(d.std(ddof=1)), "n_pairs": int(len(pick))}
+
+
+def rank1_on(matrix, scans, expression, gallery_expression="neutral"):
+    """Rank-1 of the probes of one expression (neutral gallery)."""
+    gal = choose_gallery(scans, gallery_expression)
+    gpos = gal.to_numpy()
+    col = {s: k for k, s in enumerate(gal.index.astype(str))}
+    probes = np.flatnonzero(scans["expression"].to_numpy() == expression)
+    genuine = np.array([col[s] for s in scans["subject"].to_numpy()[probes]])
+    ranks = genuine_ranks(matrix[np.ix_(probes, gpos)], genuine)
+    return float(np.mean(ranks == 1))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--train", required=True)
+    ap.add_argument("--train-meshes", required=True, help="canonical meshes of the training set")
+    ap.add_argument("--test", required=True)
+    ap.add_argument("--test-baseline", required=True, help="ICP matrix store of the test set")
+    ap.add_argument("--icp-pairs", type=int, default=200)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--no-loeo", action="store_true", help="skip the leave-one-expression-out fits")
+    ap.add_argument("--out", default="bench_metric.json")
+    args = ap.parse_args()
+
+    train = read_faces(args.train)
+    test = read_faces(args.test)
+    scans = table_of(test)
+    out = {"train": {"store": args.train, "n_scans": len(train),
+                     "n_subjects": len({f.attrs["subject"] for f in train})},
+           "test": {"store": args.test, "n_scans": len(test),
+                    "n_subjects": int(scans["subject"].nunique())}}
+
+    t0 = time.perf_counter()
+    fit = fit_metric(train, [f.attrs["subject"] for f in train],
+                     [f.attrs["expression"] for f in train], seed=args.seed,
+                     training={"store": args.train})
+    out["fit_seconds"] = time.perf_counter() - t0
+    out["lambda"] = fit.record["lambda"]
+    out["cross_validation"] = fit.record["cross_validation"]
+    metric = fit.metric
+    print(f"fit: {out['fit_seconds']:.1f} s, lambda {out['lambda']:g}", flush=True)
+
+    t0 = time.perf_counter()
+    paper = fs.pairwise_distances(test).total
+    t_paper = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    fitted = fs.pairwise_distances(test, weights=metric).total
+    t_fitted = time.perf_counter() - t0
+    n_pairs = len(test) * (len(test) - 1) // 2
+    out["timing"] = {"paper_s": t_paper, "fitted_s": t_fitted, "pairs": n_pairs,
+                     "paper_ms_per_pair": 1e3 * t_paper / n_pairs,
+                     "fitted_ms_per_pair": 1e3 * t_fitted / n_pairs,
+                     "ratio_fitted_over_paper": t_fitted / t_paper}
+    print(f"distances: paper {t_paper:.1f} s, fitted {t_fitted:.1f} s "
+          f"(ratio {t_fitted / t_paper:.2f})", flush=True)
+
+    matrices, bscans, _ = read_matrices(args.test_baseline)
+    if bscans["scan_id"].tolist() != scans["scan_id"].tolist():
+        order = {s: k for k, s in enumerate(bscans["scan_id"])}
+        idx = np.array([order[s] for s in scans["scan_id"]])
+        icp = matrices["total"][np.ix_(idx, idx)]
+    else:
+        icp = matrices["total"]
+    stats_icp = icp_impostor_stats(train, Path(args.train_meshes), args.icp_pairs, args.seed)
+    stats_fit = fit.record["impostor_stats"]
+    fused = fuse([fitted, icp], [(stats_fit["mean"], stats_fit["std"]),
+                                 (stats_icp["mean"], stats_icp["std"])])
+    out["normalisation"] = {"fitted": stats_fit, "icp": stats_icp}
+    methods = {"paper": paper, "fitted": fitted, "icp": icp, "fusion": fused}
+    out["methods"] = {}
+    for name, m in methods.items():
+        s, *_ = evaluate(m, scans)
+        out["methods"][name] = {k: s[k] for k in ("rank1", "eer", "vr_at_far_0.001",
+                                                  "rank1_by_expression")}
+
+    if not args.no_loeo:
+        out["leave_one_expression_out"] = {}
+        gallery = choose_gallery(scans).to_numpy()
+        for expr in [e for e in dict.fromkeys(scans["expression"]) if e != "neutral"]:
+            keep = [f for f in train if f.attrs["expression"] != expr]
+            t0 = time.perf_counter()
+            f2 = fit_metric(keep, [f.attrs["subject"] for f in keep],
+                            [f.attrs["expression"] for f in keep], seed=args.seed,
+                            impostor_sample=0)
+            secs = time.perf_counter() - t0
+            probes = np.flatnonzero(scans["expression"].to_numpy() == expr)
+            block = fs.pairwise_distances(test, probes, gallery, weights=f2.metric).total
+            full = np.full((len(test), len(test)), np.inf)
+            full[np.ix_(probes, gallery)] = block
+            r1 = rank1_on(full, scans, expr)
+            out["leave_one_expression_out"][expr] = {
+                "rank1_unseen": r1, "rank1_seen": out["methods"]["fitted"][
+                    "rank1_by_expression"][expr],
+                "rank1_paper": out["methods"]["paper"]["rank1_by_expression"][expr],
+                "lambda": f2.record["lambda"], "fit_seconds": secs}
+            print(f"leave out {expr}: rank-1 {r1:.3f}", flush=True)
+
+    Path(args.out).write_text(json.dumps(out, indent=1) + "\n")
+    exprs = list(out["methods"]["paper"]["rank1_by_expression"])
+    print("\n| method | rank-1 | EER | VR@0.1%FAR | " + " | ".join(exprs) + " |")
+    print("|---|---:|---:|---:|" + "---:|" * len(exprs))
+    for name, s in out["methods"].items():
+        print(f"| {name} | {s['rank1']:.3f} | {s['eer']:.3f} | {s['vr_at_far_0.001']:.3f} | "
+              + " | ".join(f"{s['rank1_by_expression'][e]:.2f}" for e in exprs) + " |")
+    if "leave_one_expression_out" in out:
+        print("\n| left out | rank-1 unseen | rank-1 seen | paper |")
+        print("|---|---:|---:|---:|")
+        for e, r in out["leave_one_expression_out"].items():
+            print(f"| {e} | {r['rank1_unseen']:.3f} | {r['rank1_seen']:.3f} | "
+                  f"{r['rank1_paper']:.3f} |")
+    print(f"\nfit {out['fit_seconds']:.1f} s; distances per pair: paper "
+          f"{out['timing']['paper_ms_per_pair']:.2f} ms, fitted "
+          f"{out['timing']['fitted_ms_per_pair']:.2f} ms (ratio "
+          f"{out['timing']['ratio_fitted_over_paper']:.2f})")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,20 @@
+"""figure_metric_weights: the fitted metric painted on the curves of the mean face."""
+
+from pathlib import Path
+
+from _helpers import log_to, step
+
+log_to(snakemake)  # noqa: F821
+smk = snakemake  # noqa: F821
+
+from facegeo.figures import metric_weights_figure  # noqa: E402
+from facegeo.metric import read_metric  # noqa: E402
+from facegeo.store import read_face  # noqa: E402
+
+metric, levels, doc = read_metric(smk.input.metric)
+mean = read_face(smk.input.mean)
+with step("figure", "fitted metric weights"):
+    metric_weights_figure(mean.curve_points(), metric.coefficients(), metric.arc,
+                          Path(smk.output.png), levels=levels,
+                          title=f"Fitted metric ({doc.get('training', {}).get('n_scans', '?')} "
+                                f"training scans, lambda {doc.get('lambda', '?')})")
