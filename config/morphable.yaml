@@ -13,11 +13,12 @@ dataset:
   expressions: [neutral, smile, frown, angry, squint, scared]
   seed: 0
 
-# The fitted metric: trained on 12 other ICT identities (seed 101), never on the 20 tested.
+# The fitted metric: trained on 8 other ICT identities (seed 101), never on the 20 tested
+# (8 x 6 = 48 training scans: about 20 minutes of per-scan processing on 2 shared cores).
 metric:
   train:
     kind: morphable
     model: ../shared/data/ict-facekit/ict_face_region.npz
-    subjects: 12
+    subjects: 8
     expressions: [neutral, smile, frown, angry, squint, scared]
     seed: 101
