@@ -50,6 +50,11 @@ interior critical points: saddles, local maxima, extra minima); a `max_level` at
 ``lambda*`` raises `LevelCurveError` naming the first broken level, the reason and where it
 breaks, with ``suggested_max_level = safety * lambda*`` (`largest_valid_level`);
 ``max_level="auto"`` uses that value.
+
+Missing levels (the quality filter): with ``min_levels`` set, `extract_curves` does not stop
+at a broken level. Every level at or beyond ``lambda*``, and every level from the first one
+whose extraction fails, is marked missing in ``Face.valid``; the scan keeps the levels below.
+Fewer than ``min_levels`` valid levels raise `LevelCurveError`.
 """
 
 from __future__ import annotations
@@ -65,7 +70,7 @@ from scipy.spatial import cKDTree
 
 from facegeo.curve_space import project_to_curves
 from facegeo.errors import LevelCurveError
-from facegeo.face import Face
+from facegeo.face import Face, fill_missing
 from facegeo.mesh import Mesh
 
 #: Extraction methods, the default first.
@@ -711,7 +716,8 @@ def resample_closed(points: np.ndarray, segment: int, fraction: float, n: int
 # --------------------------------------------------------------------------------------------
 # the face
 
-def _resolve_max_level(mesh, d, topo, max_level, n_levels, safety) -> tuple[float, CriticalLevel]:
+def _resolve_max_level(mesh, d, topo, max_level, n_levels, safety, strict=True
+                       ) -> tuple[float, CriticalLevel]:
     crit = critical_level(mesh, d, topo)
     suggested = safety * crit.level
     if isinstance(max_level, str):
@@ -729,7 +735,7 @@ def _resolve_max_level(mesh, d, topo, max_level, n_levels, safety) -> tuple[floa
             f"max_level must be a number (mm) or 'auto', got {max_level!r}") from None
     if not (np.isfinite(lam_max) and lam_max > 0):
         raise LevelCurveError(f"max_level must be a positive number (mm), got {max_level!r}")
-    if lam_max >= crit.level:
+    if strict and lam_max >= crit.level:
         levels = lam_max * np.arange(1, n_levels + 1) / n_levels
         k = int(np.argmax(levels >= crit.level))
         raise LevelCurveError(
@@ -744,7 +750,7 @@ def extract_curves(mesh: Mesh, distance: Any, max_level: float | str, *,
                    n_levels: int = DEFAULT_N_LEVELS, n_samples: int = DEFAULT_N_SAMPLES,
                    method: str = "isoline", strip_half_width: float | None = None,
                    smoothing_iterations: int = STRIP_SMOOTHING_ITERATIONS,
-                   safety: float = AUTO_LEVEL_SAFETY) -> Face:
+                   safety: float = AUTO_LEVEL_SAFETY, min_levels: int | None = None) -> Face:
     """Facial curves ``(p, v, l)`` at ``K`` levels up to ``L`` (method.md section 2, steps 4-7).
 
     Parameters
@@ -768,21 +774,30 @@ def extract_curves(mesh: Mesh, distance: Any, max_level: float | str, *,
         Strip method's smoothing rounds.
     safety : float in (0, 1]
         Fraction of the critical level used by ``"auto"`` and suggested in errors.
+    min_levels : int, optional
+        ``None`` (strict): every level must be a closed loop, else `LevelCurveError`. An
+        integer turns on missing levels (the quality filter): levels at or beyond the
+        critical level, and every level from the first one whose extraction fails, are
+        marked missing (``valid[k] = False``, placeholder values from
+        `facegeo.face.fill_missing`); fewer than `min_levels` valid levels raise
+        `LevelCurveError`.
 
     Returns
     -------
     Face
         ``levels (K,)``, ``start (K, 3)``, ``velocity (K, N, 3)`` (on C),
-        ``length (K,)``, ``points (K, N, 3)`` (the resampled curves); ``attrs`` records the
-        parameters (``extraction``, ``max_level``, ``max_level_auto``, ``critical_level``,
-        ``critical_kind``, ``n_levels``, ``n_samples``, and for the strip ``strip_half_width``,
-        ``smoothing_iterations``).
+        ``length (K,)``, ``points (K, N, 3)`` (the resampled curves), ``valid (K,)``;
+        ``attrs`` records the parameters (``extraction``, ``max_level``, ``max_level_auto``,
+        ``critical_level``, ``critical_kind``, ``n_levels``, ``n_samples``, ``valid_levels``
+        (count), ``min_levels``, ``missing_reason`` (why the first missing level is missing,
+        or None), and for the strip ``strip_half_width``, ``smoothing_iterations``).
 
     Raises
     ------
     LevelCurveError
         A level is not one closed loop around the tip (message: which level, why, where;
-        ``suggested_max_level`` set), or a bad parameter.
+        ``suggested_max_level`` set), with `min_levels` fewer valid levels than that, or a
+        bad parameter.
     """
     if method not in EXTRACTIONS:
         raise LevelCurveError(
@@ -792,9 +807,14 @@ def extract_curves(mesh: Mesh, distance: Any, max_level: float | str, *,
             raise LevelCurveError(f"{key} must be an integer >= {lo}, got {val!r}")
     if not 0 < safety <= 1:
         raise LevelCurveError(f"safety must lie in (0, 1], got {safety!r}")
+    strict = min_levels is None
+    if not strict and (not isinstance(min_levels, (int, np.integer)) or isinstance(min_levels, bool)
+                       or not 1 <= min_levels <= n_levels):
+        raise LevelCurveError(f"min_levels must be an integer in [1, n_levels = {n_levels}], "
+                              f"got {min_levels!r}")
     d = _check_distance(mesh, distance)
     topo = MeshTopology.of(mesh)
-    lam_max, crit = _resolve_max_level(mesh, d, topo, max_level, int(n_levels), safety)
+    lam_max, crit = _resolve_max_level(mesh, d, topo, max_level, int(n_levels), safety, strict)
     tip = mesh.vertices[int(np.argmin(d))]
     if np.linalg.norm(tip) > TIP_ORIGIN_TOL:
         raise LevelCurveError(
@@ -814,18 +834,45 @@ def extract_curves(mesh: Mesh, distance: Any, max_level: float | str, *,
             raise LevelCurveError(f"strip_half_width must be positive, got {strip_half_width!r}")
         attrs["strip_half_width"] = float(strip_half_width)
         attrs["smoothing_iterations"] = int(smoothing_iterations)
-    samples = np.empty((n_levels, n_samples, 3))
+    samples = np.zeros((n_levels, n_samples, 3))
+    valid = np.zeros(n_levels, dtype=bool) if not strict else np.ones(n_levels, dtype=bool)
+    missing_reason = None
     for k, lam in enumerate(levels):
         name = f"{mesh.name}: level {k + 1} of {n_levels} ({lam:.3f} mm)"
-        if method == "isoline":
-            poly, tris = isoline(mesh, d, lam, topo)
-            orientation = isoline_orientation(mesh, d, poly, tris)
-        else:
-            orientation = None
-            poly = strip_curve(mesh, d, lam, strip_half_width,
-                               smoothing_iterations=smoothing_iterations, topology=topo)
-        poly, seg, frac = orient_and_start(poly, name, float(lam), orientation)
-        samples[k], _ = resample_closed(poly, seg, frac, n_samples)
+        if not strict and lam >= crit.level:
+            missing_reason = f"level {k + 1} ({lam:.3f} mm) and beyond: {crit.describe()}"
+            break
+        try:
+            if method == "isoline":
+                poly, tris = isoline(mesh, d, lam, topo)
+                orientation = isoline_orientation(mesh, d, poly, tris)
+            else:
+                orientation = None
+                poly = strip_curve(mesh, d, lam, strip_half_width,
+                                   smoothing_iterations=smoothing_iterations, topology=topo)
+            poly, seg, frac = orient_and_start(poly, name, float(lam), orientation)
+            samples[k], _ = resample_closed(poly, seg, frac, n_samples)
+            if not (np.linalg.norm(np.roll(samples[k], -1, axis=0) - samples[k], axis=1)
+                    > 0).all():
+                raise LevelCurveError(
+                    f"{mesh.name}: level {k + 1} ({lam:.3f} mm) is too short to resample to "
+                    f"{n_samples} points", level=float(lam))
+        except LevelCurveError as exc:
+            if strict:
+                raise
+            missing_reason = f"level {k + 1} ({lam:.3f} mm) and beyond: {exc}"
+            break
+        valid[k] = True
+    n_valid = int(valid.sum())
+    attrs.update(valid_levels=n_valid, min_levels=None if strict else int(min_levels),
+                 missing_reason=missing_reason)
+    if not strict and n_valid < min_levels:
+        raise LevelCurveError(
+            f"{mesh.name}: only {n_valid} of {n_levels} levels up to {lam_max:.3f} mm are "
+            f"closed curves, fewer than min_levels = {min_levels} ({missing_reason})",
+            level=float(levels[n_valid]), suggested_max_level=float(safety * crit.level))
+    if not valid.all():
+        (samples,) = fill_missing(valid, samples)
     edges = np.roll(samples, -1, axis=1) - samples
     edge_len = np.linalg.norm(edges, axis=2)
     if (edge_len <= 0).any():
@@ -836,7 +883,7 @@ def extract_curves(mesh: Mesh, distance: Any, max_level: float | str, *,
     length = edge_len.sum(axis=1)
     velocity = project_to_curves(edges / edge_len[..., None], name="velocity")
     return Face(levels=levels, start=samples[:, 0].copy(), velocity=velocity, length=length,
-                points=samples, attrs=attrs)
+                points=samples, attrs=attrs, valid=valid)
 
 
 def isoline_samples(mesh: Mesh, distance: Any, level: float, n_samples: int,

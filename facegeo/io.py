@@ -44,6 +44,7 @@ Both are triangulated by `triangulate_range_grid`.
 from __future__ import annotations
 
 import gzip
+import zlib
 from io import BytesIO as _BytesIO
 import os
 import re
@@ -120,7 +121,7 @@ def _read_bytes(path: Path) -> bytes:
             raise _err(name, "file is empty")
         try:
             data = gzip.decompress(data)
-        except (OSError, EOFError) as exc:
+        except (OSError, EOFError, zlib.error) as exc:
             raise _err(name, f"not a valid gzip file or truncated ({exc})") from exc
     if not data.strip():
         raise _err(name, "file is empty")
@@ -162,6 +163,9 @@ def _to_index(name: str, values: np.ndarray, what: str) -> np.ndarray:
         return values.astype(np.int64)
     if values.size and not (np.isfinite(values).all() and np.all(values == np.round(values))):
         raise _err(name, f"non-integer index in {what}")
+    if values.size and np.abs(values).max() >= 2.0 ** 62:
+        raise _err(name, f"index {values[np.argmax(np.abs(values))]:.6g} in {what} is out of "
+                   f"range")
     return values.astype(np.int64)
 
 
@@ -282,10 +286,17 @@ def _ply_parse_header(name: str, head: bytes) -> tuple[str, list[_PlyElement]]:
                 count = int(parts[2])
                 if count < 0:
                     raise ValueError
+                if any(e.name == parts[1] for e in elements):
+                    raise _err(name, f"PLY header names element {parts[1]!r} twice (header "
+                               f"line {lineno})")
                 elements.append(_PlyElement(parts[1], count))
             elif key == "property":
                 if not elements:
                     raise _err(name, f"PLY property before any element on header line {lineno}")
+                prop = parts[4] if parts[1] == "list" else parts[2]
+                if any(p.name == prop for p in elements[-1].props):
+                    raise _err(name, f"PLY element {elements[-1].name!r} names property "
+                               f"{prop!r} twice (header line {lineno})")
                 if parts[1] == "list":
                     elements[-1].props.append(
                         _PlyProp(parts[4], _PLY_TYPES[parts[3]], _PLY_TYPES[parts[2]]))
@@ -583,9 +594,14 @@ def _read_obj(name: str, data: bytes, allow_empty: bool) -> Mesh:
         iv = np.array([f[0] for f in fields] if slashed else corners, dtype=np.int64)
         inn = (np.array([f[2] if len(f) > 2 and f[2] else 0 for f in fields], dtype=np.int64)
                if slashed else np.zeros(len(corners), np.int64))
-    except ValueError:
-        bad = next(i for i, c in enumerate(corners)
-                   if not re.fullmatch(r"-?\d+(/-?\d*){0,2}", c))
+    except (ValueError, OverflowError):
+        bad = next((i for i, c in enumerate(corners)
+                    if not re.fullmatch(r"-?\d+(/-?\d*){0,2}", c)), None)
+        if bad is None:  # well-formed, but past the int64 range
+            bad = next(i for i, c in enumerate(corners)
+                       if any(len(f.lstrip("-")) > 18 for f in c.split("/")))
+            raise _err(name, f"line {corner_line[bad] + 1}: face corner {corners[bad]!r} is "
+                       f"out of range") from None
         raise _err(name, f"line {corner_line[bad] + 1}: malformed face corner "
                    f"{corners[bad]!r}") from None
     # OBJ indices start at 1; negative ones count back from the last vertex so far.
@@ -831,6 +847,8 @@ class _Cursor:
 def _vtk_cells(cur: _Cursor, n_cells: int, size: int, keyword: str):
     """Read a cell section (legacy or 5.1 layout) as (counts, flat)."""
     what = f"{keyword} section"
+    if n_cells < 0 or size < 0:
+        raise _err(cur.name, f"malformed {keyword}: negative cell count or size")
     if cur.peek().upper().startswith("OFFSETS"):
         t = cur.line().split()
         offsets = _to_index(cur.name, cur.values(n_cells, t[1] if len(t) > 1 else "vtktypeint64",
@@ -845,6 +863,9 @@ def _vtk_cells(cur: _Cursor, n_cells: int, size: int, keyword: str):
         if offsets[0] != 0 or np.any(np.diff(offsets) < 0) or offsets[-1] != len(conn):
             raise _err(cur.name, f"malformed {keyword} OFFSETS")
         return np.diff(offsets), conn
+    if n_cells > size:
+        raise _err(cur.name, f"malformed {keyword}: {n_cells} cells cannot fit in the announced "
+                   f"size {size}")
     raw = _to_index(cur.name, cur.typed(size, "i4", what), what)
     if size == 4 * n_cells and np.all(raw[0::4] == 3):
         return np.full(n_cells, 3, np.int64), raw.reshape(-1, 4)[:, 1:].ravel()

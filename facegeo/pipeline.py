@@ -56,6 +56,11 @@ class CurveOptions:
         Curve-extraction method.
     strip_half_width : float, mm, optional
         Half-width `delta` of the strip method.
+    min_levels : int, optional
+        ``None`` (strict): every level up to `L` must be a closed curve, else
+        `LevelCurveError`. An integer: levels beyond where the scan's curves break (an
+        unfillable hole, a scan cut short) are missing (``Face.valid``), and a scan with
+        fewer valid levels raises `LevelCurveError`.
     """
 
     n_levels: int = DEFAULT_N_LEVELS
@@ -64,6 +69,7 @@ class CurveOptions:
     distance: str = "heat"
     extraction: str = "isoline"
     strip_half_width: float | None = None
+    min_levels: int | None = None
 
     def validate(self, name: str = "curve options") -> None:
         """Raise `ConfigError` naming the offending option."""
@@ -77,6 +83,11 @@ class CurveOptions:
                     or self.max_level <= 0:
                 raise ConfigError(f"{name}: max_level must be a positive number of mm or "
                                   f"'auto', got {self.max_level!r}")
+        if self.min_levels is not None and (
+                not isinstance(self.min_levels, (int, np.integer)) or isinstance(self.min_levels, bool)
+                or not 1 <= self.min_levels <= self.n_levels):
+            raise ConfigError(f"{name}: min_levels must be null or an integer in [1, n_levels = "
+                              f"{self.n_levels}], got {self.min_levels!r}")
         if self.distance not in METHODS:
             raise ConfigError(f"{name}: distance must be one of {', '.join(METHODS)}, "
                               f"got {self.distance!r}")
@@ -207,7 +218,8 @@ def face_from_canonical(scan: CanonicalScan, options: CurveOptions,
     try:
         face = extract_curves(scan.mesh, scan.distance, level, n_levels=options.n_levels,
                               n_samples=options.n_samples, method=options.extraction,
-                              strip_half_width=options.strip_half_width)
+                              strip_half_width=options.strip_half_width,
+                              min_levels=options.min_levels)
     except FacegeoError as exc:
         raise _step(scan.mesh.name, "curves", exc) from exc
     face.attrs = {

@@ -264,6 +264,42 @@ def test_hole_breaks_the_level():
     assert f.max_level == pytest.approx(0.95 * crit.level)
 
 
+def test_missing_levels_beyond_the_rim_keep_the_levels_below():
+    """With min_levels, levels beyond the rim are missing (not an error): the valid ones equal
+    a strict extraction of the same levels, the missing ones hold finite placeholders."""
+    mesh = disc(3000, 50.0, seed=4)
+    d = np.linalg.norm(mesh.vertices[:, :2], axis=1)
+    f = extract_curves(mesh, d, 60.0, n_levels=6, min_levels=3)
+    np.testing.assert_array_equal(f.valid, [True, True, True, True, False, False])
+    assert f.attrs["valid_levels"] == 4 and "outer boundary" in f.attrs["missing_reason"]
+    assert "level 5 (50.000 mm)" in f.attrs["missing_reason"]
+    for arr in (f.start, f.velocity, f.length, f.points):
+        assert np.isfinite(arr).all()
+    # placeholders: copies of the last valid level
+    np.testing.assert_array_equal(f.points[4], f.points[3])
+    np.testing.assert_array_equal(f.velocity[5], f.velocity[3])
+    strict = extract_curves(mesh, d, 40.0, n_levels=4)  # the same four levels, 10..40 mm
+    np.testing.assert_allclose(f.points[:4], strict.points, atol=1e-9)
+    np.testing.assert_allclose(f.length[:4], strict.length, atol=1e-9)
+    assert strict.all_valid and strict.attrs["min_levels"] is None
+    with pytest.raises(LevelCurveError, match="only 4 of 6 levels") as info:
+        extract_curves(mesh, d, 60.0, n_levels=6, min_levels=5)
+    assert info.value.suggested_max_level == pytest.approx(47.5)
+    with pytest.raises(LevelCurveError, match="min_levels must be"):
+        extract_curves(mesh, d, 60.0, n_levels=6, min_levels=7)
+
+
+def test_missing_levels_at_a_hole():
+    mesh = holed_disc()
+    d = SurfaceDistance(mesh, "exact").from_vertex(int(np.argmin(
+        np.linalg.norm(mesh.vertices, axis=1))))
+    crit = critical_level(mesh, d)
+    f = extract_curves(mesh, d, 40.0, n_levels=8, min_levels=2)
+    expected = f.levels < crit.level
+    np.testing.assert_array_equal(f.valid, expected)
+    assert "boundary of a hole" in f.attrs["missing_reason"]
+
+
 def test_critical_level_is_exact_for_a_saddle():
     """A field with a bump: the growing disc flows round it and closes behind it (a saddle);
     above the saddle the level set has two loops, one round the bump's maximum (an island,
