@@ -13,6 +13,9 @@ column         required  meaning
 ``path``       yes       scan file, relative to the manifest's folder (or absolute, but
                          inside that folder); any format `facegeo.io.read_mesh` reads
 ``session``    no        acquisition session label (may be empty)
+``units``      no        the scan file's units: ``mm``, ``cm``, ``m`` or ``auto`` (decided
+                         from its extent, `facegeo.units`); empty: the data set's
+                         ``dataset.units``
 ``nose_x``,    no        a known nose tip in scan coordinates, mm; the three columns come
 ``nose_y``,              together, and a row gives all three or none
 ``nose_z``
@@ -41,11 +44,12 @@ import pandas as pd
 from facegeo._atomic import write_text
 from facegeo.errors import ManifestError, MeshReadError
 from facegeo.io import SUPPORTED_EXTENSIONS, mesh_format
+from facegeo.units import UNITS
 
 #: Columns every manifest has, in canonical order.
 REQUIRED_COLUMNS = ("scan_id", "subject", "expression", "path")
 #: Columns a manifest may have, in canonical order.
-OPTIONAL_COLUMNS = ("session", "nose_x", "nose_y", "nose_z")
+OPTIONAL_COLUMNS = ("session", "units", "nose_x", "nose_y", "nose_z")
 #: All known columns.
 KNOWN_COLUMNS = REQUIRED_COLUMNS + OPTIONAL_COLUMNS
 #: Columns of ``truth.csv``.
@@ -184,6 +188,9 @@ def read_manifest(path: str | os.PathLike, *, check_files: bool = True) -> pd.Da
         for c in ("subject", "expression"):
             if not value[c]:
                 raise ManifestError(f"{where}: empty {c}")
+        if "units" in value and value["units"] and value["units"] not in UNITS:
+            raise ManifestError(f"{where}: units {value['units']!r} is not one of "
+                                f"{', '.join(UNITS)} (or empty for the data set's units)")
         if nose:
             given = [value[c] for c in NOSE_COLUMNS]
             if all(not g for g in given):

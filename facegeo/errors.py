@@ -83,3 +83,7 @@ class ReportError(FacegeoError):
 
 class OutputError(FacegeoError):
     """An output path cannot be written (exists with foreign content, clashes with another)."""
+
+
+class UnitsError(FacegeoError):
+    """A scan's units are unknown, or its extent fits no unit (units auto)."""

@@ -30,11 +30,64 @@ from facegeo.store import sha256_file, write_face
 from facegeo.surface_distance import METHODS, SurfaceDistance
 
 __all__ = ["CurveOptions", "CanonicalScan", "ScanResult", "canonicalise", "face_from_canonical",
-           "scan_attrs", "scan_to_face", "process_scan"]
+           "scan_attrs", "scan_to_face", "process_scan", "choose_max_level", "default_min_levels"]
 
 #: Default maximum level `L`, mm. Synthetic and ICT faces, after hole filling, allow about
 #: 95 to 130 mm (the outer rim); 80 mm covers the nose, eyes, cheeks, mouth and chin.
 DEFAULT_MAX_LEVEL = 80.0
+
+
+#: ``max_level: auto`` takes the largest `L` that at least this fraction of scans reach.
+DEFAULT_AUTO_COVERAGE = 0.95
+
+
+def default_min_levels(n_levels: int) -> int:
+    """``curves.min_levels: null``: half of the `K` levels (rounded up)."""
+    return max(1, -(-int(n_levels) // 2))
+
+
+def choose_max_level(per_scan: dict[str, float], requested: float | str,
+                     coverage: float = DEFAULT_AUTO_COVERAGE) -> dict[str, Any]:
+    """One `L` for a data set, from each scan's largest valid level.
+
+    Parameters
+    ----------
+    per_scan : dict of scan id to float, mm
+        Each scan's largest valid level (``safety`` times its critical level).
+    requested : float (mm) or "auto"
+        A number is used as given (scans that do not reach it keep fewer levels); ``"auto"``
+        takes the largest `L` that at least `coverage` of the scans reach: with the levels
+        sorted ascending ``a_0 <= ... <= a_{n-1}``, ``L = a_j`` with ``j = n - ceil(coverage
+        n)`` (so one odd scan cannot cut every face short; with ``coverage = 1`` it is the
+        minimum, the old rule).
+    coverage : float in (0, 1]
+
+    Returns
+    -------
+    dict
+        ``max_level`` (mm, None when there are no scans and `requested` is "auto"),
+        ``auto``, ``coverage``, ``rule``, ``n_scans``, ``n_reaching``, ``short_scans`` (ids
+        whose largest valid level is below `L`, ascending by level), ``per_scan``.
+    """
+    if not 0 < coverage <= 1:
+        raise ConfigError(f"curves.auto_coverage must lie in (0, 1], got {coverage!r}")
+    levels = sorted((float(v), k) for k, v in per_scan.items())
+    n = len(levels)
+    auto = requested == "auto"
+    if auto:
+        if n == 0:
+            level = None
+        else:
+            j = n - int(np.ceil(coverage * n - 1e-9))
+            level = levels[max(j, 0)][0]
+        rule = (f"auto: the largest L that at least {100 * coverage:g}% of the scans reach")
+    else:
+        level = float(requested)
+        rule = "configured"
+    short = [k for v, k in levels if level is not None and v < level]
+    return {"max_level": level, "auto": auto, "coverage": float(coverage), "rule": rule,
+            "n_scans": n, "n_reaching": n - len(short), "short_scans": short,
+            "per_scan": dict(per_scan)}
 
 
 @dataclass(frozen=True)

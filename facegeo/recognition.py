@@ -536,3 +536,92 @@ def pairs_table(matrices: dict[str, np.ndarray], scans: pd.DataFrame) -> pd.Data
     for name, m in matrices.items():
         out[name] = np.asarray(m)[i, j]
     return out
+
+
+# --------------------------------------------------------------------------- rejected scans
+
+
+def rates_with_rejections(summary: dict[str, Any], ranks: pd.DataFrame,
+                          all_scans: pd.DataFrame, accepted_ids,
+                          gallery_expression: str | None = "neutral",
+                          roc: pd.DataFrame | None = None,
+                          far_target: float = 0.001) -> dict[str, Any]:
+    """Failure to acquire, and the rates with rejected scans counted as misses.
+
+    The rates of `evaluate` are over the accepted scans only. ISO/IEC 19795-1 counts a scan
+    that no step could process (a failure to acquire) as an error instead:
+
+    - ``failure_to_acquire`` = rejected scans / all scans;
+    - identification: the probes are those of the protocol on *all* scans (the gallery chosen
+      by `choose_gallery` on the full table; every scan when `gallery_expression` is None, as
+      against Karcher means); ``rank1_rejected_as_misses`` = accepted probes of that protocol
+      found at rank 1 / all its probes, so a rejected probe, and a probe whose gallery scan
+      was rejected, is a miss;
+    - verification (with `roc`): a genuine pair with a rejected scan is never accepted and an
+      impostor pair with one is never falsely accepted, so at every threshold
+      ``VR_all = VR * n_genuine / n_genuine_all`` and ``FAR_all = FAR * n_impostor /
+      n_impostor_all``; ``eer_rejected_as_misses`` and ``vr_at_far_<t>_rejected_as_misses``
+      are read on that ROC.
+
+    Parameters
+    ----------
+    summary : dict
+        `evaluate`'s summary (or one with ``n_genuine``, ``n_impostor``) over accepted scans.
+    ranks : DataFrame
+        ``scan_id``, ``rank`` of every accepted probe.
+    all_scans : DataFrame
+        The full scan table (``scan_id``, ``subject``, ``expression``), rejected scans included.
+    accepted_ids : iterable of str
+    gallery_expression : str or None
+    roc : DataFrame, optional
+        ``far``, ``vr`` over accepted scans.
+    far_target : float
+
+    Returns
+    -------
+    dict
+        ``n_scans_total``, ``n_rejected``, ``failure_to_acquire``, ``n_probes_total``,
+        ``rank1_rejected_as_misses``, and with `roc` ``n_genuine_total``,
+        ``n_impostor_total``, ``eer_rejected_as_misses``,
+        ``vr_at_far_<t>_rejected_as_misses``; plain Python types.
+    """
+    all_scans = all_scans.reset_index(drop=True)
+    accepted = set(map(str, accepted_ids))
+    ids = all_scans["scan_id"].astype(str)
+    unknown = sorted(accepted - set(ids))
+    if unknown:
+        raise RecognitionError(f"rates_with_rejections: accepted scans {unknown[:5]} are not "
+                               f"in the scan table")
+    n_total = len(all_scans)
+    n_rejected = n_total - len(accepted)
+    if gallery_expression is None:
+        probes = set(ids)
+    else:
+        gallery = choose_gallery(all_scans, gallery_expression)
+        is_gallery = np.zeros(n_total, dtype=bool)
+        is_gallery[gallery.to_numpy()] = True
+        has_gallery = all_scans["subject"].astype(str).isin(gallery.index.astype(str))
+        probes = set(ids[~is_gallery & has_gallery.to_numpy()])
+    hits = int(((ranks["rank"].to_numpy() == 1)
+                & ranks["scan_id"].astype(str).isin(probes).to_numpy()).sum())
+    out: dict[str, Any] = {
+        "n_scans_total": int(n_total), "n_rejected": int(n_rejected),
+        "failure_to_acquire": float(n_rejected / n_total) if n_total else 0.0,
+        "n_probes_total": int(len(probes)),
+        "rank1_rejected_as_misses": float(hits / len(probes)) if probes else float("nan"),
+    }
+    if roc is not None:
+        sizes = all_scans["subject"].astype(str).value_counts().to_numpy()
+        n_genuine_all = int((sizes * (sizes - 1) // 2).sum())
+        n_impostor_all = int(n_total * (n_total - 1) // 2 - n_genuine_all)
+        # the polyline is closed at (1, 1): a system that accepts every claim, even one
+        # without a usable scan
+        scaled = pd.DataFrame({
+            "far": np.r_[roc["far"].to_numpy() * (summary["n_impostor"] / n_impostor_all
+                                                  if n_impostor_all else 0.0), 1.0],
+            "vr": np.r_[roc["vr"].to_numpy() * (summary["n_genuine"] / n_genuine_all
+                                                if n_genuine_all else 0.0), 1.0]})
+        out.update({"n_genuine_total": n_genuine_all, "n_impostor_total": n_impostor_all,
+                    "eer_rejected_as_misses": equal_error_rate(scaled),
+                    f"vr_at_far_{far_target:g}_rejected_as_misses": vr_at_far(scaled, far_target)})
+    return out

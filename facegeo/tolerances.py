@@ -86,3 +86,9 @@ CURVE_GEODESIC_TOL = 1e-7
 #: The tighter stopping tolerance used when the straightened path's initial velocity (the
 #: inverse exponential, for Karcher means and deformation fields) is wanted, not only its length.
 CURVE_LOG_TOL = 1e-10
+
+#: Units "auto": a face scan's extent (its largest robust principal extent: the 1st-99th
+#: percentile range of the vertices along their principal axes) must fall in this range, mm,
+#: once converted. Faces span about 120-250 mm; the range leaves room for a neck or some hair,
+#: and is narrower than a factor of 10, so at most one of mm / cm / m fits.
+FACE_EXTENT_RANGE_MM = (80.0, 500.0)

@@ -47,13 +47,14 @@ def test_good_manifest(dataset):
 
 
 def test_tsv_and_sniffing_and_optional_columns(dataset):
-    tsv = ("scan_id\tsubject\texpression\tpath\tsession\tnose_x\tnose_y\tnose_z\n"
-           "s1_neutral\ts1\tneutral\tscans/s1_neutral.ply\tA\t1.5\t-2\t30\n"
-           "s1_smile\ts1\tsmile\tscans/s1_smile.ply\t\t\t\t\n")
+    tsv = ("scan_id\tsubject\texpression\tpath\tsession\tunits\tnose_x\tnose_y\tnose_z\n"
+           "s1_neutral\ts1\tneutral\tscans/s1_neutral.ply\tA\tcm\t1.5\t-2\t30\n"
+           "s1_smile\ts1\tsmile\tscans/s1_smile.ply\t\t\t\t\t\n")
     for name in ("m.tsv", "m.txt"):  # by extension, then sniffed
         df = read_manifest(_write(dataset / name, tsv))
         assert list(df.columns) == list(KNOWN_COLUMNS)
         assert df["session"].tolist() == ["A", ""]
+        assert df["units"].tolist() == ["cm", ""]
         np.testing.assert_array_equal(df.loc[0, ["nose_x", "nose_y", "nose_z"]].to_numpy(float),
                                       [1.5, -2.0, 30.0])
         assert df.loc[1, ["nose_x", "nose_y", "nose_z"]].isna().all()
@@ -78,7 +79,9 @@ def test_absolute_path_inside_folder_accepted(dataset):
      r"line 3 .*leaves the data-set folder"),
     (GOOD.replace("path\n", "path,quality\n", 1),
      r"m\.csv: line 1 \(header\): unknown columns \['quality'\]; known columns are "
-     r"scan_id, subject, expression, path, session, nose_x, nose_y, nose_z"),
+     r"scan_id, subject, expression, path, session, units, nose_x, nose_y, nose_z"),
+    (GOOD.replace("path\n", "path,units\n", 1).replace(".ply\n", ".ply,inch\n", 1),
+     r"m\.csv: line 2 \(scan_id '.*'\): units 'inch' is not one of mm, cm, m, auto"),
     (GOOD.replace("s1_smile,", "s1 smile,", 1),
      r"m\.csv: line 3: scan id 's1 smile' is not allowed"),
     (GOOD.replace("s1_smile,", "../s1,", 1), r"line 3: scan id '\.\./s1' is not allowed"),

@@ -224,3 +224,39 @@ def test_assemble_store_roundtrip(tmp_path):
     with pytest.raises(StoreError, match="shape"):
         write_matrices(tmp_path / "x.zarr", {"total": full[:3, :3]}, scans)
     assert not (tmp_path / "x.zarr").exists()
+
+
+def test_rates_with_rejections_count_rejected_scans_as_misses():
+    from facegeo.recognition import rates_with_rejections
+
+    rng = np.random.default_rng(3)
+    subjects = [s for s in "abcd" for _ in range(3)]
+    expressions = ["neutral", "smile", "frown"] * 4
+    full = table(subjects, expressions)
+    # separable distances: same subject 1 + noise, different 5 + noise
+    same = np.equal.outer(np.array(subjects), np.array(subjects))
+    d = np.where(same, 1.0, 5.0) + rng.uniform(0, 0.1, (12, 12))
+    d = (d + d.T) / 2
+    np.fill_diagonal(d, 0.0)
+    summary, _, roc, ranks = evaluate(d, full, "neutral", 0.001)
+    none = rates_with_rejections(summary, ranks, full, full["scan_id"], "neutral", roc, 0.001)
+    assert none["failure_to_acquire"] == 0.0 and none["n_rejected"] == 0
+    assert none["rank1_rejected_as_misses"] == summary["rank1"] == 1.0
+    assert none["eer_rejected_as_misses"] == pytest.approx(summary["eer"])
+    # reject one probe (b's smile) and a's gallery scan
+    keep = [i for i in range(12) if full["scan_id"][i] not in (full["scan_id"][4],
+                                                               full["scan_id"][0])]
+    sub = full.iloc[keep].reset_index(drop=True)
+    s2, _, roc2, ranks2 = evaluate(d[np.ix_(keep, keep)], sub, "neutral", 0.001)
+    assert s2["rank1"] == 1.0  # a's probes are left out (no gallery scan of a)
+    out = rates_with_rejections(s2, ranks2, full, sub["scan_id"], "neutral", roc2, 0.001)
+    assert out["failure_to_acquire"] == pytest.approx(2 / 12)
+    assert out["n_probes_total"] == 8
+    # 8 probes on all scans: b's smile rejected, a's two probes without their gallery
+    assert out["rank1_rejected_as_misses"] == pytest.approx(5 / 8)
+    # genuine pairs: 12 on all scans, 12 - 2 - 2 = 8 accepted, all below every impostor
+    assert out["n_genuine_total"] == 12 and s2["n_genuine"] == 8
+    assert out["vr_at_far_0.001_rejected_as_misses"] == pytest.approx(8 / 12)
+    assert s2["vr_at_far_0.001"] == 1.0
+    karcher = rates_with_rejections(s2, ranks2, full, sub["scan_id"], None)
+    assert karcher["n_probes_total"] == 12 and "eer_rejected_as_misses" not in karcher

@@ -7,7 +7,7 @@
 rule baseline_block:
     input:
         meshes=input_baseline_block,
-        scans="results/data/scans.csv",
+        scans="results/data/accepted.csv",
     output:
         block="results/baseline/blocks/{row}_{col}.npz",
     params:
@@ -25,7 +25,7 @@ rule baseline_block:
 rule baseline_gather:
     input:
         blocks=input_baseline_blocks,
-        scans="results/data/scans.csv",
+        scans="results/data/accepted.csv",
     output:
         store=directory("results/baseline.zarr"),
         csv="results/baseline.csv",

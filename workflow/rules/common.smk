@@ -17,6 +17,11 @@ validate(config, schema="../schemas/config.schema.yaml")
 
 DATASET = config["dataset"]
 
+if config["curves"]["min_levels"] is not None and \
+        config["curves"]["min_levels"] > config["curves"]["levels"]:
+    raise ValueError(f"config curves.min_levels = {config['curves']['min_levels']} exceeds "
+                     f"curves.levels = {config['curves']['levels']}")
+
 # Scan ids and subject labels become file names and wildcard values; facegeo.dataset allows
 # exactly these scan ids, and the data rule rejects subject labels outside this pattern.
 ID_PATTERN = SCAN_ID_PATTERN.pattern
@@ -65,8 +70,28 @@ def scan_ids():
     return scans()["scan_id"].tolist()
 
 
+_ACCEPTED_CACHE = {}
+
+
+def accepted():
+    """The scans every step after the curves uses: the scan table without the rejected
+    scans, written by the `accepted` checkpoint (results/data/accepted.csv)."""
+    path = checkpoints.accepted.get().output.scans
+    key = (path, os.stat(path).st_mtime_ns)
+    if key not in _ACCEPTED_CACHE:
+        _ACCEPTED_CACHE.clear()
+        _ACCEPTED_CACHE[key] = pd.read_csv(path, dtype={"scan_id": str, "subject": str,
+                                                        "expression": str, "path": str},
+                                           keep_default_na=False)
+    return _ACCEPTED_CACHE[key].copy()
+
+
+def accepted_ids():
+    return accepted()["scan_id"].tolist()
+
+
 def subjects():
-    return sorted(scans()["subject"].unique().tolist())
+    return sorted(accepted()["subject"].unique().tolist())
 
 
 def scan_row(scan):
@@ -81,7 +106,7 @@ def scan_row(scan):
 
 
 def block_count(block_size):
-    return max(1, math.ceil(len(scans()) / int(block_size)))
+    return max(1, math.ceil(len(accepted()) / int(block_size)))
 
 
 def block_pairs(block_size):
@@ -91,8 +116,8 @@ def block_pairs(block_size):
 
 
 def block_slice(index, block_size):
-    """Scan ids of one block of rows or columns."""
-    ids = scan_ids()
+    """Scan ids of one block of rows or columns (accepted scans)."""
+    ids = accepted_ids()
     size = int(block_size)
     return ids[int(index) * size: (int(index) + 1) * size]
 
@@ -119,6 +144,17 @@ def input_all_frames(wildcards):
 
 def input_all_curves(wildcards):
     return expand("results/curves/{scan}.zarr", scan=scan_ids())
+
+
+def input_accepted_curves(wildcards):
+    return expand("results/curves/{scan}.zarr", scan=accepted_ids())
+
+
+def params_units(wildcards):
+    """The scan's units: its manifest `units` cell when given, else dataset.units."""
+    row = scan_row(wildcards.scan)
+    cell = str(row["units"]).strip() if "units" in row.index else ""
+    return cell if cell not in ("", "nan") else DATASET["units"]
 
 
 def params_scan_row(wildcards):
@@ -259,13 +295,13 @@ def final_outputs(wildcards):
 
 
 def subject_members(subject):
-    table = scans()
+    table = accepted()
     return sorted(table[table["subject"] == subject]["scan_id"].tolist())
 
 
 def loo_scans():
     """Scans whose subject has other scans: they get a leave-one-out mean."""
-    table = scans()
+    table = accepted()
     counts = table["subject"].value_counts()
     return sorted(table[table["subject"].map(counts) >= 2]["scan_id"].tolist())
 
@@ -318,7 +354,9 @@ wildcard_constraints:
 def input_recognition(wildcards):
     inputs = {f"matrix_{name}": path for name, path in MATRIX_STORES.items()}
     inputs["karcher"] = "results/recognition/karcher_distances.csv"
-    inputs["scans"] = "results/data/scans.csv"
+    inputs["scans"] = "results/data/accepted.csv"
+    inputs["all_scans"] = "results/data/scans.csv"
+    inputs["rejected"] = "results/rejected.csv"
     return inputs
 
 
@@ -329,7 +367,7 @@ def input_matrix_store(wildcards):
 def figure_scan():
     """The scan shown in the per-scan figures (config figures.scan, else the first gallery scan)."""
     chosen = config["figures"]["scan"]
-    table = scans()
+    table = accepted()
     if chosen is not None:
         if chosen not in set(table["scan_id"]):
             raise ValueError(f"config figures.scan: {chosen!r} is not a scan id of the data set")
@@ -342,7 +380,7 @@ def figure_pairs():
     """Scan pairs of the geodesic-path figures: the figure scan to another expression of the
     same subject ("same": smile when there is one) and to the next subject's scan of the same
     expression ("different")."""
-    table = scans().sort_values("scan_id")
+    table = accepted().sort_values("scan_id")
     a = figure_scan()
     ra = table[table["scan_id"] == a].iloc[0]
     own = table[(table["subject"] == ra["subject"]) & (table["scan_id"] != a)]

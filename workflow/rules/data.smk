@@ -41,6 +41,8 @@ rule preprocess:
         summary="results/preprocessed/{scan}.json",
     params:
         options=config["preprocess"],
+        units=params_units,
+        on_scan_error=config["on_scan_error"],
     log:
         "logs/preprocess/{scan}.log",
     benchmark:

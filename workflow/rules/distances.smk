@@ -6,7 +6,7 @@
 rule distance_block:
     input:
         faces="results/faces.zarr",
-        scans="results/data/scans.csv",
+        scans="results/data/accepted.csv",
     output:
         block="results/distances/blocks/{row}_{col}.npz",
     params:
@@ -26,7 +26,7 @@ rule distance_block:
 rule distance_gather:
     input:
         blocks=input_distance_blocks,
-        scans="results/data/scans.csv",
+        scans="results/data/accepted.csv",
     output:
         store=directory("results/distances.zarr"),
         csv="results/distances.csv",
@@ -43,7 +43,7 @@ rule distance_gather:
 rule figure_geodesics:
     input:
         faces="results/faces.zarr",
-        scans="results/data/scans.csv",
+        scans="results/data/accepted.csv",
     output:
         same_png=report("results/figures/geodesic_same.png", caption="../report/geodesic.rst",
                         category="Geodesics"),

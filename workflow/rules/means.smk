@@ -6,7 +6,7 @@
 rule mean_subject:
     input:
         faces="results/faces.zarr",
-        scans="results/data/scans.csv",
+        scans="results/data/accepted.csv",
     output:
         store=directory("results/means/{subject}.zarr"),
         mesh="results/means/{subject}.ply",
@@ -28,7 +28,7 @@ rule mean_subject:
 rule mean_loo:
     input:
         faces="results/faces.zarr",
-        scans="results/data/scans.csv",
+        scans="results/data/accepted.csv",
     output:
         store=directory("results/means/loo/{scan}.zarr"),
         mesh="results/means/loo/{scan}.ply",
@@ -71,7 +71,7 @@ rule mean_all:
 rule karcher_distances:
     input:
         faces="results/faces.zarr",
-        scans="results/data/scans.csv",
+        scans="results/data/accepted.csv",
         means=input_subject_means,
         loo=input_loo_means,
     output:
@@ -90,7 +90,7 @@ rule karcher_distances:
 rule figure_means:
     input:
         faces="results/faces.zarr",
-        scans="results/data/scans.csv",
+        scans="results/data/accepted.csv",
         subject_mean=input_figure_subject_mean,
         means=input_subject_means,
         all_mean="results/means/_all.zarr",

@@ -8,6 +8,17 @@ additionalProperties: false
 default: {}
 properties:
 
+  on_scan_error:
+    description: >
+      What a per-scan failure does (unreadable file, units that fit no face, no face, no
+      nose tip, fewer valid levels than curves.min_levels). reject: the scan's outputs become
+      rejection markers, it is listed in results/rejected.csv (scan_id, step, reason) and the
+      run goes on without it (every exception, not only facegeo's own, rejects the scan; its
+      type is in the reason). stop: the job fails and Snakemake stops the run.
+    type: string
+    enum: [reject, stop]
+    default: reject
+
   dataset:
     description: Which scans the pipeline runs on.
     type: object
@@ -56,6 +67,14 @@ properties:
           A scan table (CSV/TSV with scan_id, subject, expression, path; see
           facegeo.dataset); folder only.
         type: string
+      units:
+        description: >
+          Units of the scan files: mm, cm, m, or auto (decided per scan from its extent: a
+          face spans about 120-250 mm; a scan that fits no unit is rejected). A manifest's
+          units column overrides it per scan. The factor is recorded in every store.
+        type: string
+        enum: [mm, cm, m, auto]
+        default: mm
     allOf:
       - if: {properties: {kind: {const: morphable}}}
         then: {required: [model]}
@@ -102,13 +121,27 @@ properties:
         default: 100
       max_level:
         description: >
-          Largest level L, mm, the same for every scan; or "auto": `safety` times the
-          smallest, over all scans, of the largest level at which every level set is still
-          one closed loop around the nose tip.
+          Largest level L, mm, the same for every scan; or "auto": the largest L that at
+          least auto_coverage of the scans reach (each scan reaches `safety` times the level
+          at which its level sets stop being one closed loop around the nose tip). Levels a
+          scan does not reach are missing in its store (valid False), not an error.
         anyOf:
           - {type: number, exclusiveMinimum: 0}
           - {type: string, enum: [auto]}
         default: auto
+      auto_coverage:
+        description: max_level auto takes the largest L that at least this fraction of scans reach.
+        type: number
+        exclusiveMinimum: 0
+        maximum: 1
+        default: 0.95
+      min_levels:
+        description: >
+          A scan with fewer valid levels (closed curves up to L) is rejected; null: half of
+          `levels`, rounded up.
+        type: [integer, "null"]
+        minimum: 1
+        default: null
       safety:
         description: Fraction of the critical level used by max_level auto.
         type: number

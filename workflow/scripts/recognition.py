@@ -6,10 +6,13 @@ from _helpers import log_to, step, write_csv, write_json
 log_to(snakemake)  # noqa: F821
 smk = snakemake  # noqa: F821
 
-from facegeo.recognition import evaluate, identification_against_means  # noqa: E402
+from facegeo.recognition import (evaluate, identification_against_means,  # noqa: E402
+                                 rates_with_rejections)
 from facegeo.store import read_matrices  # noqa: E402
 
 scans = pd.read_csv(smk.input.scans, dtype=str, keep_default_na=False)
+all_scans = pd.read_csv(smk.input.all_scans, dtype=str, keep_default_na=False)
+accepted_ids = scans["scan_id"].tolist()
 gallery = smk.params.gallery_expression
 far = float(smk.params.far_target)
 summary, cmcs, rocs, ranks = {}, [], [], []
@@ -22,6 +25,9 @@ for key, path in smk.input.items():
         if mscans["scan_id"].tolist() != scans["scan_id"].tolist():
             raise ValueError(f"{path}: scan order differs from {smk.input.scans}")
         summary[method], cmc, roc, rank = evaluate(matrices["total"], mscans, gallery, far)
+        # rates above: over accepted scans; below: failure to acquire, rejected as misses
+        summary[method].update(rates_with_rejections(summary[method], rank, all_scans,
+                                                     accepted_ids, gallery, roc, far))
     cmcs.append(cmc.assign(method=method))
     rocs.append(roc.assign(method=method))
     ranks.append(rank.assign(method=method))
@@ -34,7 +40,8 @@ if "karcher" in smk.input.keys():
     summary["karcher"] = {
         "rank1": out["rank1"], "n_gallery": out["n_gallery"], "n_probes": out["n_probes"],
         "protocol": "every scan against every subject's Karcher mean; its own subject's mean "
-                    "computed without it"}
+                    "computed without it",
+        **rates_with_rejections(out, out["ranks"], all_scans, accepted_ids, None)}
     cmcs.append(out["cmc"].assign(method="karcher"))
     ranks.append(out["ranks"].assign(method="karcher"))
 write_csv(smk.output.cmc, pd.concat(cmcs)[["method", "rank", "rate"]])
