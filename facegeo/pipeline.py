@@ -28,6 +28,7 @@ from facegeo.mesh import Mesh
 from facegeo.preprocess import PreprocessOptions, preprocess
 from facegeo.store import sha256_file, write_face
 from facegeo.surface_distance import METHODS, SurfaceDistance
+from facegeo.units import resolve_units
 
 __all__ = ["CurveOptions", "CanonicalScan", "ScanResult", "canonicalise", "face_from_canonical",
            "scan_attrs", "scan_to_face", "process_scan", "choose_max_level", "default_min_levels"]
@@ -338,7 +339,7 @@ def process_scan(path: str | os.PathLike, out: str | os.PathLike, *,
                  expression: str | None = None, nose_tip: np.ndarray | None = None,
                  preprocess_options: PreprocessOptions | None = None,
                  curve_options: CurveOptions | None = None,
-                 mesh_out: str | os.PathLike | None = None) -> ScanResult:
+                 mesh_out: str | os.PathLike | None = None, units: str = "mm") -> ScanResult:
     """Read a scan file, extract its curves and write the Zarr store `out` (atomically).
 
     Parameters
@@ -354,6 +355,10 @@ def process_scan(path: str | os.PathLike, out: str | os.PathLike, *,
     preprocess_options, curve_options : optional
     mesh_out : path-like, optional
         Also write the pre-processed surface in the canonical frame as PLY.
+    units : {"mm", "cm", "m", "auto"}
+        The scan file's units (`facegeo.units.resolve_units`); the store's ``units``
+        attribute records the factor to mm. `nose_tip` is in the file's units too. The
+        ``frame`` attribute maps the scan, converted to mm, to the canonical frame.
 
     Returns
     -------
@@ -361,9 +366,16 @@ def process_scan(path: str | os.PathLike, out: str | os.PathLike, *,
     """
     path = Path(path)
     mesh = read_mesh(path)
+    try:
+        mesh, unit_info = resolve_units(mesh, units)
+    except FacegeoError as exc:
+        raise _step(mesh.name, "units", exc) from exc
+    if nose_tip is not None:
+        nose_tip = np.asarray(nose_tip, dtype=np.float64) * unit_info["factor"]
     result = scan_to_face(mesh, preprocess_options=preprocess_options,
                           curve_options=curve_options, nose_tip=nose_tip)
     attrs = scan_attrs(path, scan_id, subject, expression)
+    attrs["units"] = unit_info
     attrs.update(result.face.attrs)
     result.face.attrs = attrs
     if mesh_out is not None:

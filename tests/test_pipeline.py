@@ -183,3 +183,47 @@ def test_level_broken_by_an_unfilled_hole(face_mesh, reference):
     # filling the hole (the default) repairs it
     repaired = scan_to_face(holed, curve_options=OPTIONS)
     assert repaired.face.attrs["preprocessing"]["holes_filled"] == 1
+
+
+def test_units_auto_and_metres_give_the_curves_of_the_mm_scan(tmp_path, face_mesh):
+    from facegeo.errors import UnitsError
+    from facegeo.units import resolve_units, scan_extent
+
+    extent = scan_extent(face_mesh.vertices)
+    assert 100.0 < extent < 300.0
+    mm = tmp_path / "mm.ply"
+    write_mesh(mm, face_mesh)
+    metres = tmp_path / "m.ply"
+    write_mesh(metres, Mesh(face_mesh.vertices / 1000.0, face_mesh.triangles))
+    options = CurveOptions(n_levels=5, n_samples=40, max_level=50.0)
+    a = process_scan(mm, tmp_path / "mm.zarr", curve_options=options, units="auto")
+    b = process_scan(metres, tmp_path / "m.zarr", curve_options=options, units="auto")
+    c = process_scan(metres, tmp_path / "m2.zarr", curve_options=options, units="m")
+    assert a.face.attrs["units"]["unit"] == "mm" and a.face.attrs["units"]["factor"] == 1.0
+    stored = read_face(tmp_path / "m.zarr").attrs["units"]
+    assert stored["unit"] == "m" and stored["factor"] == 1000.0 and stored["declared"] == "auto"
+    assert stored["extent_mm"] == pytest.approx(extent)
+    # the same surface up to rounding of the scaled coordinates
+    np.testing.assert_allclose(b.face.points, a.face.points, atol=POINT_TOL_MM)
+    np.testing.assert_array_equal(b.face.points, c.face.points)
+    # declared mm on a scan in metres: too small to hold a face
+    with pytest.raises(LandmarkError, match="too small to hold a face"):
+        process_scan(metres, tmp_path / "bad.zarr", curve_options=options)
+    # a scan 30 times too large fits no unit: rejected with its extent in the message
+    huge = Mesh(face_mesh.vertices * 30.0, face_mesh.triangles, name="huge")
+    with pytest.raises(UnitsError, match=r"huge: units auto: the scan's extent \d+"):
+        resolve_units(huge, "auto")
+    with pytest.raises(UnitsError, match="unknown units"):
+        resolve_units(huge, "inch")
+    assert not (tmp_path / "bad.zarr").exists()
+
+
+def test_missing_levels_through_the_pipeline(face_mesh):
+    """max_level beyond the rim with min_levels: the scan keeps the levels below the rim."""
+    result = scan_to_face(face_mesh, curve_options=CurveOptions(
+        n_levels=8, n_samples=40, max_level=400.0, min_levels=2))
+    face = result.face
+    assert 2 <= face.n_valid < 8 and not face.valid[-1]
+    assert np.all(face.valid[:face.n_valid]) and np.isfinite(face.velocity).all()
+    assert face.levels[face.n_valid - 1] < result.canonical.critical.level
+    assert "outer boundary" in face.attrs["parameters"]["extraction"]["missing_reason"]

@@ -9,6 +9,7 @@ import numpy as np
 from facegeo.curves import EXTRACTIONS
 from facegeo.errors import ConfigError, StoreError
 from facegeo.surface_distance import METHODS
+from facegeo.units import UNITS
 
 
 def _point(text: str) -> np.ndarray:
@@ -30,7 +31,7 @@ def _run_curves(args) -> int:
     curve_options = CurveOptions(
         n_levels=args.levels, n_samples=args.points,
         max_level="auto" if args.auto_max_level else args.max_level,
-        distance=args.distance, extraction=args.extraction)
+        distance=args.distance, extraction=args.extraction, min_levels=args.min_levels)
     preprocess_options = PreprocessOptions(
         fill_holes=not args.no_fill_holes, remesh=not args.no_remesh,
         target_edge_length=args.target_edge_length, smooth=not args.no_smooth,
@@ -38,9 +39,13 @@ def _run_curves(args) -> int:
     result = process_scan(args.mesh, args.out, scan_id=args.scan_id, subject=args.subject,
                           expression=args.expression, nose_tip=args.nose_tip,
                           preprocess_options=preprocess_options, curve_options=curve_options,
-                          mesh_out=args.mesh_out)
+                          mesh_out=args.mesh_out, units=args.units)
     face = result.face
-    print(f"{args.out}: {face.n_levels} levels up to {face.max_level:.2f} mm, "
+    units = face.attrs["units"]
+    if units["factor"] != 1.0:
+        print(f"{args.mesh}: units {units['unit']} (x{units['factor']:g} to mm, extent "
+              f"{units['extent_mm']:.1f} mm)")
+    print(f"{args.out}: {face.n_valid} of {face.n_levels} levels up to {face.max_level:.2f} mm, "
           f"{face.n_samples} points each; nose tip at "
           f"({', '.join(f'{x:.2f}' for x in face.attrs['nose_tip'])}) mm")
     return 0
@@ -58,7 +63,10 @@ def _run_show(args) -> int:
         raise StoreError(f"{args.store}: no source path recorded; pass --mesh")
     mesh = read_mesh(mesh_path)
     frame = np.asarray(face.attrs.get("frame", np.eye(4)), dtype=np.float64)
-    if not args.canonical:  # the mesh given is the raw scan: move it into the canonical frame
+    if not args.canonical:  # the mesh given is the raw scan: in mm, then the canonical frame
+        factor = float((face.attrs.get("units") or {}).get("factor", 1.0))
+        if factor != 1.0:
+            mesh = Mesh(mesh.vertices * factor, mesh.triangles, name=mesh.name)
         mesh = mesh.transformed(frame)
     # crop the surface a little beyond the last curve so the figure shows the curves' region
     reach = 1.15 * float(np.linalg.norm(face.points, axis=2).max()) if face.points is not None \
@@ -88,6 +96,12 @@ def register(subparsers) -> None:
                        help="largest level L, mm (default 80)")
     group.add_argument("--auto-max-level", action="store_true",
                        help="use the largest L this scan allows")
+    p.add_argument("--min-levels", type=int, default=None,
+                   help="keep the levels before the first broken one (the rest are missing) "
+                        "and fail only with fewer than this many (default: every level must "
+                        "be a closed curve)")
+    p.add_argument("--units", choices=UNITS, default="mm",
+                   help="the scan's units; auto decides from its extent (default mm)")
     p.add_argument("--distance", choices=METHODS, default="heat",
                    help="surface distance method (default heat)")
     p.add_argument("--extraction", choices=EXTRACTIONS, default="isoline",
