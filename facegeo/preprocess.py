@@ -505,16 +505,38 @@ def _uniform_laplacian(F, n):
     return (sp.diags(deg) - A).tocsr()
 
 
+def _boundary_cycles(V, F):
+    """The simple boundary cycles (loops cut at pinched vertices, `topology.simple_cycles`),
+    the index of the outer rim among them (the largest perimeter, mm) and the number of
+    pinched boundary vertices (on more than one cycle, or twice on one loop)."""
+    loops = boundary_loops(F, len(V))
+    cycles = [c for lp in loops for c in _topology.simple_cycles(lp)]
+    cycles.sort(key=lambda c: (int(c.min()), len(c)))  # deterministic: by smallest vertex
+    if not cycles:
+        return [], -1, 0
+    visits = np.bincount(np.concatenate(loops), minlength=len(V))
+    lengths = [_loop_length(V, c) for c in cycles]
+    return cycles, int(np.argmax(lengths)), int((visits > 1).sum())
+
+
 def _fill_holes(V, F, target):
-    """Close every boundary loop but the longest with a refined, faired patch."""
-    loops = sorted(boundary_loops(F, len(V)), key=lambda lp: int(lp[0]))  # by smallest vertex
-    if len(loops) == 0:
-        return V, F, [], 0
-    lengths = [_loop_length(V, lp) for lp in loops]
-    outer = int(np.argmax(lengths))
-    holes = [lp for i, lp in enumerate(loops) if i != outer]
+    """Close every boundary cycle but the outer rim with a refined, faired patch.
+
+    Boundary loops are first cut into simple cycles at pinched vertices (a hole touching the
+    rim at one vertex, two holes sharing one, a rim pinched against itself), so a pinch never
+    merges a hole into the rim; the rim is the cycle with the largest perimeter in mm (never
+    the one with most edges); every other cycle is filled.
+
+    Returns
+    -------
+    V, F, hole_sizes (edges of each filled cycle), rim edges, pinched boundary vertices
+    """
+    cycles, outer, pinched = _boundary_cycles(V, F)
+    if not cycles:
+        return V, F, [], 0, 0
+    holes = [lp for i, lp in enumerate(cycles) if i != outer]
     if not holes:
-        return V, F, [], len(loops[outer])
+        return V, F, [], len(cycles[outer]), pinched
     n = len(V)
     centres = np.stack([V[lp].mean(axis=0) for lp in holes])
     new_tris = []
@@ -536,7 +558,7 @@ def _fill_holes(V, F, target):
     V = V.copy()
     V[P] = spla.spsolve(B[P][:, P].tocsc(), rhs)
     sizes = [int(len(lp)) for lp in holes]
-    return V, F, sizes, int(len(loops[outer]))
+    return V, F, sizes, int(len(cycles[outer])), pinched
 
 
 # --------------------------------------------------------------------------- smoothing
@@ -595,7 +617,9 @@ def preprocess(mesh: Mesh, options: PreprocessOptions | None = None) -> tuple[Me
         JSON-serialisable record: ``input`` (vertices, triangles, boundary loops),
         ``cleaning`` (counts of removed elements), ``components_removed``,
         ``component_triangles_removed``, ``holes_filled``, ``hole_sizes`` (boundary edges of
-        each filled loop), ``outer_boundary_edges``, ``target_edge_length`` (mm),
+        each filled loop), ``outer_boundary_edges``, ``pinched_vertices`` (boundary
+        vertices where loops were cut into simple cycles), ``nonmanifold_vertices_split``
+        (copies made by `facegeo.topology.split_nonmanifold_vertices` after filling), ``target_edge_length`` (mm),
         ``remeshing`` (splits, collapses, flips), ``edge_length_before`` /
         ``edge_length_after`` (see `edge_length_stats`), ``vertices``, ``triangles``,
         ``boundary_loops``, ``options``.
@@ -635,12 +659,20 @@ def preprocess(mesh: Mesh, options: PreprocessOptions | None = None) -> tuple[Me
     if not target > 0:
         raise PreprocessError(f"{name}: all edges have zero length after cleaning")
     summary["target_edge_length"] = target
-    sizes, outer = [], None
+    sizes, outer, pinched = [], None, None
     if options.fill_holes:
-        V, F, sizes, outer = _fill_holes(V, F, target)
+        V, F, sizes, outer, pinched = _fill_holes(V, F, target)
+    else:
+        pinched = _boundary_cycles(V, F)[2]
     summary["holes_filled"] = len(sizes)
     summary["hole_sizes"] = sizes
     summary["outer_boundary_edges"] = outer
+    summary["pinched_vertices"] = pinched
+    # a vertex whose triangles still form several fans (the rim pinched where nothing was
+    # filled, an interior pinch): one copy per fan, so that every later step sees a manifold
+    F, parent = _topology.split_nonmanifold_vertices(F, len(V))
+    summary["nonmanifold_vertices_split"] = int(len(parent) - len(V))
+    V = V[parent]
     rstats = {"splits": 0, "collapses": 0, "flips": 0}
     if options.remesh and options.remesh_iterations > 0:
         V, F, rstats = _remesh(V, F, target, int(options.remesh_iterations))

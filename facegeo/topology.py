@@ -43,7 +43,8 @@ from scipy.sparse.csgraph import connected_components
 
 __all__ = ["EdgeTable", "edge_table", "edges", "edge_lengths", "half_edges", "twins",
            "adjacency", "triangle_normals", "vertex_normals", "boundary_loops",
-           "boundary_components", "fan_count", "nonmanifold_vertices", "MeshTopology",
+           "boundary_components", "corner_fans", "fan_count", "nonmanifold_vertices",
+           "split_nonmanifold_vertices", "simple_cycles", "MeshTopology",
            "ClosestPoints", "closest_points"]
 
 
@@ -267,10 +268,10 @@ def boundary_components(F, n: int | None = None) -> np.ndarray:
     return out
 
 
-def fan_count(F, n: int | None = None, table: EdgeTable | None = None) -> np.ndarray:
-    """Number of edge-connected fans of triangles round each vertex (n,) int64 (0 for
-    vertices on no triangle; more than 1 at a pinch). Triangles are joined across edges that
-    hold exactly two triangles, whatever their winding."""
+def corner_fans(F, n: int | None = None, table: EdgeTable | None = None) -> np.ndarray:
+    """Fan label of every corner (3m,) int64 (corner ``3 t + k`` is ``F[t, k]``): two corners
+    of one vertex share a label when their triangles are joined round the vertex across edges
+    that hold exactly two triangles, whatever their winding."""
     F = _triangles(F)
     n = _size(F, n)
     m = len(F)
@@ -293,8 +294,99 @@ def fan_count(F, n: int | None = None, table: EdgeTable | None = None) -> np.nda
     cols = np.concatenate([ca2, cb2])
     graph = sp.coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(3 * m, 3 * m))
     _, fan = connected_components(graph, directed=False)
-    pairs = np.unique(corner_vertex * (3 * m) + fan)
+    return fan.astype(np.int64)
+
+
+def fan_count(F, n: int | None = None, table: EdgeTable | None = None) -> np.ndarray:
+    """Number of edge-connected fans of triangles round each vertex (n,) int64 (0 for
+    vertices on no triangle; more than 1 at a pinch). Triangles are joined across edges that
+    hold exactly two triangles, whatever their winding."""
+    F = _triangles(F)
+    n = _size(F, n)
+    m = len(F)
+    fan = corner_fans(F, n, table)
+    pairs = np.unique(F.reshape(-1) * (3 * m) + fan)
     return np.bincount(pairs // (3 * m), minlength=n)
+
+
+def split_nonmanifold_vertices(F, n: int | None = None, table: EdgeTable | None = None
+                               ) -> tuple[np.ndarray, np.ndarray]:
+    """Give every fan of a pinched vertex its own vertex (one copy per extra fan).
+
+    A vertex whose triangles form several edge-connected fans (`corner_fans`) keeps its
+    index for the fan holding its first corner (in corner order ``3 t + k``); each other fan
+    gets a new vertex, numbered from `n` on in the order of the fans' first corners. Edges
+    on more than two triangles are left as they are.
+
+    Parameters
+    ----------
+    F : (m, 3) int
+    n : int, optional
+        Number of vertices.
+
+    Returns
+    -------
+    F : (m, 3) int64
+        The triangles with the new vertex ids.
+    parent : (n + s,) int64
+        The original vertex of every vertex (``parent[:n] = arange(n)``); take
+        ``V[parent]`` for the new vertex array.
+    """
+    F = _triangles(F)
+    n = _size(F, n)
+    m = len(F)
+    if m == 0:
+        return F.copy(), np.arange(n, dtype=np.int64)
+    fan = corner_fans(F, n, table)
+    cv = F.reshape(-1)
+    key = cv * (3 * m) + fan
+    uniq, first, inverse = np.unique(key, return_index=True, return_inverse=True)
+    uv = uniq // (3 * m)
+    # per vertex, the fan with the earliest first corner keeps the vertex id
+    order = np.lexsort((first, uv))
+    keeps = np.r_[True, uv[order][1:] != uv[order][:-1]]
+    extra = order[~keeps]
+    extra = extra[np.argsort(first[extra], kind="stable")]
+    new_id = uv.copy()
+    new_id[extra] = n + np.arange(len(extra))
+    parent = np.concatenate([np.arange(n, dtype=np.int64), uv[extra]])
+    return new_id[inverse.reshape(-1)].reshape(m, 3), parent
+
+
+def simple_cycles(loop) -> list[np.ndarray]:
+    """Cut a closed vertex loop at its repeated vertices into simple cycles.
+
+    A boundary loop passes a pinched vertex once per fan (`boundary_loops`), so where a hole
+    touches the rim, or two holes share a vertex, one loop runs round both. Walking the loop,
+    each return to a vertex already on the path closes the cycle since its last visit. Every
+    cycle keeps the loop's direction and starts at the pinched vertex (the last one at the
+    loop's start); cycles of fewer than three vertices (an edge walked there and back) are
+    dropped.
+
+    Parameters
+    ----------
+    loop : (k,) int
+
+    Returns
+    -------
+    list of (k_i,) int64
+        The cycles; the sizes add up to ``k`` less the dropped ones.
+    """
+    stack: list[int] = []
+    pos: dict[int, int] = {}
+    cycles = []
+    for v in np.asarray(loop, dtype=np.int64).tolist():
+        if v in pos:
+            i = pos[v]
+            cycles.append(stack[i:])
+            for u in stack[i + 1:]:
+                del pos[u]
+            del stack[i + 1:]
+        else:
+            pos[v] = len(stack)
+            stack.append(v)
+    cycles.append(stack)
+    return [np.asarray(c, dtype=np.int64) for c in cycles if len(c) >= 3]
 
 
 def nonmanifold_vertices(F, n: int | None = None, table: EdgeTable | None = None) -> np.ndarray:

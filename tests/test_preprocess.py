@@ -162,3 +162,109 @@ def test_ict_expressions_all_inner_loops_closed(ict_model_path):
         span = np.ptp(out.vertices[loops[0]], axis=0)
         assert span[0] > 150 and span[1] > 200
         assert summary["edge_length_after"]["cv"] < 0.5 * summary["edge_length_before"]["cv"]
+
+
+# --------------------------------------------------------------------------- pinched boundaries
+
+
+N_PINCH, SIZE_PINCH = 30, 60.0
+H_PINCH = SIZE_PINCH / N_PINCH
+
+
+def _vid(i, j, n=N_PINCH):
+    """Vertex index of grid point (i along x, j along y) in `grid(n)`."""
+    return i * (n + 1) + j
+
+
+def _hole_touching_rim(V, F, j0=15):
+    """A hole whose boundary touches the outer rim (x = 0) at exactly vertex (0, j0)."""
+    v = _vid(0, j0)
+    c = V[F].mean(axis=1)
+    centre = np.array([2.5, j0 + 0.5]) * H_PINCH
+    rim_corners = np.isclose(V[F][:, :, 0], 0.0).sum(axis=1)
+    on_rim = rim_corners > 0
+    ring = (F == v).any(axis=1)
+    # the triangle at v that holds no rim edge (one corner on the rim) and lies toward the hole
+    t_pinch = np.flatnonzero(ring & (rim_corners == 1) & (c[:, 1] > V[v, 1]))
+    assert len(t_pinch) == 1
+    remove = (np.linalg.norm(c[:, :2] - centre, axis=1) < 2.0 * H_PINCH) & ~on_rim
+    remove[t_pinch[0]] = True
+    return F[~remove], v
+
+
+def _perimeter(V, loop):
+    return float(np.linalg.norm(V[loop] - V[np.roll(loop, -1)], axis=1).sum())
+
+
+def _check_one_square_rim(out):
+    from facegeo.topology import nonmanifold_vertices
+
+    loops = boundary_loops(out)
+    assert len(loops) == 1
+    assert _perimeter(out.vertices, loops[0]) == pytest.approx(4 * SIZE_PINCH, rel=0.02)
+    assert not nonmanifold_vertices(out.triangles, out.n_vertices).any()
+
+
+def test_hole_touching_the_rim_at_one_vertex_is_filled():
+    from facegeo.topology import nonmanifold_vertices
+
+    V, F = grid(N_PINCH, z=dome)
+    F, v = _hole_touching_rim(V, F)
+    nm = nonmanifold_vertices(F, len(V))
+    np.testing.assert_array_equal(np.flatnonzero(nm), [v])       # one pinch, on the rim
+    out, summary = preprocess(Mesh(V, F, name="pinched"), PreprocessOptions(
+        target_edge_length=2.0))
+    assert summary["holes_filled"] == 1 and summary["pinched_vertices"] == 1
+    _check_one_square_rim(out)
+    # the patch follows the dome where the hole was
+    inside = np.linalg.norm(out.vertices[:, :2] - [5.0, 31.0], axis=1) < 2.0
+    assert inside.any()
+    assert np.abs(out.vertices[inside, 2] - dome(out.vertices[inside, 0],
+                                                 out.vertices[inside, 1])).max() < 0.3
+
+
+def test_two_holes_sharing_a_vertex_are_both_filled():
+    from facegeo.topology import nonmanifold_vertices
+
+    V, F = grid(N_PINCH, z=dome)
+    p = _vid(15, 15)
+    c = V[F].mean(axis=1)[:, :2]
+    ring = (F == p).any(axis=1)
+    remove = np.zeros(len(F), dtype=bool)
+    for direction in ((1.0, 1.0), (-1.0, -1.0)):
+        centre = V[p, :2] + np.array(direction) * 1.5 * H_PINCH
+        remove |= (np.linalg.norm(c - centre, axis=1) < 1.5 * H_PINCH) & ~ring
+        d = np.where(ring, np.linalg.norm(c - centre, axis=1), np.inf)
+        remove[int(np.argmin(d))] = True
+    F = F[~remove]
+    assert np.flatnonzero(nonmanifold_vertices(F, len(V))).tolist() == [p]
+    out, summary = preprocess(Mesh(V, F, name="two-holes"),
+                              PreprocessOptions(target_edge_length=2.0))
+    assert summary["holes_filled"] == 2 and summary["pinched_vertices"] == 1
+    _check_one_square_rim(out)
+
+
+def test_rim_pinched_against_itself_keeps_the_open_bay():
+    """A notch cut from the rim whose walls touch at one vertex: the enclosed part is a hole
+    (filled), the part outside the pinch stays open (a bay of the rim)."""
+    from facegeo.topology import nonmanifold_vertices
+
+    V, F = grid(N_PINCH, z=dome)
+    j0, i0, i1 = 14, 12, 20            # notch: cells of column j0 from row i0 to the rim
+    c = V[F].mean(axis=1)
+    notch = (c[:, 1] > j0 * H_PINCH) & (c[:, 1] < (j0 + 1) * H_PINCH) & (c[:, 0] > i0 * H_PINCH)
+    F = F[~notch]
+    a, b = _vid(i1, j0), _vid(i1, j0 + 1)      # the walls touch: b is merged into a
+    V = V.copy()
+    V[a, 1] = V[b, 1] = (j0 + 0.5) * H_PINCH
+    F = np.where(F == b, a, F)
+    assert np.flatnonzero(nonmanifold_vertices(F, len(V))).tolist() == [a]
+    out, summary = preprocess(Mesh(V, F, name="notch"), PreprocessOptions(
+        target_edge_length=1.0, remesh=False, smooth=False))
+    assert summary["holes_filled"] == 1 and summary["pinched_vertices"] == 1
+    loops = boundary_loops(out)
+    assert len(loops) == 1
+    assert not nonmanifold_vertices(out.triangles, out.n_vertices).any()
+    # the rim keeps the open part of the notch (from x = i1 h to the rim, both walls)
+    expected = 4 * SIZE_PINCH + 2 * (N_PINCH - i1) * H_PINCH
+    assert _perimeter(out.vertices, loops[0]) == pytest.approx(expected, rel=0.02)
