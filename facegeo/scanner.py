@@ -64,6 +64,11 @@ class ScannerSettings:
         Number of small interior holes (discs of triangles removed).
     hole_diameter : (float, float), mm
         Range of the hole diameters.
+    rim_touching : float in [0, 1]
+        Probability that a hole touches the outer rim at exactly one vertex (a pinched rim,
+        as on real scans); such a hole starts at a random rim vertex away from the nose
+        tip and reaches inwards. 0 (the default) draws nothing, so other scans stay as they
+        were.
     fragments : int
         Number of stray fragments: small patches of the surface copied, tilted and moved
         off the surface, not connected to it.
@@ -85,6 +90,7 @@ class ScannerSettings:
     rim_trim: float = 8.0
     holes: int = 3
     hole_diameter: tuple[float, float] = (3.0, 8.0)
+    rim_touching: float = 0.0
     fragments: int = 2
     fragment_radius: tuple[float, float] = (2.0, 5.0)
     fragment_offset: tuple[float, float] = (4.0, 15.0)
@@ -102,6 +108,9 @@ class ScannerSettings:
                 if not np.isfinite(v) or v < 0:
                     raise ConfigError(f"scanner setting {f.name}: must be finite and >= 0, "
                                       f"got {value!r}")
+        if self.rim_touching > 1:
+            raise ConfigError(f"scanner setting rim_touching: must lie in [0, 1], got "
+                              f"{self.rim_touching!r}")
         if self.surface_jitter > 0.5:
             raise ConfigError(f"scanner setting surface_jitter: must lie in [0, 0.5], got "
                               f"{self.surface_jitter!r}")
@@ -229,9 +238,11 @@ def _largest_edge_component(triangles: np.ndarray) -> np.ndarray:
     return labels == int(np.argmax(np.bincount(labels)))
 
 
-def _remove_pinches(triangles: np.ndarray, n_vertices: int, max_iter: int = 10) -> np.ndarray:
+def _remove_pinches(triangles: np.ndarray, n_vertices: int, max_iter: int = 10,
+                    keep: np.ndarray | None = None) -> np.ndarray:
     """Keep the largest edge-connected component and remove the triangles around pinched
-    vertices (more than two boundary edges) until none remain. Returns kept triangles."""
+    vertices (more than two boundary edges) until none remain, except the vertices in `keep`
+    (pinches made on purpose). Returns kept triangles."""
     tris = triangles
     for _ in range(max_iter):
         tris = tris[_largest_edge_component(tris)]
@@ -239,6 +250,8 @@ def _remove_pinches(triangles: np.ndarray, n_vertices: int, max_iter: int = 10) 
         b = edges[counts == 1]
         degree = np.bincount(b.ravel(), minlength=n_vertices)
         pinched = degree > 2
+        if keep is not None and len(keep):
+            pinched[keep] = False
         if not pinched.any():
             return tris
         tris = tris[~pinched[tris].any(axis=1)]
@@ -411,7 +424,7 @@ def _cut_holes(vertices, triangles, nose_tip, settings, rng):
     diam = rng.uniform(settings.hole_diameter[0], settings.hole_diameter[1], count)
     pick = rng.random(count)
     if count == 0:
-        return triangles, 0
+        return triangles, 0, np.zeros(0, dtype=np.int64)
     centroids = vertices[triangles].mean(axis=1)
     loops = boundary_loops(Mesh(vertices, triangles))
     if loops:
@@ -421,8 +434,8 @@ def _cut_holes(vertices, triangles, nose_tip, settings, rng):
     ndist = np.linalg.norm(centroids - nose_tip, axis=1)
     graph, spacing = _edge_graph(vertices, triangles)
     margin = max(4.0, 3.0 * spacing)
-    centres, radii, seeds = [], [], []
-    for d, p in zip(diam, pick):
+    centres, radii, seeds, hole_of = [], [], [], []
+    for j, (d, p) in enumerate(zip(diam, pick)):
         r = 0.5 * d
         ok = (bdist > r + margin) & (ndist > settings.keep_clear + r)
         for c, rc in zip(centres, radii):
@@ -433,12 +446,71 @@ def _cut_holes(vertices, triangles, nose_tip, settings, rng):
         seeds.append(idx[min(int(p * len(idx)), len(idx) - 1)])
         centres.append(centroids[seeds[-1]])
         radii.append(r)
-    if not centres:
-        return triangles, 0
+        hole_of.append(j)
     remove = np.zeros(len(triangles), dtype=bool)
+    pinches: list[int] = []
+    if settings.rim_touching > 0 and loops:
+        touch = rng.random(count) < settings.rim_touching
+        rim = max(loops, key=lambda lp: np.linalg.norm(
+            vertices[lp] - vertices[np.roll(lp, -1)], axis=1).sum())
+        # holes drawn to touch the rim are made there instead of inside
+        kept = [j for j, h in enumerate(hole_of) if not touch[h]]
+        seeds, radii = [seeds[j] for j in kept], [radii[j] for j in kept]
+        for d in diam[touch]:
+            made = _rim_touching_hole(vertices, triangles, graph, rim, nose_tip, 0.5 * d,
+                                      settings.keep_clear, rng)
+            if made is not None:
+                remove |= made[0]
+                pinches.append(made[1])
+        # the interior holes drawn above keep clear of these
+        if pinches:
+            keep_out = np.linalg.norm(centroids[:, None, :] - vertices[pinches][None], axis=2)
+            far = (keep_out > diam.max() + margin).all(axis=1)
+            seeds_radii = [(sd, r) for sd, r in zip(seeds, radii) if far[sd]]
+            seeds = [sd for sd, _ in seeds_radii]
+            radii = [r for _, r in seeds_radii]
+    if not seeds and not pinches:
+        return triangles, 0, np.zeros(0, dtype=np.int64)
     for seed, r in zip(seeds, radii):
         remove |= _geodesic_disc(vertices, triangles, graph, seed, r)
-    return triangles[~remove], len(centres)
+    return triangles[~remove], len(seeds) + len(pinches), np.asarray(pinches, dtype=np.int64)
+
+
+def _rim_touching_hole(vertices, triangles, graph, rim, nose_tip, radius, keep_clear, rng):
+    """Triangles to remove for a hole of about `radius` mm that touches the rim at one
+    vertex: a disc of triangles next to a random rim vertex `v` (far from the nose tip),
+    none with a corner on the rim, plus the one triangle at `v` with no rim edge between
+    them, so that `v` is left with two fans. Returns (mask, v), or None when no rim vertex
+    fits."""
+    on_rim = np.zeros(len(vertices), dtype=bool)
+    on_rim[rim] = True
+    far = np.linalg.norm(vertices[rim] - nose_tip, axis=1) > keep_clear + 2 * radius
+    order = rng.permutation(np.flatnonzero(far))
+    rim_corners = on_rim[triangles].sum(axis=1)
+    for k in order[:20]:
+        v = int(rim[k])
+        ring = np.flatnonzero((triangles == v).any(axis=1) & (rim_corners == 1))
+        if len(ring) == 0:
+            continue
+        # the triangle at v reaching farthest inwards (towards the tip)
+        c = vertices[triangles[ring]].mean(axis=1)
+        t_pinch = int(ring[np.argmin(np.linalg.norm(c - nose_tip, axis=1))])
+        inner = [int(u) for u in triangles[t_pinch] if u != v]
+        # the triangle across the pinch triangle's inner edge seeds the disc
+        across = np.flatnonzero((triangles == inner[0]).any(axis=1)
+                                & (triangles == inner[1]).any(axis=1))
+        across = [int(t) for t in across if t != t_pinch and rim_corners[t] == 0]
+        if not across:
+            continue
+        disc = _geodesic_disc(vertices, triangles, graph, across[0], radius)
+        disc &= rim_corners == 0
+        idx = np.flatnonzero(disc)
+        labels = _triangle_components(triangles[idx])
+        disc = np.zeros(len(triangles), dtype=bool)
+        disc[idx[labels == labels[np.searchsorted(idx, across[0])]]] = True
+        disc[t_pinch] = True
+        return disc, v
+    return None
 
 
 def _make_fragments(vertices, triangles, nose_tip, settings, rng):
@@ -529,11 +601,12 @@ def apply_scanner(mesh: Mesh, nose_tip: np.ndarray, rng: np.random.Generator,
         t = _trim_rim(v, t, nose_tip, s.rim_trim, rng)
         changed_topology = True
     n_holes = 0
+    pinches = None
     if s.holes > 0:
-        t, n_holes = _cut_holes(v, t, nose_tip, s, rng)
+        t, n_holes, pinches = _cut_holes(v, t, nose_tip, s, rng)
         changed_topology = True
     if changed_topology:
-        t = _remove_pinches(t, len(v))
+        t = _remove_pinches(t, len(v), keep=pinches)
         v, t, _ = _compact(v, t)
 
     frag_v, frag_t = _make_fragments(v, t, nose_tip, s, rng) if s.fragments > 0 else ([], [])

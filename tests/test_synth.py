@@ -294,6 +294,30 @@ def test_scanner_effects_present():
     np.testing.assert_allclose(back[:3, :3] @ scan.nose_tip + back[:3, 3], expected, atol=1e-9)
 
 
+def test_rim_touching_holes_pinch_the_rim_and_preprocessing_fills_them():
+    from facegeo.preprocess import preprocess
+    from facegeo.topology import boundary_components, nonmanifold_vertices
+
+    mesh, tip, _ = synth_face(Identity(), n_vertices=N)
+    settings = ScannerSettings.none().with_(holes=2, rim_touching=1.0, rim_trim=4.0)
+    scan = apply_scanner(mesh, tip, np.random.default_rng(7), settings)
+    m = scan.mesh
+    pinch = np.flatnonzero(nonmanifold_vertices(m.triangles, m.n_vertices))
+    assert scan.n_holes == 2 and len(pinch) == 2
+    # each pinch is where a hole meets the rim: on the one boundary component of the scan
+    comp = boundary_components(m.triangles, m.n_vertices)
+    assert len(set(comp[comp >= 0].tolist())) == 1 and (comp[pinch] >= 0).all()
+    assert (np.linalg.norm(m.vertices[pinch] - scan.nose_tip, axis=1) > settings.keep_clear).all()
+    out, summary = preprocess(m)
+    assert summary["holes_filled"] == 2 and summary["pinched_vertices"] == 2
+    assert summary["boundary_loops"] == 1
+    assert not nonmanifold_vertices(out.triangles, out.n_vertices).any()
+    # the default (rim_touching 0) draws nothing more: the same scan as before the option
+    a = apply_scanner(mesh, tip, np.random.default_rng(7), ScannerSettings())
+    b = apply_scanner(mesh, tip, np.random.default_rng(7), ScannerSettings(rim_touching=0.0))
+    np.testing.assert_array_equal(a.mesh.vertices, b.mesh.vertices)
+
+
 def test_pose_angles_cover_the_range_and_stay_within_it():
     rng = np.random.default_rng(0)
     v = np.random.default_rng(1).normal(size=(30, 3))

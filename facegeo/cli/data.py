@@ -38,6 +38,9 @@ def _add_common(p: argparse.ArgumentParser, known: tuple[str, ...]) -> None:
     g.add_argument("--max-translation", type=float, metavar="MM",
                    help="pose translation bound per axis (default 50 mm)")
     g.add_argument("--holes", type=int, metavar="N", help="small interior holes (default 3)")
+    g.add_argument("--rim-touching", type=float, metavar="P",
+                   help="probability that a hole touches the outer rim at one vertex (a "
+                        "pinched rim; default 0)")
     g.add_argument("--fragments", type=int, metavar="N",
                    help="stray disconnected fragments (default 2)")
     g.add_argument("--rim-trim", type=float, metavar="MM",
@@ -55,7 +58,7 @@ def _scanner(args):
     return ScannerSettings().with_(
         noise=args.noise, max_rotation=args.max_rotation, max_translation=args.max_translation,
         holes=args.holes, fragments=args.fragments, rim_trim=args.rim_trim,
-        surface_jitter=args.surface_jitter)
+        surface_jitter=args.surface_jitter, rim_touching=args.rim_touching)
 
 
 def _run_synth(args) -> int:
