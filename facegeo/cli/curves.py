@@ -69,12 +69,14 @@ def _run_show(args) -> int:
             mesh = Mesh(mesh.vertices * factor, mesh.triangles, name=mesh.name)
         mesh = mesh.transformed(frame)
     # crop the surface a little beyond the last curve so the figure shows the curves' region
-    reach = 1.15 * float(np.linalg.norm(face.points, axis=2).max()) if face.points is not None \
-        else np.inf
+    reach = (1.15 * float(np.linalg.norm(face.points[face.valid], axis=2).max())
+             if face.points is not None else np.inf)
     keep = np.linalg.norm(mesh.vertices[mesh.triangles].mean(axis=1), axis=1) <= reach
     mesh = Mesh(mesh.vertices, mesh.triangles[keep], name=mesh.name)
-    points = face.points if face.points is not None else face.curve_points()
-    title = f"{face.attrs.get('scan_id', '')}: {face.n_levels} level curves"
+    points = (face.points if face.points is not None else face.curve_points())[face.valid]
+    title = f"{face.attrs.get('scan_id', '')}: {face.n_valid} level curves"
+    if not face.all_valid:
+        title += f" ({face.n_levels - face.n_valid} of {face.n_levels} missing)"
     written = curves_figure(mesh, points, args.out, title=title)
     print(", ".join(str(p) for p in written))
     return 0

@@ -10,6 +10,7 @@ smk = snakemake  # noqa: F821
 
 from facegeo.figures import curves_figure, preprocess_figure  # noqa: E402
 from facegeo.io import read_mesh  # noqa: E402
+from facegeo.mesh import Mesh  # noqa: E402
 from facegeo.store import read_face  # noqa: E402
 
 face = read_face(smk.input.store)
@@ -17,7 +18,11 @@ scan = face.attrs["scan_id"]
 with np.load(smk.input.arrays) as z:
     frame = z["frame"]
 with step("figure", f"scan {scan}"):
-    curves_figure(read_mesh(smk.input.canonical), face.points, Path(smk.output.curves_png),
-                  title=f"Level curves: {scan}")
-    preprocess_figure(read_mesh(smk.input.raw), read_mesh(smk.input.preprocessed),
+    curves_figure(read_mesh(smk.input.canonical), face.points[face.valid],
+                  Path(smk.output.curves_png), title=f"Level curves: {scan}")
+    raw = read_mesh(smk.input.raw)
+    factor = float((face.attrs.get("units") or {}).get("factor", 1.0))  # the raw file's units
+    if factor != 1.0:
+        raw = Mesh(raw.vertices * factor, raw.triangles, name=raw.name)
+    preprocess_figure(raw, read_mesh(smk.input.preprocessed),
                       Path(smk.output.preprocess_png), view=frame, title=scan)
