@@ -55,7 +55,8 @@ from facegeo.mesh import Mesh
 from facegeo.tolerances import (FRAME_RADIUS, NOSE_AMBIGUITY_MARGIN, NOSE_AMBIGUITY_RATIO,
                                 NOSE_AMBIGUITY_SEPARATION, NOSE_BOUNDARY_MARGIN,
                                 NOSE_CAP_FRACTION, NOSE_CAP_SCALE, NOSE_CURVATURE_RADIUS,
-                                NOSE_MIN_CAP_HEIGHT, NOSE_REFINE_RADIUS, SYMMETRY_RADIUS,
+                                NOSE_MIN_CAP_HEIGHT, NOSE_REFINE_RADIUS, SYMMETRY_ICP_POINTS,
+                                SYMMETRY_RADIUS,
                                 UP_MIN_TURNING_CONTRAST, UP_PROFILE_LENGTH,
                                 UP_PROFILE_STEP)
 
@@ -449,11 +450,15 @@ def symmetry_plane(mesh: Mesh, tip: np.ndarray, frontal: np.ndarray | None = Non
     a2 /= np.linalg.norm(a2)
     cands = [a1, a2, (a1 + a2) / np.sqrt(2), (a1 - a2) / np.sqrt(2)]
     results = []
+    # the mirrored source: every k-th point, at most SYMMETRY_ICP_POINTS (the target keeps
+    # them all, so the match is as fine as the mesh; the cost is in the source queries)
+    stride = max(1, -(-len(P) // SYMMETRY_ICP_POINTS))
+    Ps, Ns = P[::stride], Nn[::stride]
     for m in cands:
         R = np.eye(3) - 2.0 * np.outer(m, m)
-        Q = (P - tip) @ R.T + tip
+        Q = (Ps - tip) @ R.T + tip
         source = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(Q))
-        source.normals = o3d.utility.Vector3dVector(Nn @ R.T)
+        source.normals = o3d.utility.Vector3dVector(Ns @ R.T)
         T = np.eye(4)
         for dist in (10.0, 5.0, 2.0):
             res = reg.registration_icp(

@@ -40,6 +40,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from facegeo._open3d import open3d
+from facegeo import _mesh_kernels as _mk
 from facegeo import topology as _topology
 from facegeo.errors import PreprocessError
 from facegeo.mesh import Mesh
@@ -118,16 +119,6 @@ def _edge_table(F: np.ndarray, n: int):
 
 
 _adjacency = _topology.adjacency
-
-
-def _row_min(A: sp.csr_matrix, values: np.ndarray) -> np.ndarray:
-    """``min(values[v], min_{u in N(v)} values[u])`` for every row `v` of adjacency `A`."""
-    out = values.copy()
-    nonempty = np.diff(A.indptr) > 0
-    if A.nnz:
-        mins = np.minimum.reduceat(values[A.indices], A.indptr[:-1][nonempty])
-        out[nonempty] = np.minimum(out[nonempty], mins)
-    return out
 
 
 _triangle_normals = _topology.triangle_normals
@@ -251,11 +242,8 @@ def _split_pass(V, F, max_len, flags=None, patch_only=False):
     allowed = count <= 2
     if patch_only:
         allowed &= flags[E[:, 0]] | flags[E[:, 1]]
-    rank = np.empty(len(E), dtype=np.int64)
-    rank[np.lexsort((np.arange(len(E)), L))] = np.arange(len(E))
-    rank = np.where(allowed, rank, -1)
     te = he2e.reshape(-1, 3)
-    k = np.argmax(rank[te], axis=1)
+    k = _mk.split_designated(te, L, allowed)
     designated = te[np.arange(len(F)), k]
     votes = np.bincount(designated, minlength=len(E))
     sel = allowed & (L > max_len) & (votes == count)
@@ -286,26 +274,13 @@ def _split_all(V, F, max_len, flags=None, patch_only=False, max_rounds=60):
     return V, F, flags, total
 
 
-def _vertex_triangle_pairs(F, n):
-    """CSR incidence vertex -> triangles: (indptr, tri) with tri sorted by vertex."""
-    v = F.reshape(-1)
-    t = np.repeat(np.arange(len(F)), 3)
-    order = np.argsort(v, kind="stable")
-    indptr = np.zeros(n + 1, dtype=np.int64)
-    np.cumsum(np.bincount(v, minlength=n), out=indptr[1:])
-    return indptr, t[order]
-
-
-def _gather(indptr, values, rows):
-    """For each entry of `rows`, the CSR slice ``values[indptr[r]:indptr[r+1]]``, flattened.
-
-    Returns (owner, items): ``owner[i]`` is the position in `rows` of ``items[i]``.
-    """
-    starts = indptr[rows]
-    lens = indptr[rows + 1] - starts
-    owner = np.repeat(np.arange(len(rows)), lens)
-    offs = np.arange(int(lens.sum())) - np.repeat(np.cumsum(lens) - lens, lens)
-    return owner, values[np.repeat(starts, lens) + offs]
+def _split_patches(V, F, first, flags, target):
+    """Refine the hole patches ``F[first:]`` (the only triangles with flagged vertices) as
+    ``_split_all(..., patch_only=True)`` does on the whole mesh, but on the patches alone:
+    the same vertices and triangles (the rest of the mesh stays a prefix, in order), without
+    rebuilding the whole mesh's edge table every round."""
+    V, Fp, flags, _ = _split_all(V, F[first:], 4.0 / 3.0 * target, flags, patch_only=True)
+    return V, np.concatenate([F[:first], Fp]), flags
 
 
 def _collapse_pass(V, F, min_len, max_len):
@@ -328,14 +303,12 @@ def _collapse_pass(V, F, min_len, max_len):
     only_b = bb & ~ba
     target[only_a] = V[a[only_a]]
     target[only_b] = V[b[only_b]]
-    A = _adjacency(E, n)
-    common = np.asarray(A[a].multiply(A[b]).sum(axis=1)).ravel()
+    indptr, indices = _mk.csr_adjacency(E, n)
+    common = _mk.common_neighbours(indptr, indices, a, b)
     ok &= common == np.where(isb, 1, 2)
     # no new edge longer than max_len
     for ends in (a, b):
-        owner, nbr = _gather(A.indptr, A.indices, ends)
-        d = np.linalg.norm(target[owner] - V[nbr], axis=1)
-        ok &= np.bincount(owner, weights=d > max_len, minlength=len(cand)) == 0
+        ok &= _mk.no_long_edges(indptr, indices, V, ends, target, float(max_len))
     cand, a, b, target = cand[ok], a[ok], b[ok], target[ok]
     if len(cand) == 0:
         return V, F, 0
@@ -344,29 +317,19 @@ def _collapse_pass(V, F, min_len, max_len):
     order = np.lexsort((cand, L[cand]))
     p = np.empty(len(cand), dtype=np.int64)
     p[order] = np.arange(len(cand))
-    np.minimum.at(prio, a, p)
-    np.minimum.at(prio, b, p)
-    m2 = _row_min(A, prio)
+    _mk.scatter_min(prio, a, p)
+    _mk.scatter_min(prio, b, p)
+    m2 = _mk.row_min(indptr, indices, prio)
     sel = (p == m2[a]) & (p == m2[b])
     a, b, target = a[sel], b[sel], target[sel]
     # no triangle normal turns by more than the allowed angle (checked on the selected
     # collapses only; a refused one waits for the next pass)
-    indptr, vt = _vertex_triangle_pairs(F, n)
-    cos_min = np.cos(np.radians(PREPROCESS_COLLAPSE_MAX_NORMAL_TURN))
+    vptr, vt = _mk.vertex_triangles(F, n)
+    cos_min = float(np.cos(np.radians(PREPROCESS_COLLAPSE_MAX_NORMAL_TURN)))
     ok = np.ones(len(a), dtype=bool)
+    target = np.ascontiguousarray(target)
     for ends in (a, b):
-        owner, tri = _gather(indptr, vt, ends)
-        T = F[tri]
-        has_both = ((T == a[owner, None]) | (T == b[owner, None])).sum(axis=1) == 2
-        P = V[T]
-        old = np.cross(P[:, 1] - P[:, 0], P[:, 2] - P[:, 0])
-        moved = T == ends[owner, None]
-        P[moved] = target[owner[np.nonzero(moved)[0]]]
-        new = np.cross(P[:, 1] - P[:, 0], P[:, 2] - P[:, 0])
-        dot = np.einsum("ij,ij->i", old, new)
-        nn = np.linalg.norm(old, axis=1) * np.linalg.norm(new, axis=1)
-        bad = ~has_both & ((nn <= 0) | (dot < cos_min * nn))
-        ok &= np.bincount(owner, weights=bad, minlength=len(a)) == 0
+        ok &= _mk.collapse_keeps_normals(V, F, vptr, vt, a, b, ends, target, cos_min)
     a, b, target = a[ok], b[ok], target[ok]
     if len(a) == 0:
         return V, F, 0
@@ -394,35 +357,14 @@ def _flip_pass(V, F):
     if len(inner) == 0:
         return F, 0
     # the two half-edges of each interior edge
-    order = np.argsort(he2e, kind="stable")
-    first = np.searchsorted(he2e[order], inner)
-    h1, h2 = order[first], order[first + 1]
-    t1, k1 = h1 // 3, h1 % 3
-    t2, k2 = h2 // 3, h2 % 3
-    a = F[t1, k1]
-    b = F[t1, (k1 + 1) % 3]
-    c = F[t1, (k1 + 2) % 3]
-    d = F[t2, (k2 + 2) % 3]
-    before = (np.abs(val[a] - target[a]) + np.abs(val[b] - target[b])
-              + np.abs(val[c] - target[c]) + np.abs(val[d] - target[d]))
-    after = (np.abs(val[a] - 1 - target[a]) + np.abs(val[b] - 1 - target[b])
-             + np.abs(val[c] + 1 - target[c]) + np.abs(val[d] + 1 - target[d]))
-    gain = before - after
-    ok = (gain > 0) & (val[a] > 3) & (val[b] > 3) & (c != d)
-    A = _adjacency(E, n)
-    ok &= np.asarray(A[c, d]).ravel() == 0
-    # geometry: the new triangles (a, d, c), (d, b, c) keep the orientation of the old pair
-    n1 = np.cross(V[d] - V[a], V[c] - V[a])
-    n2 = np.cross(V[b] - V[d], V[c] - V[d])
-    o1 = _triangle_normals(V, F[t1])
-    o2 = _triangle_normals(V, F[t2])
-    cos_min = np.cos(np.radians(PREPROCESS_FLIP_MAX_NORMAL_TURN))
-
-    def agree(x, y):
-        nn = np.linalg.norm(x, axis=1) * np.linalg.norm(y, axis=1)
-        return (nn > 0) & (np.einsum("ij,ij->i", x, y) >= cos_min * nn)
-
-    ok &= agree(n1, n2) & agree(n1, o1 + o2) & agree(n2, o1 + o2)
+    first, second = _mk.edge_half_edges(he2e, len(E))
+    h1, h2 = first[inner], second[inner]
+    t1, t2 = h1 // 3, h2 // 3
+    indptr, indices = _mk.csr_adjacency(E, n)
+    cos_min = float(np.cos(np.radians(PREPROCESS_FLIP_MAX_NORMAL_TURN)))
+    # the new triangles (a, d, c), (d, b, c) must keep the orientation of the old pair
+    a, b, c, d, gain, ok = _mk.flip_candidates(V, F, h1, h2, val, target, indptr, indices,
+                                               cos_min)
     idx = np.flatnonzero(ok)
     if len(idx) == 0:
         return F, 0
@@ -431,7 +373,7 @@ def _flip_pass(V, F):
     prio_e[np.lexsort((idx, -gain[idx]))] = np.arange(len(idx))
     prio = np.full(n, np.iinfo(np.int64).max, dtype=np.int64)
     for v in (a, b, c, d):
-        np.minimum.at(prio, v[idx], prio_e)
+        _mk.scatter_min(prio, v[idx], prio_e)
     sel = np.ones(len(idx), dtype=bool)
     for v in (a, b, c, d):
         sel &= prio[v[idx]] == prio_e
@@ -526,7 +468,7 @@ def _fill_holes(V, F, target):
     F = np.concatenate([F, *new_tris])
     flags = np.zeros(len(V), dtype=bool)
     flags[n:] = True
-    V, F, flags, _ = _split_all(V, F, 4.0 / 3.0 * target, flags, patch_only=True)
+    V, F, flags = _split_patches(V, F, len(F) - sum(len(t) for t in new_tris), flags, target)
     # fair the patch: bi-Laplace with the rest of the surface fixed
     Lap = _uniform_laplacian(F, len(V))
     B = (Lap.T @ Lap).tocsr()

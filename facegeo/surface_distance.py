@@ -122,19 +122,32 @@ class SurfaceDistance:
         self._lengths = lengths
         self._tree: cKDTree | None = None
         self._vertex_triangles: sp.csr_matrix | None = None
-        self._solver: Any = None
-        if self.method == "dijkstra":
+        self._solver_obj: Any = None
+        self._graph_obj: sp.csr_matrix | None = None
+
+    # The solver is set up on first use: `from_point` off a vertex solves on an augmented
+    # mesh and never needs this mesh's own solver (one set-up per solve, not two).
+    @property
+    def _graph(self) -> sp.csr_matrix:
+        if self._graph_obj is None:
             n = self.n_vertices
-            self._graph = sp.coo_matrix((lengths, (self.edges[:, 0], self.edges[:, 1])),
-                                        shape=(n, n)).tocsr()
-        elif self.method == "heat":
-            import potpourri3d as pp3d
-            self._solver = pp3d.MeshHeatMethodDistanceSolver(
-                self.vertices, self.triangles, t_coef=self.t_coef, use_robust=self.use_robust)
-        else:
-            import pygeodesic.geodesic as geodesic
-            self._solver = geodesic.PyGeodesicAlgorithmExact(
-                self.vertices, self.triangles.astype(np.int32))
+            self._graph_obj = sp.coo_matrix(
+                (self._lengths, (self.edges[:, 0], self.edges[:, 1])), shape=(n, n)).tocsr()
+        return self._graph_obj
+
+    @property
+    def _solver(self) -> Any:
+        if self._solver_obj is None:
+            if self.method == "heat":
+                import potpourri3d as pp3d
+                self._solver_obj = pp3d.MeshHeatMethodDistanceSolver(
+                    self.vertices, self.triangles, t_coef=self.t_coef,
+                    use_robust=self.use_robust)
+            elif self.method == "exact":
+                import pygeodesic.geodesic as geodesic
+                self._solver_obj = geodesic.PyGeodesicAlgorithmExact(
+                    self.vertices, self.triangles.astype(np.int32))
+        return self._solver_obj
 
     # ------------------------------------------------------------------ checks
     def _check_connected(self) -> None:

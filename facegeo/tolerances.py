@@ -52,6 +52,9 @@ NOSE_REFINE_RADIUS = 6.0
 
 #: Symmetry plane: the face within this distance (mm) of the tip is mirrored and registered.
 SYMMETRY_RADIUS = 70.0
+#: At most this many mirrored points drive the symmetry-plane ICP (every k-th vertex within
+#: `SYMMETRY_RADIUS`); the target keeps all of them.
+SYMMETRY_ICP_POINTS = 1000
 
 #: Nose tip: radius (mm) of the quadric fit whose smaller principal curvature tells the nose
 #: (a cap) from the lips and the chin (ridges, broader caps).

@@ -93,14 +93,14 @@ def edge_table(F, n: int | None = None) -> EdgeTable:
     """Unique edges of triangles `F` (m, 3), the edge of every half-edge and the triangles
     on every edge. `n` (number of vertices) is only a key range; any ``n > F.max()`` gives
     the same answer."""
-    F = _triangles(F)
+    from facegeo._mesh_kernels import edge_table as _kernel
+
+    F = np.ascontiguousarray(_triangles(F))
     n = max(_size(F, n), 1)
-    a = F.reshape(-1)
-    b = np.roll(F, -1, axis=1).reshape(-1)
-    lo, hi = np.minimum(a, b), np.maximum(a, b)
-    keys, he2e, count = np.unique(lo * n + hi, return_inverse=True, return_counts=True)
-    E = np.stack([keys // n, keys % n], axis=1)
-    return EdgeTable(E, he2e.reshape(-1), count)
+    if F.size and (F.min() < 0 or F.max() >= n):
+        raise ValueError(f"triangle indices must lie in [0, {n - 1}]")
+    E, he2e, count = _kernel(F, n)          # == np.unique of the keys lo * n + hi
+    return EdgeTable(E, he2e, count)
 
 
 def edges(F, n: int | None = None) -> np.ndarray:
@@ -142,6 +142,14 @@ def twins(F, table: EdgeTable | None = None) -> np.ndarray:
 def adjacency(E: np.ndarray, n: int, weights: np.ndarray | None = None) -> sp.csr_matrix:
     """Symmetric vertex adjacency of edges `E` (e, 2), (n, n) CSR with sorted indices;
     entries 1 (or the edge `weights`)."""
+    E = np.asarray(E, dtype=np.int64).reshape(-1, 2)
+    if weights is None and len(E) and (E[:, 0] < E[:, 1]).all() and (
+            np.diff(E[:, 0] * n + E[:, 1]) > 0).all():
+        # unique sorted edges (an EdgeTable's): the compiled builder gives the same matrix
+        from facegeo._mesh_kernels import csr_adjacency
+
+        indptr, indices = csr_adjacency(E, int(n))
+        return sp.csr_matrix((np.ones(len(indices)), indices, indptr), shape=(n, n))
     w = np.ones(len(E), dtype=np.float64) if weights is None else np.asarray(weights, float)
     A = sp.csr_matrix((np.r_[w, w], (np.r_[E[:, 0], E[:, 1]], np.r_[E[:, 1], E[:, 0]])),
                       shape=(n, n))

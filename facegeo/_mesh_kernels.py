@@ -1,0 +1,314 @@
+"""Compiled (numba) inner loops of the remesher's passes. Private: used by facegeo.preprocess
+and facegeo.topology; each kernel does what the numpy code it replaced did, loop by loop."""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+_jit = nb.njit(cache=True, nogil=True)
+
+
+@_jit
+def csr_adjacency(E, n):
+    """Symmetric adjacency of unique sorted edges `E` (e, 2), ``E[:, 0] < E[:, 1]``:
+    (indptr (n + 1,), indices) with each row sorted ascending."""
+    deg = np.zeros(n, dtype=np.int64)
+    for i in range(E.shape[0]):
+        deg[E[i, 0]] += 1
+        deg[E[i, 1]] += 1
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    for v in range(n):
+        indptr[v + 1] = indptr[v] + deg[v]
+    fill = indptr[:-1].copy()
+    indices = np.empty(indptr[n], dtype=np.int64)
+    # edges sorted by (lo, hi): row r receives its smaller neighbours (edges (u, r), in
+    # increasing u) before its larger ones (edges (r, v), in increasing v)
+    for i in range(E.shape[0]):
+        u, v = E[i, 0], E[i, 1]
+        indices[fill[u]] = v
+        fill[u] += 1
+        indices[fill[v]] = u
+        fill[v] += 1
+    return indptr, indices
+
+
+@_jit
+def scatter_min(out, idx, val):
+    """``np.minimum.at(out, idx, val)`` in place."""
+    for i in range(idx.shape[0]):
+        j = idx[i]
+        if val[i] < out[j]:
+            out[j] = val[i]
+
+
+@_jit
+def row_min(indptr, indices, values):
+    """``min(values[v], min over the neighbours u of v of values[u])`` for every v."""
+    n = indptr.shape[0] - 1
+    out = values.copy()
+    for v in range(n):
+        for k in range(indptr[v], indptr[v + 1]):
+            x = values[indices[k]]
+            if x < out[v]:
+                out[v] = x
+    return out
+
+
+@_jit
+def has_edge(indptr, indices, a, b):
+    """(k,) bool: is ``(a[i], b[i])`` an edge (binary search in sorted CSR rows)."""
+    out = np.zeros(a.shape[0], dtype=np.bool_)
+    for i in range(a.shape[0]):
+        lo, hi = indptr[a[i]], indptr[a[i] + 1]
+        x = b[i]
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if indices[mid] < x:
+                lo = mid + 1
+            else:
+                hi = mid
+        out[i] = lo < indptr[a[i] + 1] and indices[lo] == x
+    return out
+
+
+@_jit
+def common_neighbours(indptr, indices, a, b):
+    """(k,) int64: number of common neighbours of ``a[i]`` and ``b[i]`` (sorted rows)."""
+    out = np.zeros(a.shape[0], dtype=np.int64)
+    for i in range(a.shape[0]):
+        p, pe = indptr[a[i]], indptr[a[i] + 1]
+        q, qe = indptr[b[i]], indptr[b[i] + 1]
+        c = 0
+        while p < pe and q < qe:
+            x, y = indices[p], indices[q]
+            if x == y:
+                c += 1
+                p += 1
+                q += 1
+            elif x < y:
+                p += 1
+            else:
+                q += 1
+        out[i] = c
+    return out
+
+
+@_jit
+def no_long_edges(indptr, indices, V, ends, target, max_len):
+    """(k,) bool: every neighbour of ``ends[i]`` lies within `max_len` of ``target[i]``."""
+    out = np.ones(ends.shape[0], dtype=np.bool_)
+    for i in range(ends.shape[0]):
+        e = ends[i]
+        for k in range(indptr[e], indptr[e + 1]):
+            u = indices[k]
+            dx = target[i, 0] - V[u, 0]
+            dy = target[i, 1] - V[u, 1]
+            dz = target[i, 2] - V[u, 2]
+            if np.sqrt(dx * dx + dy * dy + dz * dz) > max_len:
+                out[i] = False
+                break
+    return out
+
+
+@_jit
+def vertex_triangles(F, n):
+    """CSR incidence vertex -> triangles (indptr (n + 1,), triangles in increasing order)."""
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    for t in range(F.shape[0]):
+        for k in range(3):
+            indptr[F[t, k] + 1] += 1
+    for v in range(n):
+        indptr[v + 1] += indptr[v]
+    fill = indptr[:-1].copy()
+    tri = np.empty(3 * F.shape[0], dtype=np.int64)
+    for t in range(F.shape[0]):
+        for k in range(3):
+            v = F[t, k]
+            tri[fill[v]] = t
+            fill[v] += 1
+    return indptr, tri
+
+
+@_jit
+def collapse_keeps_normals(V, F, indptr, vt, a, b, ends, target, cos_min):
+    """(k,) bool: moving ``ends[i]`` to ``target[i]`` turns no triangle round it (other than
+    the ones on edge ``(a[i], b[i])``, which vanish) by more than ``arccos(cos_min)``, nor
+    makes one degenerate."""
+    out = np.ones(a.shape[0], dtype=np.bool_)
+    P = np.empty((3, 3))
+    for i in range(a.shape[0]):
+        e = ends[i]
+        for k in range(indptr[e], indptr[e + 1]):
+            t = vt[k]
+            both = 0
+            for j in range(3):
+                if F[t, j] == a[i] or F[t, j] == b[i]:
+                    both += 1
+            if both == 2:
+                continue
+            for j in range(3):
+                for c in range(3):
+                    P[j, c] = V[F[t, j], c]
+            ux, uy, uz = P[1, 0] - P[0, 0], P[1, 1] - P[0, 1], P[1, 2] - P[0, 2]
+            wx, wy, wz = P[2, 0] - P[0, 0], P[2, 1] - P[0, 1], P[2, 2] - P[0, 2]
+            ox, oy, oz = uy * wz - uz * wy, uz * wx - ux * wz, ux * wy - uy * wx
+            for j in range(3):
+                if F[t, j] == e:
+                    for c in range(3):
+                        P[j, c] = target[i, c]
+            ux, uy, uz = P[1, 0] - P[0, 0], P[1, 1] - P[0, 1], P[1, 2] - P[0, 2]
+            wx, wy, wz = P[2, 0] - P[0, 0], P[2, 1] - P[0, 1], P[2, 2] - P[0, 2]
+            nx, ny, nz = uy * wz - uz * wy, uz * wx - ux * wz, ux * wy - uy * wx
+            dot = ox * nx + oy * ny + oz * nz
+            nn = np.sqrt(ox * ox + oy * oy + oz * oz) * np.sqrt(nx * nx + ny * ny + nz * nz)
+            if nn <= 0 or dot < cos_min * nn:
+                out[i] = False
+                break
+    return out
+
+
+@_jit
+def edge_half_edges(he2e, n_edges):
+    """First and second half-edge (in increasing index) of every edge, (e,) each, -1 if none."""
+    first = np.full(n_edges, -1, dtype=np.int64)
+    second = np.full(n_edges, -1, dtype=np.int64)
+    for h in range(he2e.shape[0]):
+        e = he2e[h]
+        if first[e] < 0:
+            first[e] = h
+        elif second[e] < 0:
+            second[e] = h
+    return first, second
+
+
+@_jit
+def _cross(p, q, r):
+    ux, uy, uz = q[0] - p[0], q[1] - p[1], q[2] - p[2]
+    wx, wy, wz = r[0] - p[0], r[1] - p[1], r[2] - p[2]
+    return uy * wz - uz * wy, uz * wx - ux * wz, ux * wy - uy * wx
+
+
+@_jit
+def _agree(x0, x1, x2, y0, y1, y2, cos_min):
+    nn = np.sqrt(x0 * x0 + x1 * x1 + x2 * x2) * np.sqrt(y0 * y0 + y1 * y1 + y2 * y2)
+    return nn > 0 and x0 * y0 + x1 * y1 + x2 * y2 >= cos_min * nn
+
+
+@_jit
+def flip_candidates(V, F, h1, h2, val, tgt, indptr, indices, cos_min):
+    """For interior edges with half-edges ``h1``/``h2`` (``a -> b`` in triangle ``t1``,
+    ``b -> a`` in ``t2``; ``c``, ``d`` the opposite corners): the quad (a, b, c, d), the
+    valence gain of flipping to ``(c, d)``, and whether the flip is allowed (gain > 0, both
+    ends keep valence > 3, ``c != d``, ``(c, d)`` not already an edge, and the new triangles
+    ``(a, d, c)``, ``(d, b, c)`` agree with each other and with the old pair's normal within
+    ``arccos(cos_min)``)."""
+    k = h1.shape[0]
+    a = np.empty(k, dtype=np.int64)
+    b = np.empty(k, dtype=np.int64)
+    c = np.empty(k, dtype=np.int64)
+    d = np.empty(k, dtype=np.int64)
+    gain = np.empty(k, dtype=np.int64)
+    ok = np.zeros(k, dtype=np.bool_)
+    for i in range(k):
+        t1, k1 = h1[i] // 3, h1[i] % 3
+        t2, k2 = h2[i] // 3, h2[i] % 3
+        ai, bi, ci = F[t1, k1], F[t1, (k1 + 1) % 3], F[t1, (k1 + 2) % 3]
+        di = F[t2, (k2 + 2) % 3]
+        a[i], b[i], c[i], d[i] = ai, bi, ci, di
+        before = (abs(val[ai] - tgt[ai]) + abs(val[bi] - tgt[bi]) + abs(val[ci] - tgt[ci])
+                  + abs(val[di] - tgt[di]))
+        after = (abs(val[ai] - 1 - tgt[ai]) + abs(val[bi] - 1 - tgt[bi])
+                 + abs(val[ci] + 1 - tgt[ci]) + abs(val[di] + 1 - tgt[di]))
+        g = before - after
+        gain[i] = g
+        if not (g > 0 and val[ai] > 3 and val[bi] > 3 and ci != di):
+            continue
+        # (c, d) already an edge?
+        lo, hi = indptr[ci], indptr[ci + 1]
+        end = hi
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if indices[mid] < di:
+                lo = mid + 1
+            else:
+                hi = mid
+        if lo < end and indices[lo] == di:
+            continue
+        n1 = _cross(V[ai], V[di], V[ci])
+        n2 = _cross(V[di], V[bi], V[ci])
+        o1 = _cross(V[F[t1, 0]], V[F[t1, 1]], V[F[t1, 2]])
+        o2 = _cross(V[F[t2, 0]], V[F[t2, 1]], V[F[t2, 2]])
+        s0, s1, s2 = o1[0] + o2[0], o1[1] + o2[1], o1[2] + o2[2]
+        ok[i] = (_agree(n1[0], n1[1], n1[2], n2[0], n2[1], n2[2], cos_min)
+                 and _agree(n1[0], n1[1], n1[2], s0, s1, s2, cos_min)
+                 and _agree(n2[0], n2[1], n2[2], s0, s1, s2, cos_min))
+    return a, b, c, d, gain, ok
+
+
+@_jit
+def edge_table(F, n):
+    """``np.unique`` of the undirected half-edge keys of `F` (m, 3) in O(m): unique edges
+    (e, 2) sorted by (lo, hi), the edge of every half-edge ``3 t + k`` and the triangles on
+    each edge."""
+    m = F.shape[0]
+    H = 3 * m
+    lo = np.empty(H, dtype=np.int64)
+    hi = np.empty(H, dtype=np.int64)
+    for t in range(m):
+        for k in range(3):
+            u, v = F[t, k], F[t, (k + 1) % 3]
+            h = 3 * t + k
+            if u < v:
+                lo[h], hi[h] = u, v
+            else:
+                lo[h], hi[h] = v, u
+    start = np.zeros(n + 1, dtype=np.int64)
+    for h in range(H):
+        start[lo[h] + 1] += 1
+    for v in range(n):
+        start[v + 1] += start[v]
+    fill = start[:-1].copy()
+    order = np.empty(H, dtype=np.int64)
+    for h in range(H):
+        order[fill[lo[h]]] = h
+        fill[lo[h]] += 1
+    for v in range(n):                        # insertion sort of each bucket by hi
+        for i in range(start[v] + 1, start[v + 1]):
+            h = order[i]
+            j = i - 1
+            while j >= start[v] and hi[order[j]] > hi[h]:
+                order[j + 1] = order[j]
+                j -= 1
+            order[j + 1] = h
+    he2e = np.empty(H, dtype=np.int64)
+    E = np.empty((H, 2), dtype=np.int64)
+    count = np.zeros(H, dtype=np.int64)
+    e = -1
+    for i in range(H):
+        h = order[i]
+        if e < 0 or lo[h] != E[e, 0] or hi[h] != E[e, 1]:
+            e += 1
+            E[e, 0], E[e, 1] = lo[h], hi[h]
+        he2e[h] = e
+        count[e] += 1
+    return E[:e + 1].copy(), he2e, count[:e + 1].copy()
+
+
+@_jit
+def split_designated(te, L, allowed):
+    """For every triangle (edges `te` (m, 3)), the position (0-2) of its longest allowed edge
+    (by length, then edge index; the first position when none is allowed), as
+    ``np.argmax`` of the rank that sorts allowed edges by (length, index), -1 for the rest."""
+    m = te.shape[0]
+    k = np.zeros(m, dtype=np.int64)
+    for t in range(m):
+        best = 0
+        for j in range(1, 3):
+            x, y = te[t, j], te[t, best]
+            if not allowed[x]:
+                continue
+            if not allowed[y] or L[x] > L[y] or (L[x] == L[y] and x > y):
+                best = j
+        k[t] = best
+    return k
