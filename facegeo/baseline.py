@@ -463,7 +463,8 @@ def block_distances(rows: Sequence[Mesh | PreparedMesh], cols: Sequence[Mesh | P
     if progress_desc:
         from facegeo.progress import progress
 
-        pairs = list(progress(pairs, progress_desc))
+        # iterate the bar itself, so that it advances as each pair is computed
+        pairs = progress(pairs, progress_desc, total=len(pairs))
     for i, j in pairs:
         a, b = row_ids[i], col_ids[j]
         if a == b:

@@ -771,12 +771,15 @@ def isoline_samples(mesh: Mesh, distance: Any, level: float, n_samples: int,
     triangles : (N,) int
         The mesh triangle containing each sample (for barycentric evaluation).
     """
-    poly, tri = isoline(mesh, distance, level, topology)
+    d = _check_distance(mesh, distance)
+    poly, tri = isoline(mesh, d, level, topology)
     m = len(poly)
-    w = winding_number(poly)
-    if w < 0:  # mirror what orient_and_start does, keeping segment triangles aligned
+    # oriented intrinsically, as extract_curves does (`isoline_orientation`)
+    w = isoline_orientation(mesh, d, poly, tri)
+    if w < 0:  # reverse here, keeping the segment triangles aligned
         poly = poly[::-1]
         tri = tri[(m - 2 - np.arange(m)) % m]
-    oriented, seg, frac = orient_and_start(poly, f"{mesh.name}: level {level:.3f} mm", level)
+    oriented, seg, frac = orient_and_start(poly, f"{mesh.name}: level {level:.3f} mm", level,
+                                           orientation=1)
     samples, segs = resample_closed(oriented, seg, frac, n_samples)
     return samples, tri[segs]

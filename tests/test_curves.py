@@ -365,3 +365,16 @@ def test_synthetic_face_curves():
     # measured: 8% short at the first level, within 1.7% from the third on)
     g = extract_curves(face, d, f.max_level, n_levels=12, n_samples=120, method="strip")
     np.testing.assert_allclose(g.length[2:], f.length[2:], rtol=0.03)
+
+
+def test_isoline_samples_orient_like_extract_curves():
+    """`isoline_samples` orients intrinsically, as `extract_curves` does: the same samples."""
+    synth = pytest.importorskip("facegeo.synth")
+    mesh, tip, _ = synth.synth_face(synth.Identity(), n_vertices=6000)
+    face = Mesh(mesh.vertices - tip, mesh.triangles, name="synth")
+    d = SurfaceDistance(face).from_point(np.zeros(3))
+    f = extract_curves(face, d, 60.0, n_levels=6, n_samples=80)
+    topo = MeshTopology.of(face)
+    for k, lam in enumerate(f.levels):
+        pts, _ = isoline_samples(face, d, lam, 80, topo)
+        np.testing.assert_allclose(pts, f.points[k], atol=1e-9)
