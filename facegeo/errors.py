@@ -87,3 +87,7 @@ class OutputError(FacegeoError):
 
 class MetricError(FacegeoError):
     """A metric file that cannot be read or used, or a fit that cannot be made."""
+
+
+class UnitsError(FacegeoError):
+    """A scan's units are unknown, or its extent fits no unit (units auto)."""

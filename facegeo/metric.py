@@ -285,6 +285,13 @@ def fit_metric(faces: Sequence[Face], subjects: Sequence[str], expressions: Sequ
     subjects = np.asarray([str(s) for s in subjects])
     if len(subjects) != len(faces):
         raise MetricError(f"fit: {len(faces)} faces but {len(subjects)} subject labels")
+    # a training face with missing levels has no features there: it is left out of the fit
+    full = np.array([bool(np.all(f.valid)) for f in faces])
+    partial = [str(f.attrs.get("scan_id", i)) for i, f in enumerate(faces) if not full[i]]
+    faces = [f for f, ok in zip(faces, full) if ok]
+    subjects = subjects[full]
+    if expressions is not None:
+        expressions = [e for e, ok in zip(expressions, full) if ok]
     n_sub = len(set(subjects.tolist()))
     if n_sub < 2:
         raise MetricError(f"fit: needs at least 2 training subjects, got {n_sub}")
@@ -359,6 +366,7 @@ def fit_metric(faces: Sequence[Face], subjects: Sequence[str], expressions: Sequ
         "training": {**(training or {}), "n_scans": len(faces), "n_subjects": n_sub,
                      "expressions": sorted(set(map(str, expressions))) if expressions
                      is not None else None,
+                     "left_out_missing_levels": partial,
                      "n_pairs": int(len(y)), "n_genuine": int(y.sum()),
                      "n_impostor": int((~y).sum())},
     }

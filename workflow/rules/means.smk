@@ -6,7 +6,7 @@
 rule mean_subject:
     input:
         faces="results/faces.zarr",
-        scans="results/data/scans.csv",
+        scans="results/data/accepted.csv",
         metric=input_metric,
     output:
         store=directory("results/means/{subject}.zarr"),
@@ -29,7 +29,7 @@ rule mean_subject:
 rule mean_loo:
     input:
         faces="results/faces.zarr",
-        scans="results/data/scans.csv",
+        scans="results/data/accepted.csv",
         metric=input_metric,
     output:
         store=directory("results/means/loo/{scan}.zarr"),
@@ -74,7 +74,7 @@ rule mean_all:
 rule karcher_distances:
     input:
         faces="results/faces.zarr",
-        scans="results/data/scans.csv",
+        scans="results/data/accepted.csv",
         means=input_subject_means,
         loo=input_loo_means,
         metric=input_metric,
@@ -94,7 +94,7 @@ rule karcher_distances:
 rule figure_means:
     input:
         faces="results/faces.zarr",
-        scans="results/data/scans.csv",
+        scans="results/data/accepted.csv",
         subject_mean=input_figure_subject_mean,
         means=input_subject_means,
         all_mean="results/means/_all.zarr",

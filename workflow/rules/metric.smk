@@ -104,7 +104,7 @@ if METRIC_FILE is not None:
     rule distance_block_fitted:
         input:
             faces="results/faces.zarr",
-            scans="results/data/scans.csv",
+            scans="results/data/accepted.csv",
             metric=METRIC_FILE,
         output:
             block="results/distances_fitted/blocks/{row}_{col}.npz",
@@ -124,7 +124,7 @@ if METRIC_FILE is not None:
     rule distance_gather_fitted:
         input:
             blocks=input_fitted_distance_blocks,
-            scans="results/data/scans.csv",
+            scans="results/data/accepted.csv",
             metric=METRIC_FILE,
         output:
             store=directory("results/distances_fitted.zarr"),

@@ -17,14 +17,19 @@ smk = snakemake  # noqa: F821
 from facegeo._atomic import atomic_output  # noqa: E402
 from facegeo.errors import FacegeoError  # noqa: E402
 from facegeo.io import read_mesh, write_mesh  # noqa: E402
-from facegeo.pipeline import CurveOptions, scan_attrs, scan_to_face  # noqa: E402
+from facegeo.pipeline import (CurveOptions, default_min_levels, scan_attrs,  # noqa: E402
+                              scan_to_face)
 from facegeo.preprocess import PreprocessOptions  # noqa: E402
 
 scans = pd.read_csv(smk.input.scans, dtype=str, keep_default_na=False)
 level = float(json.loads(Path(smk.input.max_level).read_text())["max_level"])
 cfg = dict(smk.params.curves)
+min_levels = cfg.get("min_levels")
+if min_levels is None:
+    min_levels = default_min_levels(int(cfg["levels"]))
 options = CurveOptions(n_levels=int(cfg["levels"]), n_samples=int(cfg["points"]),
-                       max_level=level, distance=cfg["distance"], extraction=cfg["extraction"])
+                       max_level=level, distance=cfg["distance"], extraction=cfg["extraction"],
+                       min_levels=int(min_levels))
 pre = PreprocessOptions(**smk.params.preprocess)
 
 

@@ -3,7 +3,8 @@
 Methods: every matrix store in the inputs (paper, fitted when there is a fitted metric, icp),
 fusion (fitted + icp, each z-normalised on training impostor pairs: the statistics recorded
 in the metric file) when both are there, and karcher (identification against Karcher means,
-under the fitted metric when there is one).
+under the fitted metric when there is one). Rates are over the accepted scans; failure to
+acquire and the rates with rejected scans counted as misses follow (rates_with_rejections).
 """
 
 import json
@@ -16,10 +17,12 @@ log_to(snakemake)  # noqa: F821
 smk = snakemake  # noqa: F821
 
 from facegeo.recognition import (evaluate, fuse, identification_against_means,  # noqa: E402
-                                 rank1_by_expression)
+                                 rank1_by_expression, rates_with_rejections)
 from facegeo.store import read_matrices  # noqa: E402
 
 scans = pd.read_csv(smk.input.scans, dtype=str, keep_default_na=False)
+all_scans = pd.read_csv(smk.input.all_scans, dtype=str, keep_default_na=False)
+accepted_ids = scans["scan_id"].tolist()
 gallery = smk.params.gallery_expression
 far = float(smk.params.far_target)
 summary, cmcs, rocs, ranks = {}, [], [], []
@@ -29,6 +32,9 @@ totals = {}
 def add(method, matrix, mscans, extra=None):
     summary[method], cmc, roc, rank = evaluate(matrix, mscans, gallery, far)
     summary[method].update(extra or {})
+    # rates above: over accepted scans; below: failure to acquire, rejected as misses
+    summary[method].update(rates_with_rejections(summary[method], rank, all_scans,
+                                                 accepted_ids, gallery, roc, far))
     cmcs.append(cmc.assign(method=method))
     rocs.append(roc.assign(method=method))
     ranks.append(rank.assign(method=method))
@@ -79,7 +85,8 @@ if "karcher" in smk.input.keys():
         "n_gallery": out["n_gallery"], "n_probes": out["n_probes"],
         "metric": "fitted" if metric_doc is not None else "paper",
         "protocol": "every scan against every subject's Karcher mean; its own subject's mean "
-                    "computed without it"}
+                    "computed without it",
+        **rates_with_rejections(out, out["ranks"], all_scans, accepted_ids, None)}
     cmcs.append(out["cmc"].assign(method="karcher"))
     ranks.append(out["ranks"].assign(method="karcher"))
 write_csv(smk.output.cmc, pd.concat(cmcs)[["method", "rank", "rate"]])
