@@ -11,9 +11,12 @@ import os
 import pandas as pd
 from snakemake.utils import validate
 
+from facegeo import config as fgconfig
 from facegeo.dataset import SCAN_ID_PATTERN
 
 validate(config, schema="../schemas/config.schema.yaml")
+# defaults of the sections backed by library classes (preprocess, curves) come from them
+config.update(fgconfig.with_defaults(config))
 
 DATASET = config["dataset"]
 
@@ -174,69 +177,23 @@ def params_block_cols(wildcards):
 # ---------------------------------------------------------------------------- sweeps
 
 
-def _flatten(mapping, prefix=""):
-    out = {}
-    for key, value in mapping.items():
-        name = f"{prefix}__{key}" if prefix else str(key)
-        if isinstance(value, dict):
-            out.update(_flatten(value, name))
-        else:
-            out[name] = value
-    return out
-
-
-def _nest(flat):
-    out = {}
-    for name, value in flat.items():
-        keys = name.split("__")
-        node = out
-        for k in keys[:-1]:
-            node = node.setdefault(k, {})
-        node[keys[-1]] = value
-    return out
-
-
-def _merge(base, extra):
-    out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in base.items()}
-    for k, v in extra.items():
-        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
-    return out
-
-
 def sweep_base_config():
     """This run's config without the sweep: what every combination starts from."""
     return {k: v for k, v in config.items() if k != "sweep"}
 
 
 def sweep_table():
-    """One row per combination of the sweep's values (columns: section__key)."""
-    import itertools
-    import jsonschema
-    import yaml
-
-    flat = _flatten(config["sweep"]["parameters"])
-    for name, values in flat.items():
-        if not isinstance(values, list) or not values:
-            raise ValueError(f"config sweep.parameters.{name.replace('__', '.')}: "
-                             f"expected a non-empty list of values")
-    names = sorted(flat)
-    rows = [dict(zip(names, combo)) for combo in itertools.product(*(flat[n] for n in names))]
-    with open(workflow.source_path("../schemas/config.schema.yaml")) as fh:
-        schema = yaml.safe_load(fh)
-    for row in rows:  # every combination must be a valid config, before anything runs
-        try:
-            jsonschema.validate(_merge(sweep_base_config(), _nest(row)), schema)
-        except jsonschema.ValidationError as exc:
-            where = ".".join(str(p) for p in exc.absolute_path)
-            raise ValueError(f"config sweep: combination {row} gives an invalid config at "
-                             f"{where}: {exc.message}") from None
-    return pd.DataFrame(rows, columns=names)
+    """One row per combination of the sweep's values (columns: section__key), each checked
+    to give a valid config (facegeo.config.sweep_combinations)."""
+    schema = fgconfig.load_schema(workflow.source_path("../schemas/config.schema.yaml"))
+    rows = fgconfig.sweep_combinations(config, schema)
+    return pd.DataFrame(rows, columns=sorted(rows[0]))
 
 
 def params_sweep_values(wildcards):
     """The combination's values, nested like the config (numpy scalars made plain)."""
     values = SWEEP.instance(wildcards)
-    return _nest({k: (v.item() if hasattr(v, "item") else v) for k, v in values.items()})
+    return fgconfig.nest({k: (v.item() if hasattr(v, "item") else v) for k, v in values.items()})
 
 
 # ---------------------------------------------------------------------------- outputs

@@ -1,4 +1,4 @@
-$schema: "http://json-schema.org/draft-07/schema#"
+$schema: "https://json-schema.org/draft/2020-12/schema"
 description: >
   Experiment parameters of the facegeo workflow. Every key has a default, so a config file
   names only what it changes. Unknown keys are errors (a misspelt key would otherwise be
@@ -63,29 +63,33 @@ properties:
         then: {required: [manifest]}
 
   preprocess:
-    description: Pre-processing steps (facegeo.preprocess.PreprocessOptions).
+    description: >
+      Pre-processing steps: the fields of facegeo.preprocess.PreprocessOptions, whose
+      defaults apply to every key left out (facegeo.config.with_defaults; no defaults here).
     type: object
     additionalProperties: false
     default: {}
     properties:
-      clean: {type: boolean, default: true}
-      keep_main_component: {type: boolean, default: true}
-      fill_holes: {type: boolean, default: true}
-      remesh: {type: boolean, default: true}
+      clean: {type: boolean}
+      keep_main_component: {type: boolean}
+      fill_holes: {type: boolean}
+      remesh: {type: boolean}
       target_edge_length:
         description: Target edge length, mm; null uses the median edge length of the input.
         type: [number, "null"]
         exclusiveMinimum: 0
-        default: null
-      remesh_iterations: {type: integer, minimum: 0, default: 5}
-      refine_levels: {type: integer, minimum: 0, default: 0}
-      smooth: {type: boolean, default: true}
-      smooth_iterations: {type: integer, minimum: 0, default: 3}
-      smooth_lambda: {type: number, exclusiveMinimum: 0, default: 0.5}
-      smooth_mu: {type: number, exclusiveMaximum: 0, default: -0.53}
+      remesh_iterations: {type: integer, minimum: 0}
+      refine_levels: {type: integer, minimum: 0}
+      smooth: {type: boolean}
+      smooth_iterations: {type: integer, minimum: 0}
+      smooth_lambda: {type: number, exclusiveMinimum: 0}
+      smooth_mu: {type: number, exclusiveMaximum: 0}
 
   curves:
-    description: Level curves (facegeo.curves).
+    description: >
+      Level curves (facegeo.curves). Defaults of levels, points, distance and extraction come
+      from facegeo.pipeline.CurveOptions, of safety from facegeo.curves.AUTO_LEVEL_SAFETY
+      (facegeo.config.with_defaults); max_level defaults to auto.
     type: object
     additionalProperties: false
     default: {}
@@ -94,12 +98,10 @@ properties:
         description: Number of levels K.
         type: integer
         minimum: 1
-        default: 20
       points:
         description: Samples N per curve.
         type: integer
         minimum: 8
-        default: 100
       max_level:
         description: >
           Largest level L, mm, the same for every scan; or "auto": `safety` times the
@@ -108,23 +110,19 @@ properties:
         anyOf:
           - {type: number, exclusiveMinimum: 0}
           - {type: string, enum: [auto]}
-        default: auto
       safety:
         description: Fraction of the critical level used by max_level auto.
         type: number
         exclusiveMinimum: 0
         maximum: 1
-        default: 0.95
       distance:
         description: Surface-distance method.
         type: string
         enum: [heat, dijkstra, exact]
-        default: heat
       extraction:
         description: Curve extraction method.
         type: string
         enum: [isoline, strip]
-        default: isoline
 
   geodesic:
     description: >

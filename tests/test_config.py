@@ -1,0 +1,87 @@
+"""facegeo.config: schema validation, one source for defaults, sweep combinations."""
+
+import dataclasses
+from pathlib import Path
+
+import jsonschema
+import pytest
+import yaml
+
+from facegeo import config as fc
+from facegeo.curves import AUTO_LEVEL_SAFETY
+from facegeo.errors import ConfigError
+from facegeo.pipeline import CurveOptions
+from facegeo.preprocess import PreprocessOptions
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _load(name):
+    return yaml.safe_load((REPO / "config" / name).read_text())
+
+
+def test_schema_is_2020_12_so_snakemake_has_a_validator():
+    schema = fc.load_schema()
+    assert schema["$schema"] == jsonschema.Draft202012Validator.META_SCHEMA["$schema"]
+
+
+def test_defaults_come_from_the_library_classes_only():
+    schema = fc.load_schema()
+    pre = schema["properties"]["preprocess"]["properties"]
+    fields = {f.name for f in dataclasses.fields(PreprocessOptions)}
+    assert set(pre) == fields
+    assert not any("default" in sub for sub in pre.values())
+    cur = schema["properties"]["curves"]["properties"]
+    assert not any("default" in sub for sub in cur.values())
+    full = fc.validate({})
+    assert full["preprocess"] == dataclasses.asdict(PreprocessOptions())
+    c = CurveOptions()
+    assert full["curves"] == {"levels": c.n_levels, "points": c.n_samples,
+                              "distance": c.distance, "extraction": c.extraction,
+                              "safety": AUTO_LEVEL_SAFETY, "max_level": "auto"}
+    # the filled config is itself valid, and what a config gives wins
+    jsonschema.Draft202012Validator(schema).validate(full)
+    given = fc.validate({"preprocess": {"remesh_iterations": 2}, "curves": {"levels": 7}})
+    assert given["preprocess"]["remesh_iterations"] == 2
+    assert given["preprocess"]["smooth_iterations"] == PreprocessOptions().smooth_iterations
+    assert given["curves"]["levels"] == 7 and given["curves"]["points"] == c.n_samples
+    # schema defaults still fill the other sections
+    assert full["dataset"]["kind"] == "synthetic"
+
+
+def test_shipped_configs_validate():
+    base = _load("config.yaml")
+    for name in ("config.yaml", "smoke.yaml", "morphable.yaml", "sweep.yaml"):
+        cfg = fc.merge(base, _load(name))
+        fc.validate(cfg, name=name)
+
+
+def test_bad_config_names_the_key():
+    with pytest.raises(ConfigError, match=r"invalid config at curves\.levels: 0 is less"):
+        fc.validate({"curves": {"levels": 0}})
+    with pytest.raises(ConfigError, match="preprocess"):
+        fc.validate({"preprocess": {"remesh_iteration": 3}})
+
+
+def test_flatten_nest_merge():
+    d = {"a": {"b": 1, "c": {"d": [1, 2]}}, "e": 3}
+    assert fc.flatten(d) == {"a__b": 1, "a__c__d": [1, 2], "e": 3}
+    assert fc.nest(fc.flatten(d)) == d
+    m = fc.merge(d, {"a": {"c": {"d": 5}}, "f": 1})
+    assert m == {"a": {"b": 1, "c": {"d": 5}}, "e": 3, "f": 1}
+    assert d["a"]["c"]["d"] == [1, 2]                  # inputs unchanged
+
+
+def test_sweep_combinations():
+    cfg = fc.validate(fc.merge(_load("config.yaml"), _load("sweep.yaml")))
+    rows = fc.sweep_combinations(cfg)
+    assert len(rows) == 3 * 2 * 2
+    assert list(rows[0]) == sorted(rows[0])
+    assert len({tuple(sorted(r.items())) for r in rows}) == 12
+    assert {r["curves__levels"] for r in rows} == {5, 10, 20}
+    bad = fc.merge(cfg, {"sweep": {"parameters": {"curves": {"levels": [5, 0]}}}})
+    with pytest.raises(ConfigError, match=r"invalid config at curves\.levels: 0 is less than"):
+        fc.sweep_combinations(bad)
+    bad = fc.merge(cfg, {"sweep": {"parameters": {"curves": {"levels": 5}}}})
+    with pytest.raises(ConfigError, match="non-empty list"):
+        fc.sweep_combinations(bad)
