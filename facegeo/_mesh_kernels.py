@@ -247,6 +247,22 @@ def flip_candidates(V, F, h1, h2, val, tgt, indptr, indices, cos_min):
 
 
 @_jit
+def _counting_order(key, items, n):
+    """`items` stably sorted by ``key[items]`` (keys in [0, n))."""
+    start = np.zeros(n + 1, dtype=np.int64)
+    for i in range(items.shape[0]):
+        start[key[items[i]] + 1] += 1
+    for v in range(n):
+        start[v + 1] += start[v]
+    out = np.empty(items.shape[0], dtype=np.int64)
+    for i in range(items.shape[0]):
+        k = key[items[i]]
+        out[start[k]] = items[i]
+        start[k] += 1
+    return out
+
+
+@_jit
 def edge_table(F, n):
     """``np.unique`` of the undirected half-edge keys of `F` (m, 3) in O(m): unique edges
     (e, 2) sorted by (lo, hi), the edge of every half-edge ``3 t + k`` and the triangles on
@@ -263,24 +279,9 @@ def edge_table(F, n):
                 lo[h], hi[h] = u, v
             else:
                 lo[h], hi[h] = v, u
-    start = np.zeros(n + 1, dtype=np.int64)
-    for h in range(H):
-        start[lo[h] + 1] += 1
-    for v in range(n):
-        start[v + 1] += start[v]
-    fill = start[:-1].copy()
-    order = np.empty(H, dtype=np.int64)
-    for h in range(H):
-        order[fill[lo[h]]] = h
-        fill[lo[h]] += 1
-    for v in range(n):                        # insertion sort of each bucket by hi
-        for i in range(start[v] + 1, start[v + 1]):
-            h = order[i]
-            j = i - 1
-            while j >= start[v] and hi[order[j]] > hi[h]:
-                order[j + 1] = order[j]
-                j -= 1
-            order[j + 1] = h
+    # two stable counting sorts (by hi, then by lo): order sorts the half-edges by (lo, hi)
+    by_hi = _counting_order(hi, np.arange(H), n)
+    order = _counting_order(lo, by_hi, n)
     he2e = np.empty(H, dtype=np.int64)
     E = np.empty((H, 2), dtype=np.int64)
     count = np.zeros(H, dtype=np.int64)

@@ -40,7 +40,6 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from facegeo._open3d import open3d
-from facegeo import _mesh_kernels as _mk
 from facegeo import topology as _topology
 from facegeo.errors import PreprocessError
 from facegeo.mesh import Mesh
@@ -110,6 +109,19 @@ class PreprocessOptions:
 
 
 # --------------------------------------------------------------------------- topology helpers
+
+
+class _LazyKernels:
+    """`facegeo._mesh_kernels`, imported on first use (numba costs about a second to import;
+    a job that only reads this module's options does not pay it)."""
+
+    def __getattr__(self, name):
+        from facegeo import _mesh_kernels
+
+        return getattr(_mesh_kernels, name)
+
+
+_mk = _LazyKernels()
 
 
 def _edge_table(F: np.ndarray, n: int):
