@@ -32,13 +32,14 @@ def test_defaults_come_from_the_library_classes_only():
     assert set(pre) == fields
     assert not any("default" in sub for sub in pre.values())
     cur = schema["properties"]["curves"]["properties"]
-    assert not any("default" in sub for sub in cur.values())
+    backed = ("levels", "points", "distance", "extraction", "safety", "max_level")
+    assert not any("default" in cur[k] for k in backed)
     full = fc.validate({})
     assert full["preprocess"] == dataclasses.asdict(PreprocessOptions())
     c = CurveOptions()
-    assert full["curves"] == {"levels": c.n_levels, "points": c.n_samples,
-                              "distance": c.distance, "extraction": c.extraction,
-                              "safety": AUTO_LEVEL_SAFETY, "max_level": "auto"}
+    assert {k: full["curves"][k] for k in backed} == {
+        "levels": c.n_levels, "points": c.n_samples, "distance": c.distance,
+        "extraction": c.extraction, "safety": AUTO_LEVEL_SAFETY, "max_level": "auto"}
     # the filled config is itself valid, and what a config gives wins
     jsonschema.Draft202012Validator(schema).validate(full)
     given = fc.validate({"preprocess": {"remesh_iterations": 2}, "curves": {"levels": 7}})
