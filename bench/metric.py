@@ -69,10 +69,16 @@ def main() -> None:
     ap.add_argument("--train", required=True)
     ap.add_argument("--train-meshes", required=True, help="canonical meshes of the training set")
     ap.add_argument("--test", required=True)
-    ap.add_argument("--test-baseline", required=True, help="ICP matrix store of the test set")
+    ap.add_argument("--test-baseline", help="ICP matrix store of the test set (without it: "
+                    "no icp and fusion rows)")
     ap.add_argument("--icp-pairs", type=int, default=200)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-loeo", action="store_true", help="skip the leave-one-expression-out fits")
+    ap.add_argument("--save-matrices", help="write the paper and fitted matrices here (.npz)")
+    ap.add_argument("--paper-matrix", help=".npz with the test set's paper matrix ('total', in "
+                    "the test store's order) instead of recomputing it")
+    ap.add_argument("--timing-faces", type=int, default=30)
+    ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--out", default="bench_metric.json")
     args = ap.parse_args()
 
@@ -94,33 +100,50 @@ def main() -> None:
     metric = fit.metric
     print(f"fit: {out['fit_seconds']:.1f} s, lambda {out['lambda']:g}", flush=True)
 
-    t0 = time.perf_counter()
-    paper = fs.pairwise_distances(test).total
-    t_paper = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    fitted = fs.pairwise_distances(test, weights=metric).total
-    t_fitted = time.perf_counter() - t0
-    n_pairs = len(test) * (len(test) - 1) // 2
-    out["timing"] = {"paper_s": t_paper, "fitted_s": t_fitted, "pairs": n_pairs,
+    # cost per face pair, paper against fitted, on the same faces in one run (alternating
+    # repeats, medians), on the first --timing-faces test faces
+    sub = test[: args.timing_faces]
+    n_pairs = len(sub) * (len(sub) - 1) // 2
+    tp, tf = [], []
+    for _ in range(args.repeats):
+        t0 = time.perf_counter()
+        fs.pairwise_distances(sub)
+        tp.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        fs.pairwise_distances(sub, weights=metric)
+        tf.append(time.perf_counter() - t0)
+    t_paper, t_fitted = float(np.median(tp)), float(np.median(tf))
+    out["timing"] = {"faces": len(sub), "pairs": n_pairs, "repeats": args.repeats,
+                     "paper_s": tp, "fitted_s": tf,
                      "paper_ms_per_pair": 1e3 * t_paper / n_pairs,
                      "fitted_ms_per_pair": 1e3 * t_fitted / n_pairs,
-                     "ratio_fitted_over_paper": t_fitted / t_paper}
+                     "ratio_fitted_over_paper": t_fitted / t_paper,
+                     "velocity_levels_used": int((metric.level[1] > 0).sum())}
+    if args.paper_matrix:
+        with np.load(args.paper_matrix) as z:
+            paper = z["total"]
+    else:
+        paper = fs.pairwise_distances(test).total
+    fitted = fs.pairwise_distances(test, weights=metric).total
     print(f"distances: paper {t_paper:.1f} s, fitted {t_fitted:.1f} s "
           f"(ratio {t_fitted / t_paper:.2f})", flush=True)
+    if args.save_matrices:
+        np.savez(args.save_matrices, paper=paper, fitted=fitted,
+                 scan_id=scans["scan_id"].to_numpy())
 
-    matrices, bscans, _ = read_matrices(args.test_baseline)
-    if bscans["scan_id"].tolist() != scans["scan_id"].tolist():
+    methods = {"paper": paper, "fitted": fitted}
+    if args.test_baseline:
+        matrices, bscans, _ = read_matrices(args.test_baseline)
         order = {s: k for k, s in enumerate(bscans["scan_id"])}
         idx = np.array([order[s] for s in scans["scan_id"]])
         icp = matrices["total"][np.ix_(idx, idx)]
-    else:
-        icp = matrices["total"]
-    stats_icp = icp_impostor_stats(train, Path(args.train_meshes), args.icp_pairs, args.seed)
-    stats_fit = fit.record["impostor_stats"]
-    fused = fuse([fitted, icp], [(stats_fit["mean"], stats_fit["std"]),
-                                 (stats_icp["mean"], stats_icp["std"])])
-    out["normalisation"] = {"fitted": stats_fit, "icp": stats_icp}
-    methods = {"paper": paper, "fitted": fitted, "icp": icp, "fusion": fused}
+        stats_icp = icp_impostor_stats(train, Path(args.train_meshes), args.icp_pairs,
+                                       args.seed)
+        stats_fit = fit.record["impostor_stats"]
+        fused = fuse([fitted, icp], [(stats_fit["mean"], stats_fit["std"]),
+                                     (stats_icp["mean"], stats_icp["std"])])
+        out["normalisation"] = {"fitted": stats_fit, "icp": stats_icp}
+        methods.update({"icp": icp, "fusion": fused})
     out["methods"] = {}
     for name, m in methods.items():
         s, *_ = evaluate(m, scans)
