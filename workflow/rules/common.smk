@@ -97,12 +97,22 @@ def subjects():
     return sorted(accepted()["subject"].unique().tolist())
 
 
+_ROWS_CACHE = {}
+
+
 def scan_row(scan):
-    table = scans()
-    row = table[table["scan_id"] == scan]
-    if row.empty:
-        raise ValueError(f"scan {scan!r} is not in the scan table {checkpoints.data.get().output.scans}")
-    return row.iloc[0]
+    """The scan's row of the scan table (a dict from scan id to row, built once per version
+    of the table: per-scan input functions call this for every job)."""
+    path = checkpoints.data.get().output.scans
+    key = (path, os.stat(path).st_mtime_ns)
+    if key not in _ROWS_CACHE:
+        _ROWS_CACHE.clear()
+        table = scans()
+        _ROWS_CACHE[key] = {sid: table.iloc[i] for i, sid in enumerate(table["scan_id"])}
+    row = _ROWS_CACHE[key].get(scan)
+    if row is None:
+        raise ValueError(f"scan {scan!r} is not in the scan table {path}")
+    return row.copy()
 
 
 # ---------------------------------------------------------------------------- blocks
