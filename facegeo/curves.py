@@ -503,8 +503,18 @@ def winding_number(points: np.ndarray) -> int:
     return int(np.rint(step.sum() / (2 * np.pi)))
 
 
+def outward_sign(mesh: Mesh) -> float:
+    """+1 when the triangles' winding makes their normals face ``+z`` near the tip (canonical
+    frame), else -1: the mesh-wide part of `isoline_orientation`, computed once per mesh."""
+    V, T = mesh.vertices, mesh.triangles.astype(np.int64)
+    normals = _topology.triangle_normals(V, T)
+    near = np.linalg.norm(V[T].mean(axis=1), axis=1) < NEAR_TIP_RADIUS
+    facing = normals[near][:, 2].sum() if near.any() else normals[:, 2].sum()
+    return 1.0 if facing >= 0 else -1.0
+
+
 def isoline_orientation(mesh: Mesh, distance: np.ndarray, points: np.ndarray,
-                        triangles: np.ndarray) -> int:
+                        triangles: np.ndarray, sign: float | None = None) -> int:
     """+1 when an isoline runs counter-clockwise round the tip seen from outside the face.
 
     Intrinsic, so it holds where the curve folds under the nose and its ``xy`` projection does
@@ -527,15 +537,13 @@ def isoline_orientation(mesh: Mesh, distance: np.ndarray, points: np.ndarray,
         +1 or -1.
     """
     V, T = mesh.vertices, mesh.triangles.astype(np.int64)
-    normals = _topology.triangle_normals(V, T)
-    near = np.linalg.norm(V[T].mean(axis=1), axis=1) < NEAR_TIP_RADIUS
-    facing = normals[near][:, 2].sum() if near.any() else normals[:, 2].sum()
-    normals = normals * (1.0 if facing >= 0 else -1.0)
+    sign = outward_sign(mesh) if sign is None else float(sign)
+    tri = T[triangles]
+    normals = _topology.triangle_normals(V, tri) * sign      # the curve's triangles only
     tangent = np.roll(points, -1, axis=0) - points
     mid = points + 0.5 * tangent
-    tri = T[triangles]
     low = tri[np.arange(len(tri)), np.argmin(distance[tri], axis=1)]
-    left = np.cross(normals[triangles], tangent)
+    left = np.cross(normals, tangent)
     score = np.einsum("ij,ij->i", left, V[low] - mid)
     return 1 if score.sum() >= 0 else -1
 
@@ -750,6 +758,7 @@ def extract_curves(mesh: Mesh, distance: Any, max_level: float | str, *,
         attrs["smoothing_iterations"] = int(smoothing_iterations)
     samples = np.zeros((n_levels, n_samples, 3))
     valid = np.zeros(n_levels, dtype=bool) if not strict else np.ones(n_levels, dtype=bool)
+    sign = outward_sign(mesh) if method == "isoline" else None    # once per mesh
     missing_reason = None
     for k, lam in enumerate(levels):
         name = f"{mesh.name}: level {k + 1} of {n_levels} ({lam:.3f} mm)"
@@ -759,7 +768,7 @@ def extract_curves(mesh: Mesh, distance: Any, max_level: float | str, *,
         try:
             if method == "isoline":
                 poly, tris = isoline(mesh, d, lam, topo)
-                orientation = isoline_orientation(mesh, d, poly, tris)
+                orientation = isoline_orientation(mesh, d, poly, tris, sign)
             else:
                 orientation = None
                 poly = strip_curve(mesh, d, lam, strip_half_width,
