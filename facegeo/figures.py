@@ -6,8 +6,9 @@ the written paths.
 
 Meshes are drawn without OpenGL: triangles are projected orthographically along the view
 direction (after an optional rotation `view`), sorted back to front and filled with a
-Lambert shade (or a colour map of per-vertex values), so figures render on headless machines
-and are deterministic. The default view looks at the canonical frame of method.md from the
+Gouraud-interpolated Lambert shade (or a colour map of per-vertex values), so figures render
+on headless machines and are deterministic. Faces rebuilt from level curves are drawn through
+`curve_surface`, a spline surface with several times the curves' rings and samples. The default view looks at the canonical frame of method.md from the
 front (+z towards the viewer, +y up).
 
 Figures of the paper they reproduce: `distance_matrix_figure` (Fig. 13), `surfaces_figure`
@@ -30,6 +31,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
+from matplotlib.artist import Artist  # noqa: E402
 from matplotlib.collections import PolyCollection  # noqa: E402
 
 from facegeo._atomic import atomic_output
@@ -116,10 +118,72 @@ def _view_matrix(view) -> np.ndarray:
     raise ReportError(f"view: expected a (3, 3) rotation or (4, 4) transform, got {m.shape}")
 
 
+class GouraudMesh(Artist):
+    """Triangles with per-vertex colours, interpolated across each triangle (Gouraud shading),
+    drawn in the given order (back to front) through the renderer's
+    ``draw_gouraud_triangles`` (Agg and PDF both implement it).
+
+    Parameters
+    ----------
+    triangles : (m, 3, 2) float
+        Triangle corners in data coordinates.
+    colours : (m, 3, 4) float
+        RGBA at each corner.
+    """
+
+    def __init__(self, triangles: np.ndarray, colours: np.ndarray):
+        super().__init__()
+        self.triangles = np.ascontiguousarray(triangles, dtype=np.float64)
+        self.colours = np.ascontiguousarray(colours, dtype=np.float64)
+
+    def draw(self, renderer):
+        if not self.get_visible() or len(self.triangles) == 0:
+            return
+        renderer.open_group("gouraud_mesh", gid=self.get_gid())
+        gc = renderer.new_gc()
+        gc.set_antialiased(False)
+        renderer.draw_gouraud_triangles(gc, self.triangles, self.colours,
+                                        self.axes.transData.frozen())
+        gc.restore()
+        renderer.close_group("gouraud_mesh")
+        self.stale = False
+
+
+def vertex_normals(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """Unit vertex normals, the area-weighted mean of the adjacent triangles' normals.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    triangles : (m, 3) int
+
+    Returns
+    -------
+    (n, 3) float
+        Zero rows for vertices in no triangle of positive area.
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    t = np.asarray(triangles, dtype=np.int64)
+    tri = v[t]
+    area_normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])  # 2 x area x unit
+    out = np.zeros_like(v)
+    for c in range(3):
+        np.add.at(out, t[:, c], area_normal)
+    norm = np.linalg.norm(out, axis=1)
+    ok = norm > 0
+    out[ok] /= norm[ok, None]
+    return out
+
+
 def draw_mesh(ax, mesh, values: np.ndarray | None = None, view=None, cmap: str = "viridis",
               vmin: float | None = None, vmax: float | None = None, colour=(0.82, 0.74, 0.66),
-              light=(0.3, 0.4, 1.0), name: str = "mesh"):
+              light=(0.3, 0.4, 1.0), name: str = "mesh", shading: str = "gouraud"):
     """Draw a mesh on 2-D axes by orthographic projection along z after `view`.
+
+    With ``shading="gouraud"`` (the default) each vertex gets a Lambert shade from its
+    area-weighted normal (two-sided: ``0.25 + 0.75 |n . light|``), and colours are
+    interpolated across triangles; ``"flat"`` shades each triangle by its own normal.
+    Triangles are painted back to front (mean depth).
 
     Parameters
     ----------
@@ -135,12 +199,15 @@ def draw_mesh(ax, mesh, values: np.ndarray | None = None, view=None, cmap: str =
         Light direction in view coordinates.
     name : str
         Used in error messages.
+    shading : {"gouraud", "flat"}
 
     Returns
     -------
-    PolyCollection or None
-        The drawn collection (a mappable for a colour bar when `values` is given).
+    GouraudMesh, PolyCollection or ScalarMappable
+        The drawn artist, or with `values` a mappable for a colour bar.
     """
+    if shading not in ("gouraud", "flat"):
+        raise ReportError(f"{name}: shading must be 'gouraud' or 'flat', got {shading!r}")
     v, t = _as_mesh(mesh, name)
     m = _view_matrix(view)
     p = v @ m[:3, :3].T + m[:3, 3]
@@ -151,24 +218,38 @@ def draw_mesh(ax, mesh, values: np.ndarray | None = None, view=None, cmap: str =
     tri, normal, t_kept = tri[keep], normal[keep] / norm[keep, None], t[keep]
     light = np.asarray(light, dtype=np.float64)
     light = light / np.linalg.norm(light)
-    shade = 0.25 + 0.75 * np.abs(normal @ light)
     order = np.argsort(tri[:, :, 2].mean(axis=1), kind="stable")  # far (small z) first
     if values is not None:
         values = np.asarray(values, dtype=np.float64)
         if values.shape != (len(v),):
             raise ReportError(f"{name}: values must have shape ({len(v)},), got {values.shape}")
-        face_values = values[t_kept].mean(axis=1)
         lo = np.nanmin(values) if vmin is None else vmin
         hi = np.nanmax(values) if vmax is None else vmax
-        normed = (face_values - lo) / (hi - lo) if hi > lo else np.zeros_like(face_values)
-        rgba = plt.get_cmap(cmap)(np.clip(normed, 0, 1))
+    if shading == "gouraud":
+        vn = vertex_normals(p, t_kept)
+        vshade = 0.25 + 0.75 * np.abs(vn @ light)
+        if values is not None:
+            normed = (values - lo) / (hi - lo) if hi > lo else np.zeros_like(values)
+            vrgba = np.asarray(plt.get_cmap(cmap)(np.clip(normed, 0, 1)), dtype=np.float64)
+        else:
+            vrgba = np.tile(np.array([*colour, 1.0]), (len(v), 1))
+        vrgba = vrgba.copy()
+        vrgba[:, :3] *= vshade[:, None]
+        artist = GouraudMesh(tri[order][:, :, :2], vrgba[t_kept[order]])
+        ax.add_artist(artist)
     else:
-        rgba = np.tile(np.array([*colour, 1.0]), (len(tri), 1))
-    rgba = rgba.copy()
-    rgba[:, :3] *= shade[:, None]
-    coll = PolyCollection(tri[order][:, :, :2], facecolors=rgba[order], edgecolors="none",
-                          antialiased=False)
-    ax.add_collection(coll)
+        shade = 0.25 + 0.75 * np.abs(normal @ light)
+        if values is not None:
+            face_values = values[t_kept].mean(axis=1)
+            normed = (face_values - lo) / (hi - lo) if hi > lo else np.zeros_like(face_values)
+            rgba = plt.get_cmap(cmap)(np.clip(normed, 0, 1))
+        else:
+            rgba = np.tile(np.array([*colour, 1.0]), (len(tri), 1))
+        rgba = rgba.copy()
+        rgba[:, :3] *= shade[:, None]
+        artist = PolyCollection(tri[order][:, :, :2], facecolors=rgba[order], edgecolors="none",
+                                antialiased=False)
+        ax.add_collection(artist)
     lo_xy, hi_xy = p[:, :2].min(axis=0), p[:, :2].max(axis=0)
     pad = 0.03 * float((hi_xy - lo_xy).max() or 1.0)
     ax.set_xlim(lo_xy[0] - pad, hi_xy[0] + pad)
@@ -179,7 +260,116 @@ def draw_mesh(ax, mesh, values: np.ndarray | None = None, view=None, cmap: str =
         mappable = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(lo, hi))
         mappable.set_array([])
         return mappable
-    return coll
+    return artist
+
+
+def curve_surface(points: np.ndarray, levels: np.ndarray | None = None, refine: int = 3,
+                  tip: np.ndarray | None = None, values: np.ndarray | None = None,
+                  tip_value: float = 0.0):
+    """A smooth triangulated surface through a face's level curves, for drawing.
+
+    Each sample index is interpolated across levels by a cubic spline in ``lambda`` that
+    starts at the nose tip (``lambda = 0``), and each curve is interpolated along ``s`` by a
+    periodic cubic spline, so the mesh has ``refine`` times the rings and the samples of the
+    curves and no long fan triangles round the tip. The curves themselves are vertices of the
+    result (rings ``refine, 2 refine, ...``, samples ``0, refine, ...``).
+
+    Parameters
+    ----------
+    points : (K, N, 3) float, mm
+        The closed curves (e.g. ``Face.curve_points()``), canonical frame.
+    levels : (K,) float, mm, optional
+        Their levels (default ``1 .. K``: equally spaced).
+    refine : int >= 1
+        Subdivision factor in both directions (1: the curves' own samples, a fan to the tip).
+    tip : (3,) float, optional
+        The nose tip (default: the origin, as in the canonical frame).
+    values : (K, N) float, optional
+        A value at each curve sample (e.g. a deformation magnitude), interpolated like the
+        points; `tip_value` at the tip.
+
+    Returns
+    -------
+    vertices : (1 + refine K x refine N, 3) float, mm
+        Vertex 0 is the tip; then ring by ring, outward.
+    triangles : (m, 3) int32
+        Oriented like `facegeo.face_space.face_mesh` (normals out of the face).
+    vertex_values : (1 + refine K x refine N,) float
+        Only when `values` is given.
+    """
+    from scipy.interpolate import CubicSpline
+
+    pts = np.asarray(points, dtype=np.float64)
+    if pts.ndim != 3 or pts.shape[2] != 3 or pts.shape[0] < 1 or pts.shape[1] < 3:
+        raise ReportError(f"curve surface: points must have shape (K, N >= 3, 3), "
+                          f"got {pts.shape}")
+    refine = int(refine)
+    if refine < 1:
+        raise ReportError(f"curve surface: refine must be >= 1, got {refine}")
+    k_levels, n = pts.shape[:2]
+    lam = np.arange(1.0, k_levels + 1) if levels is None else np.asarray(levels, np.float64)
+    if lam.shape != (k_levels,) or not np.all(np.diff(np.concatenate([[0.0], lam])) > 0):
+        raise ReportError(f"curve surface: levels must be {k_levels} increasing positive "
+                          "values")
+    tip = np.zeros(3) if tip is None else np.asarray(tip, dtype=np.float64)
+    if values is not None:
+        values = np.asarray(values, dtype=np.float64)
+        if values.shape != (k_levels, n):
+            raise ReportError(f"curve surface: values must have shape ({k_levels}, {n}), "
+                              f"got {values.shape}")
+        pts = np.concatenate([pts, values[..., None]], axis=2)
+        tip = np.concatenate([tip, [float(tip_value)]])
+    # along s: periodic spline through each curve (closed: the first sample repeated)
+    s = np.arange(n + 1, dtype=np.float64)
+    closed = np.concatenate([pts, pts[:, :1]], axis=1)                 # (K, N + 1, 3)
+    s_fine = np.arange(n * refine, dtype=np.float64) / refine
+    along = CubicSpline(s, closed, axis=1, bc_type="periodic")(s_fine)  # (K, rN, 3)
+    # across levels: a spline from the tip through every ring, per sample
+    lam_all = np.concatenate([[0.0], lam])
+    rings = np.concatenate([np.broadcast_to(tip, (1, n * refine, len(tip))), along], axis=0)
+    if k_levels >= 2:
+        across = CubicSpline(lam_all, rings, axis=0, bc_type="not-a-knot"
+                             if k_levels >= 3 else "natural")
+    else:
+        across = None
+    fine = np.concatenate([np.linspace(lam_all[i], lam_all[i + 1], refine + 1)[1:]
+                           for i in range(k_levels)])
+    if across is None:
+        grid = tip + (fine / lam[0])[:, None, None] * (along[0] - tip)[None]
+    else:
+        grid = across(fine)                                             # (rK, rN, 3)
+    grid[refine - 1::refine] = along                                    # the curves exactly
+    k_fine, n_fine = grid.shape[:2]
+    flat = np.concatenate([tip[None], grid.reshape(-1, grid.shape[2])])
+    vertices = np.ascontiguousarray(flat[:, :3])
+    i = np.arange(n_fine)
+    j = (i + 1) % n_fine
+    tris = [np.stack([np.zeros(n_fine, dtype=np.int64), 1 + i, 1 + j], axis=1)]
+    for k in range(k_fine - 1):
+        inner_i, inner_j = 1 + k * n_fine + i, 1 + k * n_fine + j
+        outer_i, outer_j = inner_i + n_fine, inner_j + n_fine
+        tris.append(np.stack([inner_i, outer_i, outer_j], axis=1))
+        tris.append(np.stack([inner_i, outer_j, inner_j], axis=1))
+    triangles = np.concatenate(tris).astype(np.int32)
+    if values is not None:
+        return vertices, triangles, np.ascontiguousarray(flat[:, 3])
+    return vertices, triangles
+
+
+def energy_changed(energy: Sequence[float] | None) -> bool:
+    """Whether path straightening lowered the energy by more than
+    `facegeo.tolerances.ENERGY_PLOT_MIN_REL_CHANGE` of its initial value (so that an energy
+    plot shows something)."""
+    from facegeo.tolerances import ENERGY_PLOT_MIN_REL_CHANGE
+
+    if energy is None:
+        return False
+    e = np.asarray(energy, dtype=np.float64)
+    e = e[np.isfinite(e)]
+    if len(e) < 2:
+        return False
+    scale = max(abs(float(e[0])), np.finfo(float).tiny)
+    return float(e.max() - e.min()) > ENERGY_PLOT_MIN_REL_CHANGE * scale
 
 
 # --------------------------------------------------------------------------- recognition
@@ -359,7 +549,9 @@ def surfaces_figure(surfaces: Sequence, out: str | os.PathLike,
         The surfaces along the path, in order (e.g. five equally spaced times).
     out : path-like
     energy : (iterations,) float, optional
-        Path energy per straightening iteration, drawn in a last panel.
+        Path energy per straightening iteration, drawn in a last panel when straightening
+        changed it (`energy_changed`); otherwise that panel says "converged at the initial
+        path".
     titles : sequence of str, optional
         One per surface (e.g. ``t = 0.25``).
     view : (3, 3) or (4, 4), optional
@@ -377,10 +569,15 @@ def surfaces_figure(surfaces: Sequence, out: str | os.PathLike,
     if energy is not None:
         e = np.asarray(energy, dtype=np.float64)
         ax = axes[0][-1]
-        ax.plot(np.arange(len(e)), e, marker=".")
-        ax.set_xlabel("iteration")
-        ax.set_ylabel("path energy")
-        ax.grid(alpha=0.3)
+        if energy_changed(e):
+            ax.plot(np.arange(len(e)), e, marker=".")
+            ax.set_xlabel("iteration")
+            ax.set_ylabel("path energy")
+            ax.grid(alpha=0.3)
+        else:
+            ax.set_axis_off()
+            ax.text(0.5, 0.5, f"converged at the\ninitial path\n(energy {e[-1]:.4g})",
+                    ha="center", va="center", fontsize=9, transform=ax.transAxes)
         ax.set_box_aspect(1)
     if title:
         fig.suptitle(title)

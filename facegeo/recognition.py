@@ -469,6 +469,48 @@ def evaluate(distances: np.ndarray, scans: pd.DataFrame, gallery_expression: str
     return summary, ident["cmc"], verif["roc"], ident["ranks"]
 
 
+def rank1_by_expression(ranks: pd.DataFrame, scans: pd.DataFrame) -> pd.DataFrame:
+    """Rank-1 rate per probe expression.
+
+    Parameters
+    ----------
+    ranks : DataFrame
+        ``scan_id``, ``rank`` of every probe (one method; as `identification` returns).
+    scans : DataFrame
+        ``scan_id``, ``expression`` of every scan (the scan table).
+
+    Returns
+    -------
+    DataFrame
+        ``expression``, ``n_probes``, ``rank1`` (fraction of that expression's probes at
+        rank 1), one row per expression that has probes, in order of first appearance in
+        `scans`.
+
+    Raises
+    ------
+    RecognitionError
+        If a column is missing or a probe is not in the scan table.
+    """
+    for name, frame, cols in (("ranks", ranks, ("scan_id", "rank")),
+                              ("scans", scans, ("scan_id", "expression"))):
+        missing = [c for c in cols if c not in frame.columns]
+        if missing:
+            raise RecognitionError(f"rank-1 by expression: {name} lacks columns {missing}")
+    expression = dict(zip(scans["scan_id"].astype(str), scans["expression"].astype(str)))
+    ids = ranks["scan_id"].astype(str)
+    unknown = sorted(set(ids) - set(expression))
+    if unknown:
+        raise RecognitionError(f"rank-1 by expression: probe {unknown[0]!r} is not in the "
+                               "scan table")
+    table = pd.DataFrame({"expression": ids.map(expression).to_numpy(),
+                          "hit": (ranks["rank"].to_numpy() == 1)})
+    order = list(dict.fromkeys(expression[s] for s in scans["scan_id"].astype(str)))
+    grouped = table.groupby("expression", sort=False)["hit"].agg(["size", "mean"])
+    rows = [(e, int(grouped.loc[e, "size"]), float(grouped.loc[e, "mean"]))
+            for e in order if e in grouped.index]
+    return pd.DataFrame(rows, columns=["expression", "n_probes", "rank1"])
+
+
 # --------------------------------------------------------------------------- matrix stores
 
 

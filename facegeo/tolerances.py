@@ -86,3 +86,8 @@ CURVE_GEODESIC_TOL = 1e-7
 #: The tighter stopping tolerance used when the straightened path's initial velocity (the
 #: inverse exponential, for Karcher means and deformation fields) is wanted, not only its length.
 CURVE_LOG_TOL = 1e-10
+
+#: Figures: a geodesic's energy plot is drawn only when straightening lowered the path energy
+#: by more than this fraction of its initial value; otherwise the figure says that the path
+#: converged at the initial path (a flat line on a 1e-7 axis tells a reader nothing).
+ENERGY_PLOT_MIN_REL_CHANGE = 1e-3

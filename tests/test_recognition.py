@@ -224,3 +224,29 @@ def test_assemble_store_roundtrip(tmp_path):
     with pytest.raises(StoreError, match="shape"):
         write_matrices(tmp_path / "x.zarr", {"total": full[:3, :3]}, scans)
     assert not (tmp_path / "x.zarr").exists()
+
+
+def test_rank1_by_expression_hand_computed():
+    from facegeo.recognition import rank1_by_expression
+
+    scans = table(["a", "a", "a", "b", "b", "b"],
+                  ["neutral", "smile", "frown", "neutral", "smile", "frown"])
+    ranks = pd.DataFrame({"scan_id": ["a_smile", "a_frown", "b_smile", "b_frown"],
+                          "rank": [1, 2, 1, 1]})
+    out = rank1_by_expression(ranks, scans)
+    assert out["expression"].tolist() == ["smile", "frown"]  # neutral: no probes
+    assert out["n_probes"].tolist() == [2, 2]
+    assert out["rank1"].tolist() == [1.0, 0.5]
+    # it agrees with the overall rank-1 of identification, weighted by probes
+    d = symmetric({(0, 1): 1, (0, 2): 1, (3, 4): 1, (3, 5): 1, (0, 4): 3, (0, 5): 3,
+                   (3, 1): 3, (3, 2): 0.5, (1, 2): 1, (4, 5): 1, (1, 4): 2, (1, 5): 2,
+                   (2, 4): 2, (2, 5): 2, (0, 3): 2}, 6)
+    ident = identification(d, scans)
+    per = rank1_by_expression(ident["ranks"], scans)
+    assert np.isclose((per["rank1"] * per["n_probes"]).sum() / per["n_probes"].sum(),
+                      ident["rank1"])
+    assert per.set_index("expression").loc["frown", "rank1"] == 0.5  # a_frown nearer b
+    with pytest.raises(RecognitionError, match="not in the scan table"):
+        rank1_by_expression(pd.DataFrame({"scan_id": ["zz"], "rank": [1]}), scans)
+    with pytest.raises(RecognitionError, match="lacks columns"):
+        rank1_by_expression(pd.DataFrame({"scan_id": ["a_smile"]}), scans)

@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from facegeo import figures
+from facegeo import figures, report
 from facegeo.errors import ReportError
 from facegeo.recognition import evaluate
 from facegeo.report import headline_rows, write_report
@@ -90,10 +90,15 @@ def test_mesh_drawing_covers_the_projection(tmp_path):
     v = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float)
     t = np.array([[0, 1, 2], [0, 2, 3]])
     fig, ax = plt.subplots()
-    coll = figures.draw_mesh(ax, (v, t))
-    assert len(coll.get_paths()) == 2
+    drawn = figures.draw_mesh(ax, (v, t))
+    assert isinstance(drawn, figures.GouraudMesh) and drawn.triangles.shape == (2, 3, 2)
+    assert drawn.colours.shape == (2, 3, 4)
+    flat = figures.draw_mesh(ax, (v, t), shading="flat")
+    assert len(flat.get_paths()) == 2
     assert ax.get_xlim()[0] < 0 < 1 < ax.get_xlim()[1]
     plt.close(fig)
+    with pytest.raises(ReportError, match="shading"):
+        figures.draw_mesh(ax, (v, t), shading="phong")
 
 
 def test_figure_bad_input(tmp_path):
@@ -134,14 +139,15 @@ def test_report_numbers_images_and_self_contained(run, tmp_path):
         assert cells[:3] == [f"{metrics['rank1']:.4f}", f"{metrics['eer']:.4f}",
                              f"{metrics['vr_at_far_0.001']:.4f}"]
         assert str(metrics["n_gallery"]) in cells and str(metrics["n_pairs"]) in cells
-    assert text.index("Headline numbers") < text.index("Config used") < text.index("Figures")
+    assert text.index('id="results"') < text.index('id="figures"') < text.index('id="config"')
+    assert "<details><summary>Config used" in text  # collapsed, at the end
     assert "kind: synthetic" in text and "levels: 10" in text
     # every figure embedded, byte for byte
     uris = re.findall(r'src="data:image/png;base64,([^"]+)"', text)
     assert len(uris) == len(figs)
     assert [base64.b64decode(u) for u in uris] == [p.read_bytes() for p in figs.values()]
     # no external references of any kind
-    assert re.findall(r'(?:src|href)="(?!data:)', text) == []
+    assert re.findall(r'(?:src|href)="(?!data:|#)', text) == []  # in-page anchors only
     assert "http://" not in text and "https://" not in text
     assert "<link" not in text and "<script" not in text
     assert not list(tmp_path.glob(".*"))
@@ -157,3 +163,213 @@ def test_report_errors(tmp_path):
     heads, rows = headline_rows({"karcher": {"rank1": 0.5, "n_gallery": 3, "n_probes": 9}})
     assert heads == ["method", "rank-1", "EER", "gallery", "probes"]
     assert rows == [["karcher", "0.5000", "–", "3", "9"]]
+
+
+# --------------------------------------------------------------------------- smooth surfaces
+
+
+def sphere_mesh(n=10):
+    """A coarse UV sphere of radius 40 mm (few triangles: flat shading shows facets)."""
+    th, ph = np.meshgrid(np.linspace(0.15, np.pi - 0.15, n), np.linspace(0, 2 * np.pi, 2 * n,
+                                                                          endpoint=False))
+    v = 40 * np.stack([np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)], -1)
+    v = v.reshape(-1, 3)
+    idx = np.arange(2 * n * n).reshape(2 * n, n)
+    nxt = np.roll(idx, -1, axis=0)
+    a, b, c, d = idx[:, :-1], idx[:, 1:], nxt[:, :-1], nxt[:, 1:]
+    t = np.concatenate([np.stack([a, b, d], -1).reshape(-1, 3),
+                        np.stack([a, d, c], -1).reshape(-1, 3)])
+    return v, t
+
+
+def rendered(mesh, shading):
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(3, 3), dpi=100)
+    figures.draw_mesh(ax, mesh, shading=shading)
+    fig.canvas.draw()
+    img = np.asarray(fig.canvas.buffer_rgba())[..., :3].astype(float)
+    plt.close(fig)
+    return img
+
+
+def test_gouraud_shading_is_smoother_than_flat():
+    # inside the silhouette, neighbouring pixels of a Gouraud-shaded sphere differ less than
+    # those of a flat-shaded one (whose facets jump in brightness at every edge)
+    v, t = sphere_mesh()
+    out = {}
+    for shading in ("flat", "gouraud"):
+        img = rendered((v, t), shading).mean(axis=2)
+        inside = img < 250
+        inner = inside[1:-1, 1:-1] & inside[2:, 1:-1] & inside[:-2, 1:-1] & inside[1:-1, 2:] \
+            & inside[1:-1, :-2]
+        jumps = np.abs(img[2:, 1:-1] - img[1:-1, 1:-1]) + np.abs(img[1:-1, 2:] - img[1:-1, 1:-1])
+        out[shading] = (np.percentile(jumps[inner], 99), inner.sum())
+    assert out["gouraud"][1] > 1000 and out["flat"][1] > 1000  # both drew the sphere
+    assert out["gouraud"][0] < 0.5 * out["flat"][0], out
+
+
+def revolution_curves(k=8, n=24, a=0.01):
+    """Closed curves r = lambda on the paraboloid z = -a r^2, and their levels."""
+    lam = np.linspace(5.0, 40.0, k)
+    s = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    pts = np.stack([lam[:, None] * np.cos(s), lam[:, None] * np.sin(s),
+                    -a * lam[:, None] ** 2 * np.ones_like(s)], -1)
+    return pts, lam
+
+
+def test_curve_surface_passes_through_the_curves_and_follows_the_surface():
+    pts, lam = revolution_curves()
+    k, n = pts.shape[:2]
+    for refine in (1, 3):
+        v, t = figures.curve_surface(pts, lam, refine=refine)
+        assert v.shape == (1 + refine * k * refine * n, 3)
+        assert t.shape == (refine * n * (1 + 2 * (refine * k - 1)), 3)
+        assert t.min() == 0 and t.max() == len(v) - 1
+        assert np.array_equal(v[0], [0, 0, 0])
+        grid = v[1:].reshape(refine * k, refine * n, 3)
+        np.testing.assert_allclose(grid[refine - 1::refine, ::refine], pts, atol=1e-12)
+    # in between the curves (new rings and new samples) the points lie on the paraboloid
+    r = np.hypot(v[:, 0], v[:, 1])
+    assert np.abs(v[:, 2] + 0.01 * r ** 2).max() < 0.05                  # mm
+    fine = v[1:].reshape(3 * k, 3 * n, 3)[2:]                             # beyond the first ring
+    radius = np.hypot(fine[..., 0], fine[..., 1])
+    assert np.abs(radius - radius.mean(axis=1, keepdims=True)).max() < 0.02 * radius.max()
+    # normals of the triangles point out of the face (+z here), as face_mesh's do
+    tri = v[t]
+    normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    assert (normal[:, 2] > 0).mean() > 0.99
+    # a value per sample is interpolated with the points (a linear field stays linear)
+    values = pts[..., 0] + 2.0
+    v2, t2, vv = figures.curve_surface(pts, lam, refine=3, values=values, tip_value=2.0)
+    np.testing.assert_array_equal(v2, v)
+    assert np.abs(vv - (v2[:, 0] + 2.0)).max() < 1e-6 * 40
+    with pytest.raises(ReportError, match="increasing"):
+        figures.curve_surface(pts, lam[::-1])
+    with pytest.raises(ReportError, match="values must have shape"):
+        figures.curve_surface(pts, lam, values=np.zeros(3))
+    with pytest.raises(ReportError, match=r"\(K, N >= 3, 3\)"):
+        figures.curve_surface(np.zeros((3, 2, 3)))
+
+
+def test_energy_plot_only_where_straightening_changed_something():
+    assert figures.energy_changed([5.0, 3.0, 2.5])
+    assert not figures.energy_changed([47.33, 47.33 - 1e-7])   # the 1e-7 axis of the issue
+    assert not figures.energy_changed([3.0])
+    assert not figures.energy_changed(None)
+    assert not figures.energy_changed([0.0, 0.0])
+
+
+# --------------------------------------------------------------------------- report sections
+
+
+def test_read_benchmarks_credits_each_file_to_its_rule(tmp_path):
+    bench = tmp_path / "benchmarks"
+    head = "s\th:m:s\tmax_rss\tmax_vms\tmax_uss\tmax_pss\tio_in\tio_out\tmean_load\tcpu_time\n"
+    files = {"preprocess/a.tsv": (3.0, 2.0, 100), "preprocess/b.tsv": (5.0, 4.0, 120),
+             "preprocess/c.tsv": (10.0, 9.0, 90), "means/s01.tsv": (2.0, 1.0, 50),
+             "means/_all.tsv": (1.0, 0.5, 60), "means/loo/a.tsv": (4.0, 3.0, 70),
+             "recognition.tsv": (0.5, 0.2, 40), "other/x.tsv": (1.5, 1.0, 10)}
+    for rel, (s, cpu, rss) in files.items():
+        (bench / rel).parent.mkdir(parents=True, exist_ok=True)
+        (bench / rel).write_text(head + f"{s}\t0:00:0{int(s)}\t{rss}\t0\t0\t0\t0\t0\t0\t{cpu}\n")
+    (bench / "empty.tsv").write_text("")
+    patterns = {"preprocess": "benchmarks/preprocess/{scan}.tsv",
+                "mean_subject": "benchmarks/means/{subject}.tsv",
+                "mean_loo": "benchmarks/means/loo/{scan}.tsv",
+                "mean_all": "benchmarks/means/_all.tsv", "recognition": "benchmarks/recognition.tsv"}
+    jobs = report.read_benchmarks(bench, patterns)
+    rule = dict(zip(jobs["job"], jobs["rule"]))
+    assert rule == {"means/_all.tsv": "mean_all", "means/loo/a.tsv": "mean_loo",
+                    "means/s01.tsv": "mean_subject", "other/x.tsv": "other",
+                    "preprocess/a.tsv": "preprocess", "preprocess/b.tsv": "preprocess",
+                    "preprocess/c.tsv": "preprocess", "recognition.tsv": "recognition"}
+    table = report.timing_table(jobs).set_index("rule")
+    assert table.index[0] == "preprocess"                    # largest total first
+    assert table.loc["preprocess", "jobs"] == 3
+    assert table.loc["preprocess", "total_s"] == 18.0
+    assert table.loc["preprocess", "median_s"] == 5.0
+    assert table.loc["preprocess", "cpu_s"] == 15.0
+    assert table.loc["preprocess", "max_rss_mb"] == 120
+    assert np.isclose(table["share"].sum(), 1.0)
+    assert report.read_benchmarks(tmp_path / "none") is None
+
+
+def test_read_rejected_and_levels_table(tmp_path):
+    from types import SimpleNamespace
+
+    assert report.read_rejected(tmp_path / "rejected.csv") is None
+    (tmp_path / "rejected.csv").write_text("scan_id,step,reason\ns9,preprocess,no nose <found>\n")
+    table = report.read_rejected(tmp_path / "rejected.csv")
+    assert table.to_dict("records") == [{"scan_id": "s9", "step": "preprocess",
+                                         "reason": "no nose <found>"}]
+    (tmp_path / "bad.csv").write_text("scan,why\ns9,x\n")
+    with pytest.raises(ReportError, match=r"bad.csv: missing columns \['scan_id', 'step'"):
+        report.read_rejected(tmp_path / "bad.csv")
+    (tmp_path / "empty.csv").write_text("")
+    assert report.read_rejected(tmp_path / "empty.csv").empty
+    lv = np.array([10.0, 20.0, 30.0])
+    old = [SimpleNamespace(levels=lv, attrs={"scan_id": "a"})]
+    assert report.levels_table(old) is None                   # no masks: older runs
+    faces = old + [SimpleNamespace(levels=lv, valid=np.array([True, True, False]),
+                                   attrs={"scan_id": "b"})]
+    lt = report.levels_table(faces)
+    assert lt.to_dict("records") == [
+        {"scan_id": "a", "levels_used": 3, "levels_total": 3, "missing": ""},
+        {"scan_id": "b", "levels_used": 2, "levels_total": 3, "missing": "30"}]
+
+
+def test_expression_table_from_summary_or_from_ranks():
+    scans = pd.DataFrame({"scan_id": ["a_n", "a_s", "b_n", "b_s", "a_f", "b_f"],
+                          "subject": list("aabbab"),
+                          "expression": ["neutral", "smile", "neutral", "smile", "frown",
+                                         "frown"]})
+    ranks = pd.DataFrame({"method": ["icp"] * 4, "scan_id": ["a_s", "b_s", "a_f", "b_f"],
+                          "rank": [1, 2, 1, 1]})
+    summary = {"icp": {"rank1": 0.75},
+               "paper": {"rank1": 0.5, "rank1_by_expression": {"smile": 1.0, "frown": 0.0}},
+               "provenance": {"config_sha256": "x"}}
+    t = report.expression_table(summary, ranks, scans)
+    got = {(r.method, r.expression): (r.rank1, r.n_probes) for r in t.itertuples()}
+    assert got[("icp", "smile")] == (0.5, 2) and got[("icp", "frown")] == (1.0, 2)
+    assert got[("paper", "smile")][0] == 1.0 and pd.isna(got[("paper", "smile")][1])
+    assert "provenance" not in set(t["method"])
+    assert report.expression_table({"icp": {"rank1": 1.0}}) is None
+
+
+def test_report_sections_when_present_and_when_absent(run, tmp_path):
+    tmp, summary, figs = run
+    by_expr = pd.DataFrame({"method": ["geodesic", "geodesic", "icp", "icp"],
+                            "expression": ["smile", "frown"] * 2, "rank1": [0.5, 1.0, 1.0, 1.0],
+                            "n_probes": [2, 2, 2, 2]})
+    rejected = pd.DataFrame({"scan_id": ["s05_smile"], "step": ["curves"],
+                             "reason": ["level 40 mm reaches the rim <x>"]})
+    levels = pd.DataFrame({"scan_id": ["s01_neutral", "s02_smile"], "levels_used": [3, 2],
+                           "levels_total": [3, 3], "missing": ["", "30"]})
+    timings = pd.DataFrame({"rule": ["preprocess", "preprocess", "report"],
+                            "job": ["p/a", "p/b", "r"], "s": [3.0, 5.0, 1.0],
+                            "cpu_time": [2.0, 4.0, 1.0], "max_rss": [100.0, 120.0, 50.0]})
+    record = {"facegeo_version": "0.1.0", "git": {"commit": "a" * 40, "dirty": False},
+              "python": "3.11.7", "packages": {"numpy": "2.4.6"}, "config_sha256": "c" * 64,
+              "n_inputs": 12, "inputs_sha256": "d" * 64}
+    text = report.render_report({**summary, "provenance": record}, {"curves": {"levels": 3}},
+                                figs, by_expression=by_expr, rejected=rejected, levels=levels,
+                                timings=timings, inputs_table="inputs_sha256.csv",
+                                run={"scans": 12, "subjects": 4})
+    order = [text.index(f'id="{i}"') for i in ("results", "by-expression", "figures", "failed",
+                                               "cost", "provenance", "config")]
+    assert order == sorted(order)
+    assert '<td class="name">provenance</td>' not in text     # not a method row
+    assert "0.500 <span class=\"note\">(1/2)</span>" in text
+    assert "Hardest expression" in text and "<b>smile</b>" in text
+    assert "1</b> scan(s) of 13 rejected (curves: 1)" in text
+    assert "reaches the rim &lt;x&gt;" in text                  # escaped
+    assert "1 of 2 scans use all 3 levels" in text and "2 / 3" in text
+    assert "3 jobs took 9 s" in text and "<b>preprocess</b> (89%" in text
+    assert "a" * 40 in text and "c" * 64 in text and "inputs_sha256.csv" in text
+    assert "commit aaaaaaaaaaaa" in text                       # in the subtitle too
+    # without the optional inputs: the sections say so instead of failing
+    bare = report.render_report(summary, {})
+    assert "records no rejections" in bare and "no per-level mask" in bare
+    assert 'id="cost"' not in bare and 'id="provenance"' not in bare
+    assert "<script" not in bare

@@ -398,3 +398,18 @@ def input_report_figures(wildcards):
 
 def report_captions(wildcards):
     return dict(FIGURE_CAPTIONS)
+
+
+def input_report_views(wildcards):
+    """What the report's 3D views show: the figure scan (canonical mesh and its curves) and
+    its subject's Karcher mean."""
+    scan = figure_scan()
+    return {"view_mesh": f"results/canonical/{scan}.ply",
+            "view_store": f"results/curves/{scan}.zarr",
+            "view_mean": input_figure_subject_mean(wildcards)}
+
+
+def params_benchmark_patterns(wildcards):
+    """Each rule's benchmark path pattern, so that the report credits every benchmark file to
+    its rule."""
+    return {r.name: str(r.benchmark) for r in workflow.rules if r.benchmark}

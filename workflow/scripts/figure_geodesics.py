@@ -8,8 +8,8 @@ from _helpers import geodesic_params, log_to, read_faces, step, weights
 log_to(snakemake)  # noqa: F821
 smk = snakemake  # noqa: F821
 
-from facegeo.face_space import deformation_field, face_mesh, geodesic, surfaces_along  # noqa: E402
-from facegeo.figures import deformation_figure, surfaces_figure  # noqa: E402
+from facegeo.face_space import deformation_field, geodesic  # noqa: E402
+from facegeo.figures import curve_surface, deformation_figure, surfaces_figure  # noqa: E402
 
 pairs = dict(smk.params.pairs)
 from facegeo.tolerances import CURVE_LOG_TOL  # noqa: E402
@@ -29,11 +29,14 @@ for kind, out in outputs.items():
         geo = geodesic(a, b, params=params)
         geos[kind] = geo
         d = geo.distance(w).total
-        surfaces_figure(surfaces_along(geo, times), Path(out), energy=geo.energy(w),
+        faces_t = [geo.at(float(t)) for t in times]
+        surfaces_figure([curve_surface(f.curve_points(), f.levels) for f in faces_t], Path(out),
+                        energy=geo.energy(w),
                         titles=[f"t = {t:.2f}" for t in times],
                         title=f"{label[kind]}: {a_id} to {b_id} (d = {d:.2f})")
 with step("deformation figure", f"scans {pairs['same'][0]} -> {pairs['same'][1]}"):
     geo = geos["same"]
-    magnitude = np.concatenate([[0.0], deformation_field(geo).ravel()])
-    deformation_figure(face_mesh(geo.a), magnitude, Path(smk.output.deformation_png),
+    verts, tris, magnitude = curve_surface(geo.a.curve_points(), geo.a.levels,
+                                           values=deformation_field(geo))
+    deformation_figure((verts, tris), magnitude, Path(smk.output.deformation_png),
                        title=f"Deformation {pairs['same'][0]} to {pairs['same'][1]}")

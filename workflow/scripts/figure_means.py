@@ -7,19 +7,24 @@ from _helpers import log_to, read_faces, step
 log_to(snakemake)  # noqa: F821
 smk = snakemake  # noqa: F821
 
-from facegeo.face_space import face_mesh  # noqa: E402
-from facegeo.figures import means_figure  # noqa: E402
+from facegeo.figures import curve_surface, means_figure  # noqa: E402
 from facegeo.store import read_face  # noqa: E402
+
+
+def surface(face):
+    """The face drawn as a smooth surface through its curves."""
+    return curve_surface(face.curve_points(), face.levels)
+
 
 members = list(smk.params.members)
 subject_mean = read_face(smk.input.subject_mean)
 with step("figure", "Karcher mean of one subject"):
     faces = read_faces(smk.input.faces, members)
-    means_figure([face_mesh(f) for f in faces], face_mesh(subject_mean),
+    means_figure([surface(f) for f in faces], surface(subject_mean),
                  Path(smk.output.subject_png), titles=members,
                  title=f"Karcher mean of subject {subject_mean.attrs.get('subject', '')}")
 with step("figure", "Karcher mean of all subjects"):
     means = [read_face(p) for p in smk.input.means]
-    means_figure([face_mesh(m) for m in means], face_mesh(read_face(smk.input.all_mean)),
+    means_figure([surface(m) for m in means], surface(read_face(smk.input.all_mean)),
                  Path(smk.output.all_png), titles=[m.attrs.get("subject", "") for m in means],
                  title="Karcher mean of the subjects' means")

@@ -40,6 +40,8 @@ if "karcher" in smk.input.keys():
 write_csv(smk.output.cmc, pd.concat(cmcs)[["method", "rank", "rate"]])
 write_csv(smk.output.roc, pd.concat(rocs)[["method", "threshold", "far", "vr"]])
 write_csv(smk.output.ranks, pd.concat(ranks)[["method", "scan_id", "subject", "rank"]])
-write_json(smk.output.summary, summary)
+from facegeo.provenance import with_provenance  # noqa: E402
+
+write_json(smk.output.summary, with_provenance(summary, smk.config, scans))
 for method, s in summary.items():
     print(method, s)

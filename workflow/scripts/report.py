@@ -1,17 +1,96 @@
-"""report: results/report.html, self-contained, headline numbers first."""
+"""report: results/report.html (self-contained) and results/inputs_sha256.csv beside it."""
 
 import json
 from pathlib import Path
 
-from _helpers import log_to, step
+import numpy as np
+import pandas as pd
+from _helpers import geodesic_params, log_to, read_faces, step, weights, write_csv
 
 log_to(snakemake)  # noqa: F821
 smk = snakemake  # noqa: F821
 
-from facegeo.report import write_report  # noqa: E402
+from facegeo import view3d  # noqa: E402
+from facegeo.face_space import geodesic  # noqa: E402
+from facegeo.figures import curve_surface  # noqa: E402
+from facegeo.io import read_mesh  # noqa: E402
+from facegeo.provenance import input_hashes, inputs_digest, provenance, split_summary  # noqa: E402
+from facegeo.report import (expression_table, levels_table, read_benchmarks,  # noqa: E402
+                            read_rejected, write_report)
+from facegeo.store import read_face  # noqa: E402
+from facegeo.tolerances import CURVE_LOG_TOL  # noqa: E402
 
+#: Times shown by the geodesic view's slider, and the view's mesh refinement.
+VIEW_TIMES = np.linspace(0.0, 1.0, 11)
+VIEW_REFINE = 2
+
+config = dict(smk.params.config)
 summary = json.loads(Path(smk.input.summary).read_text())
+methods, record = split_summary(summary)
+scans = pd.read_csv(smk.input.scans, dtype=str, keep_default_na=False)
+ranks = pd.read_csv(smk.input.ranks, dtype={"scan_id": str, "subject": str, "method": str})
+
+with step("report", "input scan hashes"):
+    hashes = input_hashes(scans)
+    write_csv(smk.output.inputs, hashes)
+note = None
+if record is None:  # a summary written before provenance was recorded
+    record = provenance(config, scans)
+elif record.get("inputs_sha256") not in (None, inputs_digest(hashes)):
+    note = ("The input scans' digest differs from the one recorded in summary.json: a scan "
+            "changed after the recognition step ran.")
+
 captions = dict(smk.params.captions)
 figures = [(p, captions.get(p, Path(p).stem)) for p in smk.input.figures]
+for path, caption in dict(smk.params.optional_figures).items():
+    if Path(path).is_file() and path not in captions:
+        figures.append((path, caption))
+
+
+def surface(face):
+    return curve_surface(face.curve_points(), face.levels, refine=VIEW_REFINE)
+
+
+views = []
+with step("report", "3D views"):
+    face = read_face(smk.input.view_store)
+    scan_id = face.attrs.get("scan_id", Path(smk.input.view_store).stem)
+    views.append((f"Scan {scan_id} and its level curves",
+                  f"The pre-processed scan in its canonical frame with its {len(face.levels)} "
+                  "level curves of the surface distance from the nose tip (colour: level).",
+                  view3d.scan_view(read_mesh(smk.input.view_mesh), face.points, face.levels,
+                                   title=f"{scan_id}: level curves")))
+    pairs = dict(smk.params.pairs)
+    kind = "same" if "same" in pairs else next(iter(pairs), None)
+    if kind is not None:
+        a_id, b_id = pairs[kind]
+        a, b = read_faces(smk.input.faces, [a_id, b_id])
+        geo = geodesic(a, b, params=geodesic_params(smk.params.geodesic, tol=CURVE_LOG_TOL))
+        d = geo.distance(weights(smk.params.weights)).total
+        views.append((f"Geodesic from {a_id} to {b_id}",
+                      f"The geodesic path in the face space (distance {d:.3f}); the slider "
+                      "moves along it, t = 0 is the first scan and t = 1 the second.",
+                      view3d.geodesic_view([surface(geo.at(float(t))) for t in VIEW_TIMES],
+                                           VIEW_TIMES, title=f"{a_id} → {b_id}")))
+    members = list(smk.params.members)
+    mean = read_face(smk.input.view_mean)
+    subject = mean.attrs.get("subject", "")
+    views.append((f"Karcher mean of subject {subject}",
+                  f"The Karcher mean (blue) of the subject's {len(members)} scans, beside them.",
+                  view3d.means_view([surface(f) for f in read_faces(smk.input.faces, members)],
+                                    surface(mean), titles=members,
+                                    title=f"subject {subject}: samples and mean")))
+
+with step("report", "what failed and what it cost"):
+    rejected = read_rejected(smk.params.rejected)
+    levels = levels_table(read_faces(smk.input.faces))
+    timings = read_benchmarks("benchmarks", dict(smk.params.benchmarks), root=".")
+    by_expression = expression_table(methods, ranks, scans)
+
+run = {"scans": len(scans), "subjects": scans["subject"].nunique(),
+       "expressions": scans["expression"].nunique()}
 with step("report", str(smk.output.html)):
-    write_report(smk.output.html, summary, dict(smk.params.config), figures)
+    write_report(smk.output.html, methods, config, figures, by_expression=by_expression,
+                 views=views, rejected=rejected, levels=levels, timings=timings,
+                 provenance=record, inputs_table=Path(smk.output.inputs).name,
+                 inputs_note=note, run=run)

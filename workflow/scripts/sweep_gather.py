@@ -10,11 +10,12 @@ log_to(snakemake)  # noqa: F821
 smk = snakemake  # noqa: F821
 
 from facegeo.figures import sweep_figure  # noqa: E402
+from facegeo.provenance import split_summary  # noqa: E402
 
 rows = []
 for pattern, path in zip(smk.params.patterns, smk.input.summaries):
     values = dict(part.split("~", 1) for part in pattern.split("/"))
-    for method, s in json.loads(Path(path).read_text()).items():
+    for method, s in split_summary(json.loads(Path(path).read_text()))[0].items():
         rows.append({**values, "method": method,
                      **{k: v for k, v in s.items() if not isinstance(v, (str, dict, list))}})
 table = pd.DataFrame(rows)
