@@ -265,7 +265,7 @@ def draw_mesh(ax, mesh, values: np.ndarray | None = None, view=None, cmap: str =
 
 def curve_surface(points: np.ndarray, levels: np.ndarray | None = None, refine: int = 3,
                   tip: np.ndarray | None = None, values: np.ndarray | None = None,
-                  tip_value: float = 0.0):
+                  tip_value: float = 0.0, valid: np.ndarray | None = None):
     """A smooth triangulated surface through a face's level curves, for drawing.
 
     Each sample index is interpolated across levels by a cubic spline in ``lambda`` that
@@ -287,6 +287,9 @@ def curve_surface(points: np.ndarray, levels: np.ndarray | None = None, refine: 
     values : (K, N) float, optional
         A value at each curve sample (e.g. a deformation magnitude), interpolated like the
         points; `tip_value` at the tip.
+    valid : (K,) bool, optional
+        Levels to use (``Face.valid``); the others (placeholders of missing levels) are left
+        out, and K below counts only the valid ones.
 
     Returns
     -------
@@ -308,6 +311,18 @@ def curve_surface(points: np.ndarray, levels: np.ndarray | None = None, refine: 
         raise ReportError(f"curve surface: refine must be >= 1, got {refine}")
     k_levels, n = pts.shape[:2]
     lam = np.arange(1.0, k_levels + 1) if levels is None else np.asarray(levels, np.float64)
+    if valid is not None:
+        keep = np.asarray(valid, dtype=bool)
+        if keep.shape != (k_levels,) or not keep.any():
+            raise ReportError(f"curve surface: valid must be ({k_levels},) bool with at least "
+                              "one True")
+        if lam.shape != (k_levels,):
+            raise ReportError(f"curve surface: levels must be {k_levels} values")
+        pts, lam = pts[keep], lam[keep]
+        if values is not None:
+            values = np.asarray(values, dtype=np.float64)[keep] \
+                if np.shape(values)[:1] == (k_levels,) else values
+        k_levels = len(lam)
     if lam.shape != (k_levels,) or not np.all(np.diff(np.concatenate([[0.0], lam])) > 0):
         raise ReportError(f"curve surface: levels must be {k_levels} increasing positive "
                           "values")

@@ -373,3 +373,15 @@ def test_report_sections_when_present_and_when_absent(run, tmp_path):
     assert "records no rejections" in bare and "no per-level mask" in bare
     assert 'id="cost"' not in bare and 'id="provenance"' not in bare
     assert "<script" not in bare
+
+
+def test_curve_surface_leaves_out_invalid_levels():
+    pts, lam = revolution_curves()
+    valid = np.ones(len(lam), dtype=bool)
+    valid[[2, 5]] = False
+    v, t = figures.curve_surface(pts, lam, refine=2, valid=valid)
+    w, u = figures.curve_surface(pts[valid], lam[valid], refine=2)
+    np.testing.assert_array_equal(v, w)
+    np.testing.assert_array_equal(t, u)
+    with pytest.raises(ReportError, match="at least one True"):
+        figures.curve_surface(pts, lam, valid=np.zeros(len(lam), bool))

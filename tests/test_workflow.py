@@ -73,6 +73,24 @@ def test_smoke_workflow(tmp_path):
                        text=True, timeout=900, env=env)
     assert r.returncode == 0, r.stdout + r.stderr
     assert "smoke: OK" in r.stdout
+    # the run's report, as a reader opens it: in headless Chromium (skipped without one)
+    from facegeo import browser
+
+    report = tmp_path / "results" / "report.html"
+    assert report.stat().st_size < 15e6
+    if browser.find_browser() is None:
+        pytest.skip("smoke run OK; no Chromium-like browser on PATH to open its report")
+    check = browser.check_page(report)
+    out = ROOT / "results" / "browser"
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "smoke_report.png").write_bytes(check.screenshot)
+    for view, shot in check.views.items():
+        (out / f"smoke_{view}.png").write_bytes(shot["png"])
+    assert check.errors == [] and check.external_requests == [], check.errors
+    assert sorted(check.drawn) == ["view0", "view1", "view2"] == sorted(check.views)
+    for view, shot in check.views.items():
+        fraction, shades = browser.drawn_fraction(shot["png"])
+        assert fraction > 0.03 and shades > 40, (view, fraction, shades)
 
 
 def test_slurm_profile_dryrun(tmp_path):

@@ -30,13 +30,15 @@ for kind, out in outputs.items():
         geos[kind] = geo
         d = geo.distance(w).total
         faces_t = [geo.at(float(t)) for t in times]
-        surfaces_figure([curve_surface(f.curve_points(), f.levels) for f in faces_t], Path(out),
+        surfaces_figure([curve_surface(f.curve_points(), f.levels, valid=getattr(f, "valid", None))
+                         for f in faces_t], Path(out),
                         energy=geo.energy(w),
                         titles=[f"t = {t:.2f}" for t in times],
                         title=f"{label[kind]}: {a_id} to {b_id} (d = {d:.2f})")
 with step("deformation figure", f"scans {pairs['same'][0]} -> {pairs['same'][1]}"):
     geo = geos["same"]
     verts, tris, magnitude = curve_surface(geo.a.curve_points(), geo.a.levels,
-                                           values=deformation_field(geo))
+                                           values=deformation_field(geo),
+                                           valid=getattr(geo.a, "valid", None))
     deformation_figure((verts, tris), magnitude, Path(smk.output.deformation_png),
                        title=f"Deformation {pairs['same'][0]} to {pairs['same'][1]}")

@@ -13,7 +13,7 @@ from facegeo.store import read_face  # noqa: E402
 
 def surface(face):
     """The face drawn as a smooth surface through its curves."""
-    return curve_surface(face.curve_points(), face.levels)
+    return curve_surface(face.curve_points(), face.levels, valid=getattr(face, "valid", None))
 
 
 members = list(smk.params.members)

@@ -48,7 +48,8 @@ for path, caption in dict(smk.params.optional_figures).items():
 
 
 def surface(face):
-    return curve_surface(face.curve_points(), face.levels, refine=VIEW_REFINE)
+    return curve_surface(face.curve_points(), face.levels, refine=VIEW_REFINE,
+                         valid=getattr(face, "valid", None))
 
 
 views = []
