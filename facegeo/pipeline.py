@@ -28,13 +28,67 @@ from facegeo.mesh import Mesh
 from facegeo.preprocess import PreprocessOptions, preprocess
 from facegeo.store import sha256_file, write_face
 from facegeo.surface_distance import METHODS, SurfaceDistance
+from facegeo.units import resolve_units
 
 __all__ = ["CurveOptions", "CanonicalScan", "ScanResult", "canonicalise", "face_from_canonical",
-           "scan_attrs", "scan_to_face", "process_scan"]
+           "scan_attrs", "scan_to_face", "process_scan", "choose_max_level", "default_min_levels"]
 
 #: Default maximum level `L`, mm. Synthetic and ICT faces, after hole filling, allow about
 #: 95 to 130 mm (the outer rim); 80 mm covers the nose, eyes, cheeks, mouth and chin.
 DEFAULT_MAX_LEVEL = 80.0
+
+
+#: ``max_level: auto`` takes the largest `L` that at least this fraction of scans reach.
+DEFAULT_AUTO_COVERAGE = 0.95
+
+
+def default_min_levels(n_levels: int) -> int:
+    """``curves.min_levels: null``: half of the `K` levels (rounded up)."""
+    return max(1, -(-int(n_levels) // 2))
+
+
+def choose_max_level(per_scan: dict[str, float], requested: float | str,
+                     coverage: float = DEFAULT_AUTO_COVERAGE) -> dict[str, Any]:
+    """One `L` for a data set, from each scan's largest valid level.
+
+    Parameters
+    ----------
+    per_scan : dict of scan id to float, mm
+        Each scan's largest valid level (``safety`` times its critical level).
+    requested : float (mm) or "auto"
+        A number is used as given (scans that do not reach it keep fewer levels); ``"auto"``
+        takes the largest `L` that at least `coverage` of the scans reach: with the levels
+        sorted ascending ``a_0 <= ... <= a_{n-1}``, ``L = a_j`` with ``j = n - ceil(coverage
+        n)`` (so one odd scan cannot cut every face short; with ``coverage = 1`` it is the
+        minimum, the old rule).
+    coverage : float in (0, 1]
+
+    Returns
+    -------
+    dict
+        ``max_level`` (mm, None when there are no scans and `requested` is "auto"),
+        ``auto``, ``coverage``, ``rule``, ``n_scans``, ``n_reaching``, ``short_scans`` (ids
+        whose largest valid level is below `L`, ascending by level), ``per_scan``.
+    """
+    if not 0 < coverage <= 1:
+        raise ConfigError(f"curves.auto_coverage must lie in (0, 1], got {coverage!r}")
+    levels = sorted((float(v), k) for k, v in per_scan.items())
+    n = len(levels)
+    auto = requested == "auto"
+    if auto:
+        if n == 0:
+            level = None
+        else:
+            j = n - int(np.ceil(coverage * n - 1e-9))
+            level = levels[max(j, 0)][0]
+        rule = (f"auto: the largest L that at least {100 * coverage:g}% of the scans reach")
+    else:
+        level = float(requested)
+        rule = "configured"
+    short = [k for v, k in levels if level is not None and v < level]
+    return {"max_level": level, "auto": auto, "coverage": float(coverage), "rule": rule,
+            "n_scans": n, "n_reaching": n - len(short), "short_scans": short,
+            "per_scan": dict(per_scan)}
 
 
 @dataclass(frozen=True)
@@ -56,6 +110,11 @@ class CurveOptions:
         Curve-extraction method.
     strip_half_width : float, mm, optional
         Half-width `delta` of the strip method.
+    min_levels : int, optional
+        ``None`` (strict): every level up to `L` must be a closed curve, else
+        `LevelCurveError`. An integer: levels beyond where the scan's curves break (an
+        unfillable hole, a scan cut short) are missing (``Face.valid``), and a scan with
+        fewer valid levels raises `LevelCurveError`.
     """
 
     n_levels: int = DEFAULT_N_LEVELS
@@ -64,6 +123,7 @@ class CurveOptions:
     distance: str = "heat"
     extraction: str = "isoline"
     strip_half_width: float | None = None
+    min_levels: int | None = None
 
     def validate(self, name: str = "curve options") -> None:
         """Raise `ConfigError` naming the offending option."""
@@ -77,6 +137,11 @@ class CurveOptions:
                     or self.max_level <= 0:
                 raise ConfigError(f"{name}: max_level must be a positive number of mm or "
                                   f"'auto', got {self.max_level!r}")
+        if self.min_levels is not None and (
+                not isinstance(self.min_levels, (int, np.integer)) or isinstance(self.min_levels, bool)
+                or not 1 <= self.min_levels <= self.n_levels):
+            raise ConfigError(f"{name}: min_levels must be null or an integer in [1, n_levels = "
+                              f"{self.n_levels}], got {self.min_levels!r}")
         if self.distance not in METHODS:
             raise ConfigError(f"{name}: distance must be one of {', '.join(METHODS)}, "
                               f"got {self.distance!r}")
@@ -207,7 +272,8 @@ def face_from_canonical(scan: CanonicalScan, options: CurveOptions,
     try:
         face = extract_curves(scan.mesh, scan.distance, level, n_levels=options.n_levels,
                               n_samples=options.n_samples, method=options.extraction,
-                              strip_half_width=options.strip_half_width)
+                              strip_half_width=options.strip_half_width,
+                              min_levels=options.min_levels)
     except FacegeoError as exc:
         raise _step(scan.mesh.name, "curves", exc) from exc
     face.attrs = {
@@ -273,7 +339,7 @@ def process_scan(path: str | os.PathLike, out: str | os.PathLike, *,
                  expression: str | None = None, nose_tip: np.ndarray | None = None,
                  preprocess_options: PreprocessOptions | None = None,
                  curve_options: CurveOptions | None = None,
-                 mesh_out: str | os.PathLike | None = None) -> ScanResult:
+                 mesh_out: str | os.PathLike | None = None, units: str = "mm") -> ScanResult:
     """Read a scan file, extract its curves and write the Zarr store `out` (atomically).
 
     Parameters
@@ -289,6 +355,10 @@ def process_scan(path: str | os.PathLike, out: str | os.PathLike, *,
     preprocess_options, curve_options : optional
     mesh_out : path-like, optional
         Also write the pre-processed surface in the canonical frame as PLY.
+    units : {"mm", "cm", "m", "auto"}
+        The scan file's units (`facegeo.units.resolve_units`); the store's ``units``
+        attribute records the factor to mm. `nose_tip` is in the file's units too. The
+        ``frame`` attribute maps the scan, converted to mm, to the canonical frame.
 
     Returns
     -------
@@ -296,9 +366,16 @@ def process_scan(path: str | os.PathLike, out: str | os.PathLike, *,
     """
     path = Path(path)
     mesh = read_mesh(path)
+    try:
+        mesh, unit_info = resolve_units(mesh, units)
+    except FacegeoError as exc:
+        raise _step(mesh.name, "units", exc) from exc
+    if nose_tip is not None:
+        nose_tip = np.asarray(nose_tip, dtype=np.float64) * unit_info["factor"]
     result = scan_to_face(mesh, preprocess_options=preprocess_options,
                           curve_options=curve_options, nose_tip=nose_tip)
     attrs = scan_attrs(path, scan_id, subject, expression)
+    attrs["units"] = unit_info
     attrs.update(result.face.attrs)
     result.face.attrs = attrs
     if mesh_out is not None:

@@ -10,7 +10,7 @@ nothing is fetched when it opens. In order, it holds
    geodesic with a slider over ``t``, a Karcher mean beside its samples;
 3. **Figures**: the static figures with their captions;
 4. **What failed**: the rejected scans (``results/rejected.csv``) and the levels used per scan
-   (where the curve stores carry a per-level ``valid`` mask);
+   (``results/levels.csv``, or the curve stores' per-level ``valid`` masks);
 5. **What it cost**: time per workflow rule from the rules' ``benchmark:`` files (jobs, sum,
    median per job, CPU time, peak memory);
 6. **Provenance**: facegeo version and git commit, Python and key package versions, the
@@ -20,7 +20,7 @@ nothing is fetched when it opens. In order, it holds
 
 Every section but the first is optional, so a report can be made of any run, also of runs
 made before a section existed. The readers (`read_benchmarks`, `read_rejected`,
-`levels_table`, `expression_table`) turn a run's files into the tables.
+`read_levels`, `levels_table`, `expression_table`) turn a run's files into the tables.
 """
 
 from __future__ import annotations
@@ -46,6 +46,10 @@ from facegeo.provenance import PROVENANCE_KEY
 #: prefix (``vr_at_far_<target>``).
 COUNT_COLUMNS = (("n_gallery", "gallery"), ("n_probes", "probes"), ("n_pairs", "pairs"),
                  ("n_genuine", "genuine pairs"), ("n_impostor", "impostor pairs"))
+
+#: Rates with the rejected scans counted as errors, where summary.json has them.
+REJECTION_COLUMNS = (("failure_to_acquire", "failure to acquire"),
+                     ("rank1_rejected_as_misses", "rank-1, rejected = miss"))
 
 #: Columns of results/rejected.csv.
 REJECTED_COLUMNS = ("scan_id", "step", "reason")
@@ -110,6 +114,9 @@ def headline_rows(summary: Mapping[str, Mapping[str, Any]]) -> tuple[list[str], 
     vr_keys = sorted({k for m in summary.values() for k in m if k.startswith("vr_at_far_")})
     heads = ["method", "rank-1", "EER"] + [f"VR at FAR {k[len('vr_at_far_'):]}" for k in vr_keys]
     keys = ["rank1", "eer", *vr_keys]
+    extra = [(k, h) for k, h in REJECTION_COLUMNS if any(k in m for m in summary.values())]
+    heads += [h for _, h in extra]
+    keys += [k for k, _ in extra]
     counts = [(k, h) for k, h in COUNT_COLUMNS if any(k in m for m in summary.values())]
     heads += [h for _, h in counts]
     keys += [k for k, _ in counts]
@@ -222,6 +229,45 @@ def levels_table(faces: Sequence) -> pd.DataFrame | None:
     if not any_mask:
         return None
     return pd.DataFrame(rows, columns=["scan_id", "levels_used", "levels_total", "missing"])
+
+
+#: Columns of results/levels.csv (written by the workflow's `accepted` step).
+LEVELS_COLUMNS = ("scan_id", "n_levels", "valid_levels")
+
+
+def read_levels(path: str | os.PathLike) -> pd.DataFrame | None:
+    """results/levels.csv as the levels-used table of `levels_table`, or None if absent.
+
+    The file has ``scan_id, n_levels, valid_levels`` and optionally ``valid_up_to_mm``,
+    ``missing_reason``; the result has ``scan_id, levels_used, levels_total, missing`` (the
+    reason the first missing level is missing).
+
+    Raises
+    ------
+    ReportError
+        If the file exists but lacks a column or holds non-integer counts.
+    """
+    path = Path(path)
+    if not path.is_file():
+        return None
+    try:
+        table = pd.read_csv(path, dtype={"scan_id": str}, keep_default_na=False)
+    except pd.errors.EmptyDataError:
+        return pd.DataFrame(columns=["scan_id", "levels_used", "levels_total", "missing"])
+    except (OSError, pd.errors.ParserError) as exc:
+        raise ReportError(f"{path}: cannot read the levels per scan: {exc}") from None
+    missing = [c for c in LEVELS_COLUMNS if c not in table.columns]
+    if missing:
+        raise ReportError(f"{path}: missing columns {missing} (expected {list(LEVELS_COLUMNS)})")
+    try:
+        used = table["valid_levels"].astype(int)
+        total = table["n_levels"].astype(int)
+    except (ValueError, TypeError):
+        raise ReportError(f"{path}: n_levels and valid_levels must be integers") from None
+    reason = table["missing_reason"].astype(str) if "missing_reason" in table.columns else ""
+    return pd.DataFrame({"scan_id": table["scan_id"].astype(str), "levels_used": used,
+                         "levels_total": total,
+                         "missing": np.where(used < total, reason, "")})
 
 
 def _pattern_regex(pattern: str) -> re.Pattern:
@@ -363,7 +409,7 @@ def _failed_section(rejected: pd.DataFrame | None, levels: pd.DataFrame | None,
     elif rejected.empty:
         parts.append("<p>No scan was rejected.</p>")
     else:
-        of = f" of {n_scans + len(rejected)}" if n_scans is not None else ""
+        of = f" of {n_scans}" if n_scans is not None else ""
         by_step = rejected.groupby("step", sort=False).size()
         steps = ", ".join(f"{html.escape(str(s))}: {n}" for s, n in by_step.items())
         parts.append(f"<p><b>{len(rejected)}</b> scan(s){of} rejected ({steps}).</p>")
@@ -381,7 +427,7 @@ def _failed_section(rejected: pd.DataFrame | None, levels: pd.DataFrame | None,
         parts.append(f"<p>{len(levels) - len(short)} of {len(levels)} scans use all {total} "
                      f"levels; {len(short)} use fewer.</p>")
         if len(short):
-            parts.append(_table(["scan", "levels used", "unused levels (mm)"],
+            parts.append(_table(["scan", "levels used", "missing levels"],
                                 [[html.escape(r.scan_id), f"{r.levels_used} / {r.levels_total}",
                                   html.escape(r.missing)]
                                  for r in short.itertuples(index=False)], "levels", cls="text"))
@@ -600,7 +646,8 @@ def write_report(path: str | os.PathLike, summary: Mapping[str, Any],
         - ``provenance``: mapping from `facegeo.provenance.provenance`;
         - ``inputs_table``: name of the per-scan SHA-256 table beside the report;
         - ``inputs_note``: a warning shown under the provenance (e.g. inputs changed);
-        - ``run``: mapping shown in the subtitle, e.g. ``{"scans": 60, "subjects": 10}``.
+        - ``run``: mapping shown in the subtitle, e.g. ``{"scans": 60, "subjects": 10}``
+          (``scans``: every input scan, rejected ones included).
 
     Returns
     -------

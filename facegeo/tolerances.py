@@ -52,6 +52,9 @@ NOSE_REFINE_RADIUS = 6.0
 
 #: Symmetry plane: the face within this distance (mm) of the tip is mirrored and registered.
 SYMMETRY_RADIUS = 70.0
+#: At most this many mirrored points drive the symmetry-plane ICP (every k-th vertex within
+#: `SYMMETRY_RADIUS`); the target keeps all of them.
+SYMMETRY_ICP_POINTS = 1000
 
 #: Nose tip: radius (mm) of the quadric fit whose smaller principal curvature tells the nose
 #: (a cap) from the lips and the chin (ridges, broader caps).
@@ -91,3 +94,9 @@ CURVE_LOG_TOL = 1e-10
 #: by more than this fraction of its initial value; otherwise the figure says that the path
 #: converged at the initial path (a flat line on a 1e-7 axis tells a reader nothing).
 ENERGY_PLOT_MIN_REL_CHANGE = 1e-3
+
+#: Units "auto": a face scan's extent (its largest robust principal extent: the 1st-99th
+#: percentile range of the vertices along their principal axes) must fall in this range, mm,
+#: once converted. Faces span about 120-250 mm; the range leaves room for a neck or some hair,
+#: and is narrower than a factor of 10, so at most one of mm / cm / m fits.
+FACE_EXTENT_RANGE_MM = (80.0, 500.0)

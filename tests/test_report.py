@@ -362,7 +362,7 @@ def test_report_sections_when_present_and_when_absent(run, tmp_path):
     assert '<td class="name">provenance</td>' not in text     # not a method row
     assert "0.500 <span class=\"note\">(1/2)</span>" in text
     assert "Hardest expression" in text and "<b>smile</b>" in text
-    assert "1</b> scan(s) of 13 rejected (curves: 1)" in text
+    assert "1</b> scan(s) of 12 rejected (curves: 1)" in text
     assert "reaches the rim &lt;x&gt;" in text                  # escaped
     assert "1 of 2 scans use all 3 levels" in text and "2 / 3" in text
     assert "3 jobs took 9 s" in text and "<b>preprocess</b> (89%" in text
@@ -385,3 +385,19 @@ def test_curve_surface_leaves_out_invalid_levels():
     np.testing.assert_array_equal(t, u)
     with pytest.raises(ReportError, match="at least one True"):
         figures.curve_surface(pts, lam, valid=np.zeros(len(lam), bool))
+
+
+def test_read_levels(tmp_path):
+    assert report.read_levels(tmp_path / "levels.csv") is None
+    (tmp_path / "levels.csv").write_text(
+        "scan_id,n_levels,valid_levels,max_level_mm,valid_up_to_mm,missing_reason\n"
+        "a,3,3,30.0,30.0,\n"
+        "b,3,2,30.0,20.0,level 3 (30.000 mm) and beyond: reaches the rim\n")
+    lt = report.read_levels(tmp_path / "levels.csv")
+    assert lt.to_dict("records") == [
+        {"scan_id": "a", "levels_used": 3, "levels_total": 3, "missing": ""},
+        {"scan_id": "b", "levels_used": 2, "levels_total": 3,
+         "missing": "level 3 (30.000 mm) and beyond: reaches the rim"}]
+    (tmp_path / "bad.csv").write_text("scan_id,n_levels\na,3\n")
+    with pytest.raises(ReportError, match=r"bad.csv: missing columns \['valid_levels'\]"):
+        report.read_levels(tmp_path / "bad.csv")

@@ -1,7 +1,7 @@
 # The self-contained HTML report: headline numbers and rank-1 per expression first, faces in
 # 3D (a scan with its curves, a geodesic with a slider, a Karcher mean beside its samples),
 # the figures, what failed and what it cost, provenance, and the config used (collapsed).
-# Beside it, results/inputs_sha256.csv: every input scan's SHA-256.
+# Beside it, results/inputs_sha256.csv: every input scan's SHA-256 (rejected ones included).
 
 
 rule report:
@@ -12,6 +12,8 @@ rule report:
         scans="results/data/scans.csv",
         ranks="results/recognition/ranks.csv",
         faces="results/faces.zarr",
+        rejected="results/rejected.csv",
+        levels="results/levels.csv",
     output:
         html="results/report.html",
         inputs="results/inputs_sha256.csv",
@@ -23,7 +25,6 @@ rule report:
         weights=config["distance"]["weights"],
         geodesic=config["geodesic"],
         benchmarks=params_benchmark_patterns,
-        rejected="results/rejected.csv",
         optional_figures={"results/figures/metric_weights.png":
                           "Fitted metric weights (the learnt face metric)."},
     log:

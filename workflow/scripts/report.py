@@ -16,7 +16,7 @@ from facegeo.figures import curve_surface  # noqa: E402
 from facegeo.io import read_mesh  # noqa: E402
 from facegeo.provenance import input_hashes, inputs_digest, provenance, split_summary  # noqa: E402
 from facegeo.report import (expression_table, levels_table, read_benchmarks,  # noqa: E402
-                            read_rejected, write_report)
+                            read_levels, read_rejected, write_report)
 from facegeo.store import read_face  # noqa: E402
 from facegeo.tolerances import CURVE_LOG_TOL  # noqa: E402
 
@@ -83,8 +83,10 @@ with step("report", "3D views"):
                                     title=f"subject {subject}: samples and mean")))
 
 with step("report", "what failed and what it cost"):
-    rejected = read_rejected(smk.params.rejected)
-    levels = levels_table(read_faces(smk.input.faces))
+    rejected = read_rejected(smk.input.rejected)
+    levels = read_levels(smk.input.levels)
+    if levels is None:  # a run made before levels.csv: the stores' masks
+        levels = levels_table(read_faces(smk.input.faces))
     timings = read_benchmarks("benchmarks", dict(smk.params.benchmarks), root=".")
     by_expression = expression_table(methods, ranks, scans)
 
