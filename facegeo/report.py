@@ -45,11 +45,11 @@ from facegeo.provenance import PROVENANCE_KEY
 #: Columns of the headline table, in order, with their headings; the VR column is found by
 #: prefix (``vr_at_far_<target>``).
 COUNT_COLUMNS = (("n_gallery", "gallery"), ("n_probes", "probes"), ("n_pairs", "pairs"),
-                 ("n_genuine", "genuine pairs"), ("n_impostor", "impostor pairs"))
+                 ("n_genuine", "genuine"), ("n_impostor", "impostor"))
 
 #: Rates with the rejected scans counted as errors, where summary.json has them.
-REJECTION_COLUMNS = (("failure_to_acquire", "failure to acquire"),
-                     ("rank1_rejected_as_misses", "rank-1, rejected = miss"))
+REJECTION_COLUMNS = (("failure_to_acquire", "FTA"),
+                     ("rank1_rejected_as_misses", "rank-1 (FTA = miss)"))
 
 #: Columns of results/rejected.csv.
 REJECTED_COLUMNS = ("scan_id", "step", "reason")
@@ -111,7 +111,8 @@ def headline_rows(summary: Mapping[str, Mapping[str, Any]]) -> tuple[list[str], 
     for name, metrics in summary.items():
         if not isinstance(metrics, Mapping):
             raise ReportError(f"report: summary entry {name!r} is not a mapping")
-    vr_keys = sorted({k for m in summary.values() for k in m if k.startswith("vr_at_far_")})
+    vr_keys = sorted({k for m in summary.values() for k in m
+                      if re.fullmatch(r"vr_at_far_[0-9.eE+-]+", k)})
     heads = ["method", "rank-1", "EER"] + [f"VR at FAR {k[len('vr_at_far_'):]}" for k in vr_keys]
     keys = ["rank1", "eer", *vr_keys]
     extra = [(k, h) for k, h in REJECTION_COLUMNS if any(k in m for m in summary.values())]
@@ -573,7 +574,9 @@ def render_report(summary: Mapping[str, Any], config: Mapping[str, Any], figures
               '<h2 id="results">Results</h2>',
               '<p class="note">Rank-1 and VR are fractions (higher is better), EER a fraction '
               "(lower is better); distances are dissimilarities. Identification: one gallery "
-              "scan per subject, every other scan a probe; verification: all pairs.</p>",
+              "scan per subject, every other scan a probe; verification: all pairs. FTA: "
+              "failure to acquire, the share of scans rejected before recognition; "
+              "rank-1 (FTA = miss) counts their probes as misses.</p>",
               _table(heads, rows, "headline")]
     for note in notes:
         parts.append(f"<p>{html.escape(note)}</p>")

@@ -401,3 +401,12 @@ def test_read_levels(tmp_path):
     (tmp_path / "bad.csv").write_text("scan_id,n_levels\na,3\n")
     with pytest.raises(ReportError, match=r"bad.csv: missing columns \['valid_levels'\]"):
         report.read_levels(tmp_path / "bad.csv")
+
+
+def test_headline_rejection_columns_and_vr_column_by_exact_key():
+    heads, rows = headline_rows({"icp": {"rank1": 0.9, "eer": 0.1, "vr_at_far_0.001": 0.8,
+                                         "vr_at_far_0.001_rejected_as_misses": 0.7,
+                                         "failure_to_acquire": 0.05,
+                                         "rank1_rejected_as_misses": 0.85}})
+    assert heads == ["method", "rank-1", "EER", "VR at FAR 0.001", "FTA", "rank-1 (FTA = miss)"]
+    assert rows == [["icp", "0.9000", "0.1000", "0.8000", "0.0500", "0.8500"]]
