@@ -130,13 +130,32 @@ def headline_rows(summary: Mapping[str, Mapping[str, Any]]) -> tuple[list[str], 
 # --------------------------------------------------------------------------- readers
 
 
+def _probe_counts(ranks: pd.DataFrame, scans: pd.DataFrame) -> pd.DataFrame:
+    """Probes and rank-1 hits per (method, expression) from ranks.csv and the scan table."""
+    for name, frame, cols in (("ranks", ranks, ("method", "scan_id", "rank")),
+                              ("scans", scans, ("scan_id", "expression"))):
+        missing = [c for c in cols if c not in frame.columns]
+        if missing:
+            raise ReportError(f"rank-1 by expression: {name} lacks columns {missing}")
+    expression = dict(zip(scans["scan_id"].astype(str), scans["expression"].astype(str)))
+    ids = ranks["scan_id"].astype(str)
+    unknown = sorted(set(ids) - set(expression))
+    if unknown:
+        raise ReportError(f"rank-1 by expression: probe {unknown[0]!r} is not in the scan "
+                          "table")
+    table = pd.DataFrame({"method": ranks["method"].astype(str).to_numpy(),
+                          "expression": ids.map(expression).to_numpy(),
+                          "hit": ranks["rank"].to_numpy() == 1})
+    return table.groupby(["method", "expression"], sort=False)["hit"].agg(["size", "mean"])
+
+
 def expression_table(summary: Mapping[str, Any], ranks: pd.DataFrame | None = None,
                      scans: pd.DataFrame | None = None) -> pd.DataFrame | None:
     """Rank-1 per probe expression and method.
 
-    Taken from the methods' ``rank1_by_expression`` in summary.json where present (a mapping
-    expression -> rate, or -> ``{"rank1", "n_probes"}``), else computed from ranks.csv and the
-    scan table (`facegeo.recognition.rank1_by_expression`).
+    Taken from the methods' ``rank1_by_expression`` in summary.json (expression -> rate, as
+    `facegeo.recognition.rank1_by_expression` gives) where present, else computed from
+    ranks.csv and the scan table; the probe counts come from ranks.csv when it is given.
 
     Parameters
     ----------
@@ -152,25 +171,29 @@ def expression_table(summary: Mapping[str, Any], ranks: pd.DataFrame | None = No
     DataFrame or None
         Columns ``method``, ``expression``, ``rank1``, ``n_probes`` (NA where unknown); None
         when neither source gives anything.
-    """
-    from facegeo.recognition import rank1_by_expression
 
+    Raises
+    ------
+    ReportError
+        If ranks.csv or the scan table lacks a column, or a probe is not in the scan table.
+    """
+    counts = _probe_counts(ranks, scans) if ranks is not None and scans is not None else None
     rows = []
-    methods = _methods(summary)
-    for method, metrics in methods.items():
+    for method, metrics in _methods(summary).items():
         given = metrics.get("rank1_by_expression") if isinstance(metrics, Mapping) else None
         if isinstance(given, Mapping) and given:
             for expr, value in given.items():
-                if isinstance(value, Mapping):
-                    rows.append((method, str(expr), float(value["rank1"]),
-                                 value.get("n_probes")))
-                else:
-                    rows.append((method, str(expr), float(value), None))
-        elif ranks is not None and scans is not None and "method" in ranks.columns:
-            mine = ranks[ranks["method"].astype(str) == str(method)]
-            if len(mine):
-                for r in rank1_by_expression(mine, scans).itertuples(index=False):
-                    rows.append((method, r.expression, float(r.rank1), int(r.n_probes)))
+                n = None
+                if counts is not None and (str(method), str(expr)) in counts.index:
+                    n = int(counts.loc[(str(method), str(expr)), "size"])
+                rows.append((method, str(expr), float(value), n))
+        elif counts is not None and str(method) in counts.index.get_level_values(0):
+            order = list(dict.fromkeys(scans["expression"].astype(str)))
+            mine = counts.loc[str(method)]
+            for expr in order:
+                if expr in mine.index:
+                    rows.append((method, expr, float(mine.loc[expr, "mean"]),
+                                 int(mine.loc[expr, "size"])))
     if not rows:
         return None
     out = pd.DataFrame(rows, columns=["method", "expression", "rank1", "n_probes"])

@@ -335,6 +335,12 @@ def test_expression_table_from_summary_or_from_ranks():
     assert got[("paper", "smile")][0] == 1.0 and pd.isna(got[("paper", "smile")][1])
     assert "provenance" not in set(t["method"])
     assert report.expression_table({"icp": {"rank1": 1.0}}) is None
+    # counts from ranks.csv beside the summary's rates
+    both = report.expression_table({"icp": {"rank1": 0.75, "rank1_by_expression":
+                                            {"smile": 0.5, "frown": 1.0}}}, ranks, scans)
+    assert both["n_probes"].tolist() == [2, 2]
+    with pytest.raises(ReportError, match="'zz' is not in the scan table"):
+        report.expression_table(summary, ranks.assign(scan_id="zz"), scans)
 
 
 def test_report_sections_when_present_and_when_absent(run, tmp_path):

@@ -25,8 +25,6 @@ rule report:
         weights=config["distance"]["weights"],
         geodesic=config["geodesic"],
         benchmarks=params_benchmark_patterns,
-        optional_figures={"results/figures/metric_weights.png":
-                          "Fitted metric weights (the learnt face metric)."},
     log:
         "logs/report.log",
     benchmark:

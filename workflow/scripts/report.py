@@ -42,9 +42,6 @@ elif record.get("inputs_sha256") not in (None, inputs_digest(hashes)):
 
 captions = dict(smk.params.captions)
 figures = [(p, captions.get(p, Path(p).stem)) for p in smk.input.figures]
-for path, caption in dict(smk.params.optional_figures).items():
-    if Path(path).is_file() and path not in captions:
-        figures.append((path, caption))
 
 
 def surface(face):
