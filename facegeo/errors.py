@@ -85,5 +85,9 @@ class OutputError(FacegeoError):
     """An output path cannot be written (exists with foreign content, clashes with another)."""
 
 
+class MetricError(FacegeoError):
+    """A metric file that cannot be read or used, or a fit that cannot be made."""
+
+
 class UnitsError(FacegeoError):
     """A scan's units are unknown, or its extent fits no unit (units auto)."""
