@@ -133,7 +133,8 @@ class _Pipe:
         self._messages: queue.Queue = queue.Queue()
         self._stderr: list[bytes] = []
         threading.Thread(target=self._read, daemon=True).start()
-        threading.Thread(target=self._read_stderr, daemon=True).start()
+        self._stderr_thread = threading.Thread(target=self._read_stderr, daemon=True)
+        self._stderr_thread.start()
         self._next = 0
         self.events: list[dict[str, Any]] = []
 
@@ -207,7 +208,8 @@ class _Pipe:
         except subprocess.TimeoutExpired:
             self.proc.kill()
             self.proc.wait()
-        for fh in (self._out, self._in):
+        self._stderr_thread.join(timeout=5)
+        for fh in (self._out, self._in, self.proc.stderr):
             try:
                 fh.close()
             except OSError:
