@@ -30,9 +30,9 @@ from facegeo.errors import ReportError
 SKIN = "#d9c2ab"
 MEAN_COLOUR = "#9fb8dc"
 #: Mesh lighting (plotly's Mesh3d.lighting): smooth (Gouraud) shading with a soft highlight.
-LIGHTING = {"ambient": 0.35, "diffuse": 0.8, "specular": 0.15, "roughness": 0.6,
+LIGHTING = {"ambient": 0.3, "diffuse": 0.85, "specular": 0.12, "roughness": 0.6,
             "fresnel": 0.1}
-LIGHT_POSITION = {"x": 1000, "y": 2000, "z": 5000}
+LIGHT_POSITION = {"x": -1500, "y": 2500, "z": 4000}
 #: Camera looking at the canonical frame from the front.
 FRONT_CAMERA = {"eye": {"x": 0.0, "y": 0.0, "z": 1.9}, "up": {"x": 0.0, "y": 1.0, "z": 0.0},
                 "center": {"x": 0.0, "y": 0.0, "z": 0.0}}
@@ -216,8 +216,9 @@ def geodesic_view(surfaces: Sequence, times: Sequence[float],
     pad = 0.05 * float((hi - lo).max())
     ranges = {f"{a}axis": {"visible": False, "range": [float(lo[i] - pad), float(hi[i] + pad)],
                            "autorange": False} for i, a in enumerate("xyz")}
-    layout = _layout(title, height=640, **ranges)
-    layout["margin"]["b"] = 70
+    layout = _layout(title, height=660, **ranges)
+    layout["margin"]["b"] = 90
+    layout["scene"]["camera"] = {**FRONT_CAMERA, "eye": {"x": 0.0, "y": 0.0, "z": 1.45}}
     layout["scene"]["aspectmode"] = "manual"
     span = hi - lo + 2 * pad
     layout["scene"]["aspectratio"] = {a: float(span[i] / span.max()) for i, a in
