@@ -126,12 +126,22 @@ def subjects():
     return sorted(accepted()["subject"].unique().tolist())
 
 
+_ROWS_CACHE = {}
+
+
 def scan_row(scan):
-    table = scans()
-    row = table[table["scan_id"] == scan]
-    if row.empty:
-        raise ValueError(f"scan {scan!r} is not in the scan table {checkpoints.data.get().output.scans}")
-    return row.iloc[0]
+    """The scan's row of the scan table (a dict from scan id to row, built once per version
+    of the table: per-scan input functions call this for every job)."""
+    path = checkpoints.data.get().output.scans
+    key = (path, os.stat(path).st_mtime_ns)
+    if key not in _ROWS_CACHE:
+        _ROWS_CACHE.clear()
+        table = scans()
+        _ROWS_CACHE[key] = {sid: table.iloc[i] for i, sid in enumerate(table["scan_id"])}
+    row = _ROWS_CACHE[key].get(scan)
+    if row is None:
+        raise ValueError(f"scan {scan!r} is not in the scan table {path}")
+    return row.copy()
 
 
 # ---------------------------------------------------------------------------- blocks
@@ -452,3 +462,18 @@ def input_report_figures(wildcards):
 
 def report_captions(wildcards):
     return dict(FIGURE_CAPTIONS)
+
+
+def input_report_views(wildcards):
+    """What the report's 3D views show: the figure scan (canonical mesh and its curves) and
+    its subject's Karcher mean."""
+    scan = figure_scan()
+    return {"view_mesh": f"results/canonical/{scan}.ply",
+            "view_store": f"results/curves/{scan}.zarr",
+            "view_mean": input_figure_subject_mean(wildcards)}
+
+
+def params_benchmark_patterns(wildcards):
+    """Each rule's benchmark path pattern, so that the report credits every benchmark file to
+    its rule."""
+    return {r.name: str(r.benchmark) for r in workflow.rules if r.benchmark}
