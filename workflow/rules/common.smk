@@ -370,8 +370,13 @@ def figure_scan():
     table = accepted()
     if chosen is not None:
         if chosen not in set(table["scan_id"]):
+            if chosen in set(scans()["scan_id"]):
+                raise ValueError(f"config figures.scan: scan {chosen!r} was rejected (see "
+                                 f"results/rejected.csv); choose another or null")
             raise ValueError(f"config figures.scan: {chosen!r} is not a scan id of the data set")
         return chosen
+    if table.empty:
+        raise ValueError("every scan was rejected (see results/rejected.csv): nothing to analyse")
     gallery = table[table["expression"] == config["recognition"]["gallery_expression"]]
     return sorted((gallery if len(gallery) else table)["scan_id"])[0]
 

@@ -1,0 +1,113 @@
+"""Rejected scans: markers (facegeo.rejection), the workflow's per-scan guard, and the choice
+of one max_level for a data set."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from facegeo.errors import ConfigError, LandmarkError
+from facegeo.pipeline import choose_max_level, default_min_levels
+from facegeo.rejection import (MARKER_FILE, read_rejection, rejected_table, rejection_reason,
+                               write_rejected)
+from facegeo.store import write_face
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_markers_round_trip_for_files_and_folders(tmp_path):
+    files = [tmp_path / "a.ply", tmp_path / "a.json", tmp_path / "a.npz"]
+    folders = [tmp_path / "a.zarr"]
+    content = write_rejected(files, folders, "a", "read", "bad\nfile:  truncated")
+    assert content["reason"] == "bad file: truncated"
+    for path in (*files, *folders):
+        assert read_rejection(path) == content
+    assert (tmp_path / "a.zarr" / MARKER_FILE).is_file()
+    # real outputs are not markers
+    (tmp_path / "real.json").write_text(json.dumps({"scan_id": "a", "rejected": True}))
+    assert read_rejection(tmp_path / "real.json") is None
+    assert read_rejection(tmp_path / "missing.json") is None
+    from test_face_space import synthetic_face
+
+    assert read_rejection(write_face(tmp_path / "real.zarr", synthetic_face(0))) is None
+    table = rejected_table([content])
+    assert table.to_dict("records") == [{"scan_id": "a", "step": "read",
+                                         "reason": "bad file: truncated"}]
+
+
+def test_reasons_name_unexpected_exceptions():
+    assert rejection_reason(LandmarkError("x.ply: no nose")) == "x.ply: no nose"
+    assert rejection_reason(ValueError("odd\nvalue")) == "unexpected ValueError: odd value"
+
+
+class _Smk:
+    def __init__(self, outputs):
+        self.output = [str(p) for p in outputs]
+
+
+def _helpers():
+    sys.path.insert(0, str(ROOT / "workflow" / "scripts"))
+    try:
+        import _helpers
+    finally:
+        sys.path.pop(0)
+    return _helpers
+
+
+def test_per_scan_guard_rejects_passes_on_and_stops(tmp_path):
+    h = _helpers()
+    outputs = [tmp_path / "s.ply", tmp_path / "s.json", tmp_path / "s.zarr"]
+    with h.per_scan(_Smk(outputs), "s") as job:
+        job.step = "frame"
+        outputs[0].write_text("half written")
+        raise LandmarkError("s.ply: no nose found")
+    for path in outputs:
+        assert read_rejection(path)["step"] == "frame"
+    # a later job passes the marker on, whatever its own step
+    later = [tmp_path / "t.zarr"]
+    with h.per_scan(_Smk(later), "s") as job:
+        job.upstream(outputs[1])
+        raise AssertionError("not reached")
+    assert read_rejection(later[0]) == read_rejection(outputs[1])
+    # a bug (not a FacegeoError) rejects too, its type in the reason
+    with h.per_scan(_Smk([tmp_path / "u.json"]), "u") as job:
+        job.step = "curves"
+        np.zeros(2)[5]
+    assert read_rejection(tmp_path / "u.json")["reason"].startswith("unexpected IndexError")
+    # on_scan_error: stop fails the job, writing nothing
+    with pytest.raises(RuntimeError, match="scan v: preprocess failed: LandmarkError"):
+        with h.per_scan(_Smk([tmp_path / "v.json"]), "v", "stop") as job:
+            job.step = "preprocess"
+            raise LandmarkError("no nose")
+    assert not (tmp_path / "v.json").exists()
+
+
+def test_max_level_auto_is_a_coverage_percentile():
+    per_scan = {f"s{i}": 100.0 + i for i in range(20)}
+    per_scan["short"] = 57.4  # one scan cut short must not cut every face
+    choice = choose_max_level(per_scan, "auto", 0.95)
+    # 21 scans: ceil(0.95 * 21) = 20 must reach L: the second smallest level
+    assert choice["max_level"] == 100.0 and choice["n_reaching"] == 20
+    assert choice["short_scans"] == ["short"]
+    assert choose_max_level(per_scan, "auto", 1.0)["max_level"] == 57.4  # the old minimum
+    fixed = choose_max_level(per_scan, 80.0)
+    assert fixed["max_level"] == 80.0 and fixed["short_scans"] == ["short"] and not fixed["auto"]
+    assert choose_max_level({}, "auto")["max_level"] is None
+    assert choose_max_level({"a": 90.0}, "auto")["max_level"] == 90.0
+    # exact coverage: at least the fraction reaches L, and a larger L would not
+    rng = np.random.default_rng(0)
+    for n in (1, 2, 7, 19, 20, 40, 181):
+        levels = {str(i): float(v) for i, v in enumerate(rng.uniform(40, 130, n))}
+        L = choose_max_level(levels, "auto", 0.95)["max_level"]
+        values = np.array(list(levels.values()))
+        assert (values >= L).sum() >= 0.95 * n
+        above = values[values > L]
+        if len(above):
+            assert (values >= above.min()).sum() < 0.95 * n
+    with pytest.raises(ConfigError):
+        choose_max_level(per_scan, "auto", 0.0)
+    assert default_min_levels(20) == 10 and default_min_levels(5) == 3 and default_min_levels(1) == 1
