@@ -13,6 +13,7 @@ be filled. Steps, in a fresh folder::
 
 Reported: scans, rejected (by step), scans with a pinched rim (``pinched_vertices > 0`` in
 the pre-processing summary) and holes filled, valid levels per scan (min / median / max),
+raw scans whose rim loop has a hole merged into it (what a whole-loop fill leaves open),
 scans with missing levels and why (the ``missing_reason`` of ``results/levels.csv``: a hole
 means a level lost to an unfilled hole), and the wall time.
 
@@ -36,6 +37,28 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_MODEL = Path("/work/shared/data/ict-facekit/ict_face_region.npz")
 EXPRESSIONS = "neutral,smile,frown,angry,squint,scared"
+
+
+def _holes_merged_into_the_rim(paths) -> int:
+    """Raw scans (cleaned, main component) whose largest-perimeter boundary loop runs through
+    a vertex twice: a hole touching the rim, which a fill that takes whole loops (before
+    loops were cut into simple cycles) leaves open as part of the rim."""
+    import numpy as np
+
+    from facegeo.io import read_mesh
+    from facegeo.preprocess import _clean, _loop_length, _main_component
+    from facegeo.topology import boundary_loops
+
+    count = 0
+    for path in paths:
+        m = read_mesh(path)
+        V, F, _ = _clean(m.vertices, m.triangles.astype(np.int64), str(path))
+        V, F, _, _ = _main_component(V, F)
+        loops = boundary_loops(F, len(V))
+        if loops:
+            rim = max(loops, key=lambda lp: _loop_length(V, lp))
+            count += int(len(np.unique(rim)) < len(rim))
+    return count
 
 
 def main(argv=None) -> int:
@@ -81,6 +104,7 @@ def main(argv=None) -> int:
     pre = [p for p in pre if "facegeo_rejected" not in p]
     pinched = sum(1 for p in pre if p.get("pinched_vertices", 0) > 0)
     missing = levels[levels["valid_levels"] < levels["n_levels"]]
+    merged = _holes_merged_into_the_rim(sorted((work / "data" / "scans").glob("*.ply")))
     by_hole = missing[missing["missing_reason"].str.contains("hole")]
     out = {
         "scans": int(len(levels) + len(rejected)),
@@ -89,6 +113,7 @@ def main(argv=None) -> int:
         "stopped": 0,
         "scans_with_pinched_rim": pinched,
         "pinched_vertices_total": int(sum(p.get("pinched_vertices", 0) for p in pre)),
+        "scans_with_a_hole_merged_into_the_rim_loop": merged,
         "holes_filled_median": float(pd.Series([p["holes_filled"] for p in pre]).median()),
         "valid_levels_min": int(levels["valid_levels"].min()),
         "valid_levels_median": float(levels["valid_levels"].median()),
