@@ -8,6 +8,7 @@ rule baseline_block:
     input:
         meshes=input_baseline_block,
         scans="results/data/accepted.csv",
+        table="results/data/scans.csv",
     output:
         block="results/baseline/blocks/{row}_{col}.npz",
     params:
@@ -26,6 +27,7 @@ rule baseline_gather:
     input:
         blocks=input_baseline_blocks,
         scans="results/data/accepted.csv",
+        table="results/data/scans.csv",
     output:
         store=directory("results/baseline.zarr"),
         csv="results/baseline.csv",

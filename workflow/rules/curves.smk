@@ -95,6 +95,7 @@ rule gather_faces:
     input:
         stores=input_accepted_curves,
         scans="results/data/accepted.csv",
+        table="results/data/scans.csv",
     output:
         store=directory("results/faces.zarr"),
     log:

@@ -7,6 +7,7 @@ rule distance_block:
     input:
         faces="results/faces.zarr",
         scans="results/data/accepted.csv",
+        table="results/data/scans.csv",
     output:
         block="results/distances/blocks/{row}_{col}.npz",
     params:
@@ -27,6 +28,7 @@ rule distance_gather:
     input:
         blocks=input_distance_blocks,
         scans="results/data/accepted.csv",
+        table="results/data/scans.csv",
     output:
         store=directory("results/distances.zarr"),
         csv="results/distances.csv",
@@ -44,6 +46,7 @@ rule figure_geodesics:
     input:
         faces="results/faces.zarr",
         scans="results/data/accepted.csv",
+        table="results/data/scans.csv",
     output:
         same_png=report("results/figures/geodesic_same.png", caption="../report/geodesic.rst",
                         category="Geodesics"),

@@ -7,6 +7,7 @@ rule mean_subject:
     input:
         faces="results/faces.zarr",
         scans="results/data/accepted.csv",
+        table="results/data/scans.csv",
     output:
         store=directory("results/means/{subject}.zarr"),
         mesh="results/means/{subject}.ply",
@@ -29,6 +30,7 @@ rule mean_loo:
     input:
         faces="results/faces.zarr",
         scans="results/data/accepted.csv",
+        table="results/data/scans.csv",
     output:
         store=directory("results/means/loo/{scan}.zarr"),
         mesh="results/means/loo/{scan}.ply",
@@ -72,6 +74,7 @@ rule karcher_distances:
     input:
         faces="results/faces.zarr",
         scans="results/data/accepted.csv",
+        table="results/data/scans.csv",
         means=input_subject_means,
         loo=input_loo_means,
     output:
@@ -91,6 +94,7 @@ rule figure_means:
     input:
         faces="results/faces.zarr",
         scans="results/data/accepted.csv",
+        table="results/data/scans.csv",
         subject_mean=input_figure_subject_mean,
         means=input_subject_means,
         all_mean="results/means/_all.zarr",
