@@ -90,6 +90,11 @@ CURVE_GEODESIC_TOL = 1e-7
 #: inverse exponential, for Karcher means and deformation fields) is wanted, not only its length.
 CURVE_LOG_TOL = 1e-10
 
+#: Figures: a geodesic's energy plot is drawn only when straightening lowered the path energy
+#: by more than this fraction of its initial value; otherwise the figure says that the path
+#: converged at the initial path (a flat line on a 1e-7 axis tells a reader nothing).
+ENERGY_PLOT_MIN_REL_CHANGE = 1e-3
+
 #: Units "auto": a face scan's extent (its largest robust principal extent: the 1st-99th
 #: percentile range of the vertices along their principal axes) must fall in this range, mm,
 #: once converted. Faces span about 120-250 mm; the range leaves room for a neck or some hair,

@@ -226,6 +226,24 @@ def test_assemble_store_roundtrip(tmp_path):
     assert not (tmp_path / "x.zarr").exists()
 
 
+def test_rank1_by_expression_hand_computed():
+    from facegeo.recognition import rank1_by_expression
+
+    scans = table(["a", "a", "a", "b", "b", "b"],
+                  ["neutral", "smile", "frown", "neutral", "smile", "frown"])
+    ranks = pd.DataFrame({"scan_id": ["a_smile", "a_frown", "b_smile", "b_frown"],
+                          "rank": [1, 2, 1, 1]})
+    assert rank1_by_expression(ranks, scans) == {"smile": 1.0, "frown": 0.5}  # no neutral
+    # it agrees with the overall rank-1 of identification (equal probes per expression)
+    d = symmetric({(0, 1): 1, (0, 2): 1, (3, 4): 1, (3, 5): 1, (0, 4): 3, (0, 5): 3,
+                   (3, 1): 3, (3, 2): 0.5, (1, 2): 1, (4, 5): 1, (1, 4): 2, (1, 5): 2,
+                   (2, 4): 2, (2, 5): 2, (0, 3): 2}, 6)
+    ident = identification(d, scans)
+    per = rank1_by_expression(ident["ranks"], scans)
+    assert np.isclose(np.mean(list(per.values())), ident["rank1"])
+    assert per["frown"] == 0.5  # a_frown is nearer b's gallery scan
+
+
 def test_rates_with_rejections_count_rejected_scans_as_misses():
     from facegeo.recognition import rates_with_rejections
 

@@ -11,9 +11,12 @@ import os
 import pandas as pd
 from snakemake.utils import validate
 
+from facegeo import config as fgconfig
 from facegeo.dataset import SCAN_ID_PATTERN
 
 validate(config, schema="../schemas/config.schema.yaml")
+# defaults of the sections backed by library classes (preprocess, curves) come from them
+config.update(fgconfig.with_defaults(config))
 
 DATASET = config["dataset"]
 
@@ -21,6 +24,35 @@ if config["curves"]["min_levels"] is not None and \
         config["curves"]["min_levels"] > config["curves"]["levels"]:
     raise ValueError(f"config curves.min_levels = {config['curves']['min_levels']} exceeds "
                      f"curves.levels = {config['curves']['levels']}")
+
+def _train_dataset():
+    """metric.train with the dataset defaults filled in (None when no fit)."""
+    import yaml
+
+    train = config["metric"]["train"]
+    if train is None:
+        return None
+    with open(workflow.source_path("../schemas/config.schema.yaml")) as fh:
+        props = yaml.safe_load(fh)["properties"]["dataset"]["properties"]
+    out = {k: v["default"] for k, v in props.items() if "default" in v}
+    out.update(train)
+    for key, kind in (("model", "morphable"), ("manifest", "folder")):
+        if out["kind"] == kind and key not in out:
+            raise ValueError(f"config metric.train: kind {kind} needs {key}")
+    same = out["kind"] == DATASET["kind"] and (
+        out.get("manifest") == DATASET.get("manifest") if out["kind"] == "folder" else
+        out["seed"] == DATASET["seed"] and out.get("model") == DATASET.get("model"))
+    if same:
+        raise ValueError("config metric.train: the training data set would hold the evaluated "
+                         "identities (same kind and seed, or the same manifest); fit on other "
+                         "identities (e.g. another seed)")
+    return out
+
+
+TRAIN = _train_dataset()
+# The fitted metric: a given file, or the one fitted on metric.train (None: paper only).
+METRIC_FILE = (config["distance"]["metric"] if config["distance"]["metric"] is not None
+               else ("results/metric/fitted.json" if TRAIN is not None else None))
 
 # Scan ids and subject labels become file names and wildcard values; facegeo.dataset allows
 # exactly these scan ids, and the data rule rejects subject labels outside this pattern.
@@ -191,6 +223,11 @@ def input_distance_blocks(wildcards):
     return [f"results/distances/blocks/{r}_{c}.npz" for r, c in block_pairs(size)]
 
 
+def input_fitted_distance_blocks(wildcards):
+    size = config["distance"]["block_size"]
+    return [f"results/distances_fitted/blocks/{r}_{c}.npz" for r, c in block_pairs(size)]
+
+
 def params_distance_rows(wildcards):
     return block_slice(wildcards.row, config["distance"]["block_size"])
 
@@ -210,69 +247,23 @@ def params_block_cols(wildcards):
 # ---------------------------------------------------------------------------- sweeps
 
 
-def _flatten(mapping, prefix=""):
-    out = {}
-    for key, value in mapping.items():
-        name = f"{prefix}__{key}" if prefix else str(key)
-        if isinstance(value, dict):
-            out.update(_flatten(value, name))
-        else:
-            out[name] = value
-    return out
-
-
-def _nest(flat):
-    out = {}
-    for name, value in flat.items():
-        keys = name.split("__")
-        node = out
-        for k in keys[:-1]:
-            node = node.setdefault(k, {})
-        node[keys[-1]] = value
-    return out
-
-
-def _merge(base, extra):
-    out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in base.items()}
-    for k, v in extra.items():
-        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
-    return out
-
-
 def sweep_base_config():
     """This run's config without the sweep: what every combination starts from."""
     return {k: v for k, v in config.items() if k != "sweep"}
 
 
 def sweep_table():
-    """One row per combination of the sweep's values (columns: section__key)."""
-    import itertools
-    import jsonschema
-    import yaml
-
-    flat = _flatten(config["sweep"]["parameters"])
-    for name, values in flat.items():
-        if not isinstance(values, list) or not values:
-            raise ValueError(f"config sweep.parameters.{name.replace('__', '.')}: "
-                             f"expected a non-empty list of values")
-    names = sorted(flat)
-    rows = [dict(zip(names, combo)) for combo in itertools.product(*(flat[n] for n in names))]
-    with open(workflow.source_path("../schemas/config.schema.yaml")) as fh:
-        schema = yaml.safe_load(fh)
-    for row in rows:  # every combination must be a valid config, before anything runs
-        try:
-            jsonschema.validate(_merge(sweep_base_config(), _nest(row)), schema)
-        except jsonschema.ValidationError as exc:
-            where = ".".join(str(p) for p in exc.absolute_path)
-            raise ValueError(f"config sweep: combination {row} gives an invalid config at "
-                             f"{where}: {exc.message}") from None
-    return pd.DataFrame(rows, columns=names)
+    """One row per combination of the sweep's values (columns: section__key), each checked
+    to give a valid config (facegeo.config.sweep_combinations)."""
+    schema = fgconfig.load_schema(workflow.source_path("../schemas/config.schema.yaml"))
+    rows = fgconfig.sweep_combinations(config, schema)
+    return pd.DataFrame(rows, columns=sorted(rows[0]))
 
 
 def params_sweep_values(wildcards):
     """The combination's values, nested like the config (numpy scalars made plain)."""
     values = SWEEP.instance(wildcards)
-    return _nest({k: (v.item() if hasattr(v, "item") else v) for k, v in values.items()})
+    return fgconfig.nest({k: (v.item() if hasattr(v, "item") else v) for k, v in values.items()})
 
 
 # ---------------------------------------------------------------------------- outputs
@@ -341,9 +332,12 @@ def params_figure_subject_members(wildcards):
 
 # ---------------------------------------------------------------------------- recognition
 
-# Each recognition method and the matrix store holding its (n, n) distances ("total").
+# Each recognition method and the matrix store holding its (n, n) distances ("total"):
+# paper (the seed's equal weights, distance.weights), fitted (the fitted metric, when there is
+# one), icp. karcher and fusion are computed by the recognition rule from other inputs.
 MATRIX_STORES = {
-    "geodesic": "results/distances.zarr",
+    "paper": "results/distances.zarr",
+    **({"fitted": "results/distances_fitted.zarr"} if METRIC_FILE is not None else {}),
     "icp": "results/baseline.zarr",
 }
 
@@ -357,7 +351,22 @@ def input_recognition(wildcards):
     inputs["scans"] = "results/data/accepted.csv"
     inputs["all_scans"] = "results/data/scans.csv"
     inputs["rejected"] = "results/rejected.csv"
+    if METRIC_FILE is not None:
+        inputs["metric"] = METRIC_FILE
     return inputs
+
+
+def input_metric(wildcards):
+    """The fitted metric file, for rules that work under it (none: the paper's weights)."""
+    return [METRIC_FILE] if METRIC_FILE is not None else []
+
+
+def input_train_model(wildcards):
+    return [TRAIN["model"]] if TRAIN is not None and TRAIN["kind"] == "morphable" else []
+
+
+def input_train_manifest(wildcards):
+    return [TRAIN["manifest"]] if TRAIN is not None and TRAIN["kind"] == "folder" else []
 
 
 def input_matrix_store(wildcards):
@@ -435,9 +444,31 @@ FIGURE_CAPTIONS = {
 }
 
 
+if METRIC_FILE is not None:
+    FIGURE_CAPTIONS["results/figures/metric_weights.png"] = (
+        "The fitted metric painted on the curves of the mean face: the velocity weight of "
+        "every level and arc (colour, log scale), the start-point weight of every level (dot "
+        "size), and each part's weight per level.")
+
+
 def input_report_figures(wildcards):
     return list(FIGURE_CAPTIONS)
 
 
 def report_captions(wildcards):
     return dict(FIGURE_CAPTIONS)
+
+
+def input_report_views(wildcards):
+    """What the report's 3D views show: the figure scan (canonical mesh and its curves) and
+    its subject's Karcher mean."""
+    scan = figure_scan()
+    return {"view_mesh": f"results/canonical/{scan}.ply",
+            "view_store": f"results/curves/{scan}.zarr",
+            "view_mean": input_figure_subject_mean(wildcards)}
+
+
+def params_benchmark_patterns(wildcards):
+    """Each rule's benchmark path pattern, so that the report credits every benchmark file to
+    its rule."""
+    return {r.name: str(r.benchmark) for r in workflow.rules if r.benchmark}

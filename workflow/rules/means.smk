@@ -8,6 +8,7 @@ rule mean_subject:
         faces="results/faces.zarr",
         scans="results/data/accepted.csv",
         table="results/data/scans.csv",
+        metric=input_metric,
     output:
         store=directory("results/means/{subject}.zarr"),
         mesh="results/means/{subject}.ply",
@@ -31,6 +32,7 @@ rule mean_loo:
         faces="results/faces.zarr",
         scans="results/data/accepted.csv",
         table="results/data/scans.csv",
+        metric=input_metric,
     output:
         store=directory("results/means/loo/{scan}.zarr"),
         mesh="results/means/loo/{scan}.ply",
@@ -52,6 +54,7 @@ rule mean_loo:
 rule mean_all:
     input:
         stores=input_subject_means,
+        metric=input_metric,
     output:
         store=directory("results/means/_all.zarr"),
         mesh="results/means/_all.ply",
@@ -77,6 +80,7 @@ rule karcher_distances:
         table="results/data/scans.csv",
         means=input_subject_means,
         loo=input_loo_means,
+        metric=input_metric,
     output:
         csv="results/recognition/karcher_distances.csv",
     params:

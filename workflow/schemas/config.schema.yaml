@@ -1,4 +1,4 @@
-$schema: "http://json-schema.org/draft-07/schema#"
+$schema: "https://json-schema.org/draft/2020-12/schema"
 description: >
   Experiment parameters of the facegeo workflow. Every key has a default, so a config file
   names only what it changes. Unknown keys are errors (a misspelt key would otherwise be
@@ -82,29 +82,34 @@ properties:
         then: {required: [manifest]}
 
   preprocess:
-    description: Pre-processing steps (facegeo.preprocess.PreprocessOptions).
+    description: >
+      Pre-processing steps: the fields of facegeo.preprocess.PreprocessOptions, whose
+      defaults apply to every key left out (facegeo.config.with_defaults; no defaults here).
     type: object
     additionalProperties: false
     default: {}
     properties:
-      clean: {type: boolean, default: true}
-      keep_main_component: {type: boolean, default: true}
-      fill_holes: {type: boolean, default: true}
-      remesh: {type: boolean, default: true}
+      clean: {type: boolean}
+      keep_main_component: {type: boolean}
+      fill_holes: {type: boolean}
+      remesh: {type: boolean}
       target_edge_length:
         description: Target edge length, mm; null uses the median edge length of the input.
         type: [number, "null"]
         exclusiveMinimum: 0
-        default: null
-      remesh_iterations: {type: integer, minimum: 0, default: 5}
-      refine_levels: {type: integer, minimum: 0, default: 0}
-      smooth: {type: boolean, default: true}
-      smooth_iterations: {type: integer, minimum: 0, default: 3}
-      smooth_lambda: {type: number, exclusiveMinimum: 0, default: 0.5}
-      smooth_mu: {type: number, exclusiveMaximum: 0, default: -0.53}
+      remesh_iterations: {type: integer, minimum: 0}
+      refine_levels: {type: integer, minimum: 0}
+      smooth: {type: boolean}
+      smooth_iterations: {type: integer, minimum: 0}
+      smooth_lambda: {type: number, exclusiveMinimum: 0}
+      smooth_mu: {type: number, exclusiveMaximum: 0}
 
   curves:
-    description: Level curves (facegeo.curves).
+    description: >
+      Level curves (facegeo.curves). Defaults of levels, points, distance and extraction come
+      from facegeo.pipeline.CurveOptions, of safety from facegeo.curves.AUTO_LEVEL_SAFETY
+      (facegeo.config.with_defaults); max_level defaults to auto (facegeo.config); the
+      workflow-only keys auto_coverage and min_levels keep their defaults here.
     type: object
     additionalProperties: false
     default: {}
@@ -113,12 +118,10 @@ properties:
         description: Number of levels K.
         type: integer
         minimum: 1
-        default: 20
       points:
         description: Samples N per curve.
         type: integer
         minimum: 8
-        default: 100
       max_level:
         description: >
           Largest level L, mm, the same for every scan; or "auto": the largest L that at
@@ -128,7 +131,6 @@ properties:
         anyOf:
           - {type: number, exclusiveMinimum: 0}
           - {type: string, enum: [auto]}
-        default: auto
       auto_coverage:
         description: max_level auto takes the largest L that at least this fraction of scans reach.
         type: number
@@ -147,17 +149,14 @@ properties:
         type: number
         exclusiveMinimum: 0
         maximum: 1
-        default: 0.95
       distance:
         description: Surface-distance method.
         type: string
         enum: [heat, dijkstra, exact]
-        default: heat
       extraction:
         description: Curve extraction method.
         type: string
         enum: [isoline, strip]
-        default: isoline
 
   geodesic:
     description: >
@@ -195,6 +194,76 @@ properties:
         type: integer
         minimum: 1
         default: 20
+      metric:
+        description: >
+          A fitted metric file (facegeo fit-metric, or results/metric/fitted.json of an
+          earlier run): its level, arc and part weights give the `fitted` method instead of
+          fitting on metric.train. null: fit on metric.train when it is set.
+        type: [string, "null"]
+        default: null
+
+  metric:
+    description: >
+      The fitted face metric (method.md section 7): weights over levels, arcs of the curve
+      parameter and parts, fitted on a training data set of other identities. When train
+      (or distance.metric) is set the run reports the `fitted`, `fusion` methods and Karcher
+      means under the fitted metric beside the paper's.
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      train:
+        description: >
+          The training data set, with the same keys as `dataset` (missing keys take the
+          dataset defaults); processed by the same pipeline steps (pre-processing, frame,
+          curves at the evaluated set's levels) in one job, never the evaluated set. Its
+          identities must differ from the evaluated ones (another generator seed, or other
+          people's scans). null: no fit.
+        type: [object, "null"]
+        default: null
+        additionalProperties: false
+        properties:
+          kind: {type: string, enum: [synthetic, morphable, folder]}
+          subjects: {type: integer, minimum: 2}
+          expressions:
+            type: array
+            items: {type: string, pattern: "^[A-Za-z0-9][A-Za-z0-9_-]*$"}
+            minItems: 1
+            uniqueItems: true
+          seed: {type: integer, minimum: 0}
+          n_vertices: {type: integer, minimum: 100}
+          n_modes: {type: [integer, "null"], minimum: 1}
+          model: {type: string}
+          manifest: {type: string}
+      arcs:
+        description: Arcs of the curve parameter s with a weight of their own per level.
+        type: integer
+        minimum: 1
+        default: 8
+      folds:
+        description: Cross-validation folds over training subjects (choice of lambda).
+        type: integer
+        minimum: 2
+        default: 4
+      seed:
+        description: Seed of the folds and of the impostor subsamples.
+        type: integer
+        minimum: 0
+        default: 0
+      impostor_pairs:
+        description: >
+          Training impostor pairs whose fitted distances give the mean and spread used to
+          z-normalise the fitted score for fusion.
+        type: integer
+        minimum: 2
+        default: 400
+      icp_pairs:
+        description: >
+          Training impostor pairs whose ICP distances give the mean and spread used to
+          z-normalise the ICP score for fusion (a uniform random subsample).
+        type: integer
+        minimum: 2
+        default: 200
 
   karcher:
     description: Karcher means per subject (facegeo.karcher.karcher_mean).
