@@ -7,6 +7,7 @@ rule mean_subject:
     input:
         faces="results/faces.zarr",
         scans="results/data/accepted.csv",
+        table="results/data/scans.csv",
         metric=input_metric,
     output:
         store=directory("results/means/{subject}.zarr"),
@@ -30,6 +31,7 @@ rule mean_loo:
     input:
         faces="results/faces.zarr",
         scans="results/data/accepted.csv",
+        table="results/data/scans.csv",
         metric=input_metric,
     output:
         store=directory("results/means/loo/{scan}.zarr"),
@@ -75,6 +77,7 @@ rule karcher_distances:
     input:
         faces="results/faces.zarr",
         scans="results/data/accepted.csv",
+        table="results/data/scans.csv",
         means=input_subject_means,
         loo=input_loo_means,
         metric=input_metric,
@@ -95,6 +98,7 @@ rule figure_means:
     input:
         faces="results/faces.zarr",
         scans="results/data/accepted.csv",
+        table="results/data/scans.csv",
         subject_mean=input_figure_subject_mean,
         means=input_subject_means,
         all_mean="results/means/_all.zarr",
