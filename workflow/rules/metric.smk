@@ -105,6 +105,7 @@ if METRIC_FILE is not None:
         input:
             faces="results/faces.zarr",
             scans="results/data/accepted.csv",
+            table="results/data/scans.csv",
             metric=METRIC_FILE,
         output:
             block="results/distances_fitted/blocks/{row}_{col}.npz",
@@ -125,6 +126,7 @@ if METRIC_FILE is not None:
         input:
             blocks=input_fitted_distance_blocks,
             scans="results/data/accepted.csv",
+            table="results/data/scans.csv",
             metric=METRIC_FILE,
         output:
             store=directory("results/distances_fitted.zarr"),
