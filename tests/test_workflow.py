@@ -295,7 +295,10 @@ def test_mixed_folder_runs_to_the_end_and_lists_what_it_could_not_use(tmp_path):
     assert sorted(f.attrs["scan_id"] for f in faces) == sorted(accepted["scan_id"])
     summary = json.loads((res / "recognition" / "summary.json").read_text())
     n_all = len(good) + 6
-    for method in ("geodesic", "icp", "karcher"):
-        assert summary[method]["failure_to_acquire"] == pytest.approx(4 / n_all)
-        assert summary[method]["rank1_rejected_as_misses"] <= summary[method]["rank1"]
+    methods = {k: v for k, v in summary.items() if isinstance(v, dict) and "rank1" in v}
+    assert {"icp", "karcher"} <= set(methods) and len(methods) >= 3
+    for metrics in methods.values():
+        assert metrics["failure_to_acquire"] == pytest.approx(4 / n_all)
+        assert metrics["n_rejected"] == 4 and metrics["n_scans_total"] == n_all
+        assert metrics["rank1_rejected_as_misses"] <= metrics["rank1"]
     assert (res / "report.html").is_file()
