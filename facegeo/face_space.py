@@ -674,17 +674,24 @@ def face_mesh(face: Face) -> tuple[np.ndarray, np.ndarray]:
     triangles : (N + 2 (K - 1) N, 3) int32
     """
     pts = face.curve_points()
-    k_levels, n = pts.shape[:2]
     vertices = np.concatenate([np.zeros((1, 3)), pts.reshape(-1, 3)])
-    i = np.arange(n)
-    j = (i + 1) % n
-    tris = [np.stack([np.zeros(n, dtype=np.int64), 1 + i, 1 + j], axis=1)]
-    for k in range(k_levels - 1):
-        inner_i, inner_j = 1 + k * n + i, 1 + k * n + j
-        outer_i, outer_j = inner_i + n, inner_j + n
+    return vertices, ring_grid_triangles(*pts.shape[:2])
+
+
+def ring_grid_triangles(n_rings: int, n_samples: int) -> np.ndarray:
+    """Triangles (N + 2 (K - 1) N, 3) int32 of `n_rings` closed rings of `n_samples` points
+    round a tip: vertex 0 is the tip, vertex ``1 + k N + i`` is sample ``i`` of ring ``k``;
+    a fan from the tip to ring 0, then two triangles per grid cell, normals out of the face
+    when the rings run counter-clockwise seen from outside."""
+    i = np.arange(n_samples)
+    j = (i + 1) % n_samples
+    tris = [np.stack([np.zeros(n_samples, dtype=np.int64), 1 + i, 1 + j], axis=1)]
+    for k in range(n_rings - 1):
+        inner_i, inner_j = 1 + k * n_samples + i, 1 + k * n_samples + j
+        outer_i, outer_j = inner_i + n_samples, inner_j + n_samples
         tris.append(np.stack([inner_i, outer_i, outer_j], axis=1))
         tris.append(np.stack([inner_i, outer_j, inner_j], axis=1))
-    return vertices, np.concatenate(tris).astype(np.int32)
+    return np.concatenate(tris).astype(np.int32)
 
 
 def surfaces_along(geo: FaceGeodesic, times=5) -> list[tuple[np.ndarray, np.ndarray]]:

@@ -302,6 +302,8 @@ def curve_surface(points: np.ndarray, levels: np.ndarray | None = None, refine: 
     """
     from scipy.interpolate import CubicSpline
 
+    from facegeo.face_space import ring_grid_triangles
+
     pts = np.asarray(points, dtype=np.float64)
     if pts.ndim != 3 or pts.shape[2] != 3 or pts.shape[0] < 1 or pts.shape[1] < 3:
         raise ReportError(f"curve surface: points must have shape (K, N >= 3, 3), "
@@ -357,15 +359,7 @@ def curve_surface(points: np.ndarray, levels: np.ndarray | None = None, refine: 
     k_fine, n_fine = grid.shape[:2]
     flat = np.concatenate([tip[None], grid.reshape(-1, grid.shape[2])])
     vertices = np.ascontiguousarray(flat[:, :3])
-    i = np.arange(n_fine)
-    j = (i + 1) % n_fine
-    tris = [np.stack([np.zeros(n_fine, dtype=np.int64), 1 + i, 1 + j], axis=1)]
-    for k in range(k_fine - 1):
-        inner_i, inner_j = 1 + k * n_fine + i, 1 + k * n_fine + j
-        outer_i, outer_j = inner_i + n_fine, inner_j + n_fine
-        tris.append(np.stack([inner_i, outer_i, outer_j], axis=1))
-        tris.append(np.stack([inner_i, outer_j, inner_j], axis=1))
-    triangles = np.concatenate(tris).astype(np.int32)
+    triangles = ring_grid_triangles(k_fine, n_fine)
     if values is not None:
         return vertices, triangles, np.ascontiguousarray(flat[:, 3])
     return vertices, triangles

@@ -120,19 +120,25 @@ def half_edges(F) -> tuple[np.ndarray, np.ndarray]:
     return F.reshape(-1), np.roll(F, -1, axis=1).reshape(-1)
 
 
-def twins(F, table: EdgeTable | None = None) -> np.ndarray:
-    """The opposite half-edge of every half-edge (3m,) int64, ``-1`` on boundary and
-    non-manifold edges and where the two triangles of an edge wind the same way."""
-    F = _triangles(F)
-    table = table or edge_table(F)
+def _edge_half_edge_pairs(table: EdgeTable) -> tuple[np.ndarray, np.ndarray]:
+    """The two half-edges (p,), (p,) int64 of every edge that holds exactly two triangles,
+    in edge order."""
     he2e, count = table.he2e, table.count
-    twin = np.full(len(he2e), -1, dtype=np.int64)
     order = np.argsort(he2e, kind="stable")
     es = he2e[order]
     first = np.r_[True, es[1:] != es[:-1]] if len(es) else np.zeros(0, dtype=bool)
     starts = np.flatnonzero(first)
     pair = starts[count[es[starts]] == 2]
-    h1, h2 = order[pair], order[pair + 1]
+    return order[pair], order[pair + 1]
+
+
+def twins(F, table: EdgeTable | None = None) -> np.ndarray:
+    """The opposite half-edge of every half-edge (3m,) int64, ``-1`` on boundary and
+    non-manifold edges and where the two triangles of an edge wind the same way."""
+    F = _triangles(F)
+    table = table or edge_table(F)
+    twin = np.full(len(table.he2e), -1, dtype=np.int64)
+    h1, h2 = _edge_half_edge_pairs(table)
     src, dst = half_edges(F)
     ok = (src[h1] == dst[h2]) & (dst[h1] == src[h2])
     twin[h1[ok]] = h2[ok]
@@ -284,13 +290,7 @@ def corner_fans(F, n: int | None = None, table: EdgeTable | None = None) -> np.n
     n = _size(F, n)
     m = len(F)
     table = table or edge_table(F, n)
-    he2e, count = table.he2e, table.count
-    order = np.argsort(he2e, kind="stable")
-    es = he2e[order]
-    first = np.r_[True, es[1:] != es[:-1]] if len(es) else np.zeros(0, dtype=bool)
-    starts = np.flatnonzero(first)
-    pair = starts[count[es[starts]] == 2]
-    h1, h2 = order[pair], order[pair + 1]
+    h1, h2 = _edge_half_edge_pairs(table)
     # half-edge h = 3 t + k joins corners h and 3 t + (k + 1) % 3 (corner id = 3 t + k)
     nxt = lambda h: 3 * (h // 3) + (h % 3 + 1) % 3  # noqa: E731
     a1, b1, a2, b2 = h1, nxt(h1), h2, nxt(h2)
