@@ -107,7 +107,9 @@ def tiny_folder_dataset(tmp_path):
     cfg = tmp_path / "my.yaml"
     cfg.write_text(f"dataset: {{kind: folder, manifest: {tmp_path / 'data' / 'manifest.csv'}}}\n"
                    "curves: {levels: 5, points: 30}\n"
-                   "baseline: {max_points: 500, block_size: 4}\n")
+                   "baseline: {max_points: 500, block_size: 4}\n"
+                   # the profile is under test, not the metric fit: no training set
+                   "metric: {train: null}\n")
     return cfg
 
 
