@@ -73,6 +73,10 @@ class RecognitionError(FacegeoError):
     """Inputs to a recognition protocol are inconsistent (shapes, ids, empty gallery)."""
 
 
+class ScanOrderError(RecognitionError):
+    """A distance matrix store lists its scans in another order than the scan table."""
+
+
 class BaselineError(FacegeoError):
     """The rigid-alignment baseline distance cannot be computed (empty mesh, bad parameters)."""
 

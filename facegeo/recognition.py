@@ -45,7 +45,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from facegeo.errors import RecognitionError
+from facegeo.errors import RecognitionError, ScanOrderError
 
 SCAN_COLUMNS = ("scan_id", "subject", "expression")
 
@@ -467,14 +467,17 @@ def z_normalise(distances: np.ndarray, mean: float, std: float) -> np.ndarray:
     return (np.asarray(distances, dtype=np.float64) - mean) / std
 
 
-def fuse(matrices, stats) -> np.ndarray:
-    """Score-level fusion: the sum of the z-normalised distance matrices (method.md section
-    7), each normalised by the (mean, std) of its impostor pairs on a training set.
+def fuse(matrices, stats, weights=None) -> np.ndarray:
+    """Score-level fusion: the weighted sum of the z-normalised distance matrices (method.md
+    section 7), each normalised by the (mean, std) of its impostor pairs on a training set.
 
     Parameters
     ----------
     matrices : sequence of (n, n) float
     stats : sequence of (mean, std)
+    weights : sequence of float >= 0, optional
+        Weight of each z-score (a fusion rule fitted on training pairs); all 1 (the plain
+        sum) when omitted.
 
     Returns
     -------
@@ -484,7 +487,14 @@ def fuse(matrices, stats) -> np.ndarray:
     matrices = [_check_matrix(m, "fusion input") for m in matrices]
     if len(matrices) != len(stats) or not matrices:
         raise RecognitionError("fusion: one (mean, std) per matrix is needed")
-    out = sum(z_normalise(m, *st) for m, st in zip(matrices, stats))
+    if weights is None:
+        weights = [1.0] * len(matrices)
+    weights = [float(w) for w in weights]
+    if len(weights) != len(matrices) or not all(np.isfinite(w) and w >= 0 for w in weights) \
+            or not any(w > 0 for w in weights):
+        raise RecognitionError(f"fusion: one finite weight >= 0 per matrix is needed (not all "
+                               f"0), got {weights}")
+    out = sum(w * z_normalise(m, *st) for m, st, w in zip(matrices, stats, weights))
     np.fill_diagonal(out, 0.0)
     return out
 
@@ -682,3 +692,168 @@ def rates_with_rejections(summary: dict[str, Any], ranks: pd.DataFrame,
                     "eer_rejected_as_misses": equal_error_rate(scaled),
                     f"vr_at_far_{far_target:g}_rejected_as_misses": vr_at_far(scaled, far_target)})
     return out
+
+
+# --------------------------------------------------------------------------- a run's summary
+
+#: Protocol of the karcher method (every scan against every subject's Karcher mean).
+KARCHER_PROTOCOL = ("every scan against every subject's Karcher mean; its own subject's mean "
+                    "computed without it")
+
+
+def fusion_rule(metric_doc: dict | None) -> dict[str, Any] | None:
+    """The fusion of ``fitted`` and ``icp`` that a metric file prescribes, or None.
+
+    A metric file fitted with ICP training pairs holds ``fusion`` (z-normalisation statistics
+    and the weights fitted on training pairs, see `facegeo.metric.fit_fusion`); an older file
+    holds only ``impostor_stats`` and ``icp_impostor_stats``, which give the plain sum of the
+    two z-scores (method.md section 7).
+
+    Returns
+    -------
+    dict or None
+        ``stats`` ([(mean, std)] for fitted, icp), ``weights`` ([w_fitted, w_icp]),
+        ``protocol`` (a sentence), ``record`` (what summary.json reports); None when the file
+        has no statistics for both scores.
+    """
+    if not metric_doc:
+        return None
+    fus = metric_doc.get("fusion")
+    if isinstance(fus, dict) and fus.get("stats") and fus.get("weights"):
+        stats = [(float(m), float(s)) for m, s in fus["stats"]]
+        weights = [float(w) for w in fus["weights"]]
+        return {"stats": stats, "weights": weights,
+                "protocol": ("w_fitted z_fitted + w_icp z_icp: each distance z-normalised by "
+                             "its mean and standard deviation over training impostor pairs, "
+                             "the weights fitted on training pairs (" + str(fus.get(
+                                 "criterion", "see the metric file")) + ")"),
+                "record": {k: fus[k] for k in ("scores", "stats", "weights", "criterion",
+                                               "n_genuine", "n_impostor") if k in fus}}
+    fit_stats = metric_doc.get("impostor_stats")
+    icp_stats = metric_doc.get("icp_impostor_stats")
+    if not (fit_stats and icp_stats):
+        return None
+    stats = [(float(fit_stats["mean"]), float(fit_stats["std"])),
+             (float(icp_stats["mean"]), float(icp_stats["std"]))]
+    return {"stats": stats, "weights": [1.0, 1.0],
+            "protocol": "fitted + icp, each z-normalised by the mean and standard deviation of "
+                        "its distances over training impostor pairs",
+            "record": {"normalisation": {
+                "fitted": {k: fit_stats[k] for k in ("mean", "std", "n_pairs") if k in fit_stats},
+                "icp": {k: icp_stats[k] for k in ("mean", "std", "n_pairs") if k in icp_stats}}}}
+
+
+def summarise(matrices: dict[str, tuple[np.ndarray, pd.DataFrame, str]], scans: pd.DataFrame,
+              all_scans: pd.DataFrame | None = None, *, gallery_expression: str = "neutral",
+              far_target: float = 0.001, metric_doc: dict | None = None,
+              metric_file: str | None = None, karcher: pd.DataFrame | None = None,
+              karcher_source: str = "karcher distances"
+              ) -> tuple[dict[str, Any], pd.DataFrame, pd.DataFrame, pd.DataFrame]:
+    """Every recognition method of a run: the content of summary.json and its tables.
+
+    Methods, in this order: one per matrix (``paper``, ``fitted``, ``icp`` ... as given),
+    ``fusion`` (``fitted`` and ``icp`` under the metric file's `fusion_rule`, when the file
+    and both matrices are there), ``karcher`` (identification against Karcher means, when
+    `karcher` is given). Each has `evaluate`'s rates over the accepted scans and
+    `rates_with_rejections`' rates over all scans; ``fitted`` also names its metric file.
+
+    Parameters
+    ----------
+    matrices : dict
+        method -> ``(distances (n, n), its scan table, source)``; ``source`` (a file name)
+        names the matrix in errors.
+    scans : DataFrame
+        The accepted scans (``scan_id``, ``subject``, ``expression``), in matrix order.
+    all_scans : DataFrame, optional
+        Every scan, rejected ones included (default: `scans`).
+    gallery_expression : str
+    far_target : float
+    metric_doc : dict, optional
+        The parsed metric file of the ``fitted`` method.
+    metric_file : str, optional
+        Its path, reported.
+    karcher : DataFrame, optional
+        ``scan_id``, ``subject`` and one column per subject: each scan's distance to every
+        subject's Karcher mean (its own subject's without it).
+    karcher_source : str
+        Names `karcher` in errors.
+
+    Returns
+    -------
+    summary : dict
+        method -> rates (JSON-ready; no provenance record, see
+        `facegeo.provenance.with_provenance`).
+    cmc, roc, ranks : DataFrame
+        Every method's CMC (``method, rank, rate``), ROC (``method, threshold, far, vr``) and
+        probe ranks (``method, scan_id, subject, rank``).
+
+    Raises
+    ------
+    ScanOrderError
+        A matrix's scans are not the accepted scans in their order (names the source).
+    RecognitionError
+        Inconsistent inputs.
+    """
+    scans = scans.reset_index(drop=True)
+    all_scans = scans if all_scans is None else all_scans.reset_index(drop=True)
+    accepted_ids = scans["scan_id"].astype(str).tolist()
+    summary: dict[str, Any] = {}
+    cmcs, rocs, ranks = [], [], []
+    totals: dict[str, np.ndarray] = {}
+
+    def add(method, matrix, extra=None):
+        s, cmc, roc, rank = evaluate(matrix, scans, gallery_expression, far_target)
+        s.update(extra or {})
+        s.update(rates_with_rejections(s, rank, all_scans, accepted_ids, gallery_expression,
+                                       roc, far_target))
+        summary[method] = s
+        cmcs.append(cmc.assign(method=method))
+        rocs.append(roc.assign(method=method))
+        ranks.append(rank.assign(method=method))
+
+    for method, (matrix, mscans, source) in matrices.items():
+        got = pd.DataFrame(mscans)["scan_id"].astype(str).tolist()
+        if got != accepted_ids:
+            first = next((k for k, (a, b) in enumerate(zip(got, accepted_ids)) if a != b),
+                         min(len(got), len(accepted_ids)))
+            raise ScanOrderError(
+                f"{source}: the {method} matrix lists {len(got)} scans in another order than "
+                f"the {len(accepted_ids)} accepted scans (first difference at position "
+                f"{first})")
+        totals[method] = np.asarray(matrix, dtype=np.float64)
+        add(method, totals[method])
+    if metric_doc is not None and "fitted" in summary:
+        summary["fitted"]["metric"] = {"file": None if metric_file is None else str(metric_file),
+                                       "training": metric_doc.get("training"),
+                                       "lambda": metric_doc.get("lambda")}
+        rule = fusion_rule(metric_doc)
+        if rule is not None and "icp" in totals:
+            fused = fuse([totals["fitted"], totals["icp"]], rule["stats"], rule["weights"])
+            add("fusion", fused, {"protocol": rule["protocol"], **rule["record"]})
+    if karcher is not None:
+        table = pd.DataFrame(karcher)
+        missing = [c for c in ("scan_id", "subject") if c not in table.columns]
+        if missing:
+            raise RecognitionError(f"{karcher_source}: missing columns {missing}")
+        subjects = [c for c in table.columns if c not in ("scan_id", "subject")]
+        out = identification_against_means(table[subjects].to_numpy(dtype=np.float64),
+                                           table["subject"].astype(str), subjects,
+                                           probe_ids=table["scan_id"].astype(str))
+        summary["karcher"] = {
+            "rank1": out["rank1"],
+            "rank1_by_expression": rank1_by_expression(out["ranks"], scans),
+            "n_gallery": out["n_gallery"], "n_probes": out["n_probes"],
+            "metric": "fitted" if metric_doc is not None else "paper",
+            "protocol": KARCHER_PROTOCOL,
+            **rates_with_rejections(out, out["ranks"], all_scans, accepted_ids, None)}
+        cmcs.append(out["cmc"].assign(method="karcher"))
+        ranks.append(out["ranks"].assign(method="karcher"))
+    if not summary:
+        raise RecognitionError("summarise: no method to evaluate (no matrix, no karcher "
+                               "distances)")
+    cmc = pd.concat(cmcs)[["method", "rank", "rate"]] if cmcs else pd.DataFrame(
+        columns=["method", "rank", "rate"])
+    roc = pd.concat(rocs)[["method", "threshold", "far", "vr"]] if rocs else pd.DataFrame(
+        columns=["method", "threshold", "far", "vr"])
+    rank = pd.concat(ranks)[["method", "scan_id", "subject", "rank"]]
+    return summary, cmc, roc, rank

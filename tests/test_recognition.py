@@ -278,3 +278,104 @@ def test_rates_with_rejections_count_rejected_scans_as_misses():
     assert s2["vr_at_far_0.001"] == 1.0
     karcher = rates_with_rejections(s2, ranks2, full, sub["scan_id"], None)
     assert karcher["n_probes_total"] == 12 and "eer_rejected_as_misses" not in karcher
+
+
+# --------------------------------------------------------------------------- summarise
+
+def _two_scores(seed=5):
+    """12 scans of 4 subjects; score a separates subjects a, b from the rest badly, score b
+    is good but noisy: two matrices with known orderings."""
+    rng = np.random.default_rng(seed)
+    subjects = [s for s in "abcd" for _ in range(3)]
+    scans = table(subjects, ["neutral", "smile", "frown"] * 4)
+    same = np.equal.outer(np.array(subjects), np.array(subjects))
+    mats = []
+    for gap in (0.5, 3.0):
+        d = np.where(same, 1.0, 1.0 + gap) + rng.uniform(0, 1.0, (12, 12))
+        d = (d + d.T) / 2
+        np.fill_diagonal(d, 0.0)
+        mats.append(d)
+    return scans, mats
+
+
+def test_fuse_weights_and_bad_weights():
+    from facegeo.recognition import fuse, z_normalise
+
+    _, (a, b) = _two_scores()
+    plain = fuse([a, b], [(1.0, 2.0), (3.0, 0.5)])
+    weighted = fuse([a, b], [(1.0, 2.0), (3.0, 0.5)], [0.25, 2.0])
+    za, zb = z_normalise(a, 1.0, 2.0), z_normalise(b, 3.0, 0.5)
+    off = ~np.eye(12, dtype=bool)
+    assert np.allclose(plain[off], (za + zb)[off])
+    assert np.allclose(weighted[off], (0.25 * za + 2.0 * zb)[off])
+    assert np.all(np.diag(weighted) == 0.0)
+    only_b = fuse([a, b], [(1.0, 2.0), (3.0, 0.5)], [0.0, 1.0])
+    assert np.array_equal(np.argsort(only_b, axis=1), np.argsort(np.where(off, zb, 0), axis=1))
+    for bad in ([1.0], [-1.0, 1.0], [0.0, 0.0], [np.nan, 1.0]):
+        with pytest.raises(RecognitionError, match="weight"):
+            fuse([a, b], [(1.0, 2.0), (3.0, 0.5)], bad)
+
+
+def test_fusion_rule_fitted_legacy_and_absent():
+    from facegeo.recognition import fusion_rule
+
+    assert fusion_rule(None) is None
+    assert fusion_rule({"impostor_stats": {"mean": 1.0, "std": 2.0}}) is None
+    legacy = fusion_rule({"impostor_stats": {"mean": 1.0, "std": 2.0, "n_pairs": 5},
+                          "icp_impostor_stats": {"mean": 3.0, "std": 0.5, "n_pairs": 6}})
+    assert legacy["weights"] == [1.0, 1.0]
+    assert legacy["stats"] == [(1.0, 2.0), (3.0, 0.5)]
+    assert legacy["record"]["normalisation"]["icp"]["n_pairs"] == 6
+    fitted = fusion_rule({"impostor_stats": {"mean": 1.0, "std": 2.0},
+                          "icp_impostor_stats": {"mean": 3.0, "std": 0.5},
+                          "fusion": {"scores": ["fitted", "icp"], "stats": [[1.0, 2.0],
+                                                                            [3.0, 0.5]],
+                                     "weights": [0.3, 1.7], "criterion": "logistic"}})
+    assert fitted["weights"] == [0.3, 1.7]
+    assert "logistic" in fitted["protocol"]
+    assert fitted["record"]["weights"] == [0.3, 1.7]
+
+
+def test_summarise_methods_fusion_karcher_and_scan_order(tmp_path):
+    from facegeo.errors import ScanOrderError
+    from facegeo.recognition import fuse, summarise
+
+    scans, (a, b) = _two_scores()
+    doc = {"training": {"n_scans": 9}, "lambda": 0.1,
+           "fusion": {"scores": ["fitted", "icp"], "stats": [[2.0, 0.5], [3.0, 1.0]],
+                      "weights": [0.5, 1.5], "criterion": "logistic"}}
+    subjects = ["a", "b", "c", "d"]
+    karcher = pd.DataFrame(a[:, [0, 3, 6, 9]], columns=subjects).assign(
+        scan_id=scans["scan_id"], subject=scans["subject"])
+    summary, cmc, roc, ranks = summarise(
+        {"paper": (a, scans, "p.zarr"), "fitted": (a, scans, "f.zarr"),
+         "icp": (b, scans, "i.zarr")}, scans, metric_doc=doc, metric_file="m.json",
+        karcher=karcher)
+    assert list(summary) == ["paper", "fitted", "icp", "fusion", "karcher"]
+    # each method is evaluate() of its matrix; fusion of the fused matrix
+    for name, m in (("paper", a), ("icp", b),
+                    ("fusion", fuse([a, b], [(2.0, 0.5), (3.0, 1.0)], [0.5, 1.5]))):
+        ref, *_ = evaluate(m, scans)
+        for key in ("rank1", "eer", "vr_at_far_0.001", "rank1_by_expression"):
+            assert summary[name][key] == ref[key], (name, key)
+    assert summary["fitted"]["metric"] == {"file": "m.json", "training": {"n_scans": 9},
+                                           "lambda": 0.1}
+    assert summary["fusion"]["weights"] == [0.5, 1.5]
+    assert summary["karcher"]["n_gallery"] == 4 and summary["karcher"]["metric"] == "fitted"
+    assert set(cmc["method"]) == {"paper", "fitted", "icp", "fusion", "karcher"}
+    assert set(roc["method"]) == {"paper", "fitted", "icp", "fusion"}
+    assert len(ranks[ranks["method"] == "karcher"]) == 12
+    assert summary["paper"]["failure_to_acquire"] == 0.0
+    # no icp: no fusion; no metric: no fusion, karcher under the paper's metric
+    s2, *_ = summarise({"paper": (a, scans, "p"), "fitted": (a, scans, "f")}, scans,
+                       metric_doc=doc)
+    assert "fusion" not in s2
+    s3, *_ = summarise({"paper": (a, scans, "p"), "icp": (b, scans, "i")}, scans,
+                       karcher=karcher)
+    assert list(s3) == ["paper", "icp", "karcher"] and s3["karcher"]["metric"] == "paper"
+    # a matrix in another scan order: named
+    shuffled = scans.iloc[[1, 0, *range(2, 12)]]
+    with pytest.raises(ScanOrderError, match="i.zarr"):
+        summarise({"paper": (a, scans, "p"), "icp": (b, shuffled, "i.zarr")}, scans)
+    with pytest.raises(RecognitionError, match="no method"):
+        summarise({}, scans)
