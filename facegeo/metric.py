@@ -35,8 +35,16 @@ the three ``u_part`` free: as ``lambda`` grows the fit tends to the paper's metr
 tuned part weights, and with ``lambda = 0`` every level and arc is free. The small ridge term
 (`RIDGE`) keeps the problem bounded when the training pairs are separable (the scale of the
 squared distance would otherwise grow without end). ``lambda`` is chosen by cross-validation over
-training *subjects* (folds of whole identities, so that a fold's genuine pairs are never seen),
-on the held-out balanced log-loss, from a fixed grid. Optimiser: L-BFGS-B with exact gradients.
+training *subjects* (folds of whole identities, so that a fold's genuine pairs are never seen)
+on the regularisation path `LAMBDA_GRID`, solved from the largest strength down, each fit
+warm-started from the previous one with at most `PATH_MAX_ITER` L-BFGS-B iterations (exact
+gradients). The selection criterion is the verification the metric is for: the held-out
+partial AUC of the ROC at FAR <= `SELECTION_MAX_FAR` (the held-out log-loss, EER and VR are
+recorded beside it). As ``lambda`` goes to 0 the logistic fit tends to the maximum-margin
+non-negative separator of the training pairs (Rosset, Zhu and Hastie 2004), set by the
+hardest genuine and impostor pairs: the regime that decides the verification rate at a low
+FAR, and the one that cross-validation picks once there are enough training identities (a few
+tens). With 8 identities it picked ``lambda = 1e-5``; with 40, ``1e-9`` or ``1e-10``.
 
 The velocity weights of level ``k`` become ``b_k = mean_j beta_kj`` and the per-sample weights
 ``w_k(s_i) = beta_{k, arc(i)} / b_k``, floored at `ARC_FLOOR` (a sample of weight 0 would make
@@ -75,8 +83,12 @@ __all__ = [
     "ARC_FLOOR",
     "FORMAT",
     "LAMBDA_GRID",
+    "PATH_MAX_ITER",
+    "SELECTION_MAX_FAR",
     "MetricFit",
     "arc_index",
+    "cv_folds",
+    "fit_fusion",
     "fit_metric",
     "metric_from_dict",
     "metric_to_dict",
@@ -94,15 +106,28 @@ ARC_FLOOR = 0.05
 #: Relative weight of the ridge term (toward 0) beside the penalty toward uniform weights.
 RIDGE = 0.01
 
-#: Regularisation strengths tried by cross-validation (penalty on the mean loss).
-LAMBDA_GRID = (1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0)
+#: Regularisation strengths tried by cross-validation (penalty on the mean loss), solved
+#: from the largest down, each fit warm-started from the previous one (a regularisation path).
+LAMBDA_GRID = (1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10)
+
+#: Penalty strength of the fusion weights (`fit_fusion`).
+FUSION_LAMBDA = 1e-3
+
+#: L-BFGS-B iterations at most per strength of the path.
+PATH_MAX_ITER = 200
+
+#: The cross-validation criterion: held-out partial AUC of the ROC up to this false-accept
+#: rate (normalised to [0, 1]).
+SELECTION_MAX_FAR = 0.01
 
 CRITERION = ("class-balanced logistic regression, genuine against impostor pairs of the "
              "training set, on per-level, per-arc, per-part squared differences "
              "(P(genuine) = sigmoid(b - sum_j beta_j x_j), beta >= 0)")
 REGULARISER = ("L2 toward uniform weights within each part: (lambda / 2) (sum_part "
-               "sum_j (beta_j - u_part)^2 + 0.01 sum_j beta_j^2), u_part free; lambda by "
-               "cross-validation over training subjects (held-out balanced log-loss)")
+               "sum_j (beta_j - u_part)^2 + 0.01 sum_j beta_j^2), u_part free; lambda on a "
+               "warm-started path from 1e-2 down to 1e-10 (at most 200 L-BFGS-B iterations "
+               "each), chosen by cross-validation over training subjects: the largest "
+               "held-out partial AUC of the ROC at FAR <= 0.01")
 
 
 # --------------------------------------------------------------------------------------------
@@ -222,6 +247,16 @@ def _balanced_logloss(x, y, b, beta) -> float:
     return 0.5 * float(loss[y].mean()) + 0.5 * float(loss[~y].mean())
 
 
+def cv_folds(subjects, n_folds: int, seed: int) -> list[np.ndarray]:
+    """The cross-validation folds of `fit_metric` over training subjects: lists of subjects.
+
+    ``max(2, min(n_folds, n_subjects // 2))`` folds (at least 2 subjects each, so that a
+    held-out fold has impostor pairs), subjects shuffled by `seed`."""
+    subjects = np.asarray([str(x) for x in subjects])
+    n_sub = len(set(subjects.tolist()))
+    return _subject_folds(subjects, max(2, min(int(n_folds), n_sub // 2)), seed)
+
+
 def _subject_folds(subjects: np.ndarray, n_folds: int, seed: int) -> list[np.ndarray]:
     uniq = np.array(sorted(set(subjects.tolist())))
     rng = np.random.default_rng(seed)
@@ -243,7 +278,8 @@ class MetricFit:
 def fit_metric(faces: Sequence[Face], subjects: Sequence[str], expressions: Sequence[str] | None
                = None, *, n_arcs: int = 8, lambdas: Sequence[float] = LAMBDA_GRID,
                n_folds: int = 4, seed: int = 0, training: dict | None = None,
-               impostor_sample: int = 400, params=None, name: str = "fitted") -> MetricFit:
+               impostor_sample: int = 400, params=None, name: str = "fitted",
+               icp: dict | None = None) -> MetricFit:
     """Fit a `FaceMetric` on training faces (genuine against impostor pairs).
 
     Parameters
@@ -270,6 +306,13 @@ def fit_metric(faces: Sequence[Face], subjects: Sequence[str], expressions: Sequ
     params : GeodesicParams or dict, optional
         Path straightening for those distances.
     name : str
+    icp : dict, optional
+        ICP distances of training pairs, for a fusion rule fitted on training pairs:
+        ``pairs`` (list of ``{"a": scan_id, "b": scan_id, "distance": mm}``), ``mean`` and
+        ``std`` (over its impostor pairs). The pairs with both scans in one held-out fold
+        of the cross-validation (every genuine pair; see `cv_folds`) get an out-of-fold
+        fitted distance; `fit_fusion` weighs the two z-scores on them. Recorded as
+        ``fusion``.
 
     Returns
     -------
@@ -313,29 +356,53 @@ def fit_metric(faces: Sequence[Face], subjects: Sequence[str], expressions: Sequ
     groups = np.concatenate([np.zeros(k_levels, int), np.ones(k_levels * n_arcs, int),
                              np.full(k_levels, 2)])
 
-    # cross-validation over subjects
-    # folds of at least 2 subjects each, so that every held-out fold has impostor pairs
+    # cross-validation over subjects: folds of at least 2 subjects each (so that every
+    # held-out fold has impostor pairs); in each fold the regularisation path from the largest
+    # strength down, warm-started
+    from facegeo.recognition import equal_error_rate, partial_auc, roc_curve, vr_at_far
+
+    lambdas = sorted((float(v) for v in lambdas), reverse=True)
+    if not lambdas or min(lambdas) < 0:
+        raise MetricError(f"fit: lambdas must be a non-empty list of numbers >= 0, got {lambdas}")
     folds = _subject_folds(subjects, max(2, min(int(n_folds), n_sub // 2)), seed)
+    scores: dict[float, list] = {lam: [] for lam in lambdas}
+    # out-of-fold fitted distance of each within-fold pair, z-normalised on the fold's
+    # impostor pairs (for the fusion rule)
+    oof = {lam: np.full(len(y), np.nan) for lam in lambdas}
+    for held in folds:
+        test_s = np.isin(subjects, held)
+        tr = ~test_s[i] & ~test_s[j]
+        te = test_s[i] & test_s[j]
+        if not (y[tr].any() and (~y[tr]).any() and y[te].any() and (~y[te]).any()):
+            continue
+        init = None
+        for lam in lambdas:
+            b, beta, _u, _f, init = _fit_logistic(x[tr], y[tr], groups, lam, init=init,
+                                                  max_iter=PATH_MAX_ITER)
+            d_te = np.sqrt(np.maximum(x[te] @ beta, 0.0))
+            imp_te = d_te[~y[te]]
+            oof[lam][te] = (d_te - imp_te.mean()) / max(float(imp_te.std(ddof=1)), 1e-300)
+            roc = roc_curve(x[te] @ beta, y[te])
+            scores[lam].append((partial_auc(roc, SELECTION_MAX_FAR), equal_error_rate(roc),
+                                vr_at_far(roc, 0.001),
+                                _balanced_logloss(x[te], y[te], b, beta)))
     cv = []
     for lam in lambdas:
-        losses = []
-        for held in folds:
-            test_s = np.isin(subjects, held)
-            tr = ~test_s[i] & ~test_s[j]
-            te = test_s[i] & test_s[j]
-            if not (y[tr].any() and (~y[tr]).any() and y[te].any() and (~y[te]).any()):
-                continue
-            b, beta, _u, _f, _th = _fit_logistic(x[tr], y[tr], groups, float(lam))
-            losses.append(_balanced_logloss(x[te], y[te], b, beta))
-        cv.append({"lambda": float(lam), "heldout_logloss": float(np.mean(losses))
-                   if losses else float("nan"), "folds": len(losses)})
-    valid = [c for c in cv if math.isfinite(c["heldout_logloss"])]
+        m = np.mean(scores[lam], axis=0) if scores[lam] else np.full(4, np.nan)
+        cv.append({"lambda": lam, "heldout_partial_auc": float(m[0]),
+                   "heldout_eer": float(m[1]), "heldout_vr_at_far_0.001": float(m[2]),
+                   "heldout_logloss": float(m[3]), "folds": len(scores[lam])})
+    valid = [c for c in cv if math.isfinite(c["heldout_partial_auc"])]
     if not valid:
         raise MetricError("fit: no cross-validation fold has both genuine and impostor pairs "
                           "(too few training subjects)")
-    best = min(valid, key=lambda c: (c["heldout_logloss"], -c["lambda"]))
+    # the largest held-out partial AUC; ties go to the stronger regularisation
+    best = max(valid, key=lambda c: (c["heldout_partial_auc"], c["lambda"]))
     lam = best["lambda"]
-    b, beta, u, loss, _th = _fit_logistic(x, y, groups, lam)
+    init = None
+    for lam_path in [v for v in lambdas if v >= lam]:
+        b, beta, u, loss, init = _fit_logistic(x, y, groups, lam_path, init=init,
+                                               max_iter=PATH_MAX_ITER)
 
     # the metric
     beta_s = beta[:k_levels]
@@ -355,7 +422,8 @@ def fit_metric(faces: Sequence[Face], subjects: Sequence[str], expressions: Sequ
         "regulariser": REGULARISER,
         "lambda": float(lam),
         "cross_validation": {"folds": len(folds), "by": "subject", "seed": int(seed),
-                             "grid": cv},
+                             "criterion": f"held-out partial AUC at FAR <= {SELECTION_MAX_FAR}",
+                             "path_max_iter": PATH_MAX_ITER, "grid": cv},
         "intercept": float(b),
         "uniform_values": {p: float(v) for p, v in zip(fs.PARTS, u)},
         "training_loss": loss,
@@ -382,8 +450,93 @@ def fit_metric(faces: Sequence[Face], subjects: Sequence[str], expressions: Sequ
         record["impostor_stats"] = {"mean": float(d.mean()), "std": float(d.std(ddof=1)),
                                     "n_pairs": int(len(pick)),
                                     "sample": "uniform random training impostor pairs"}
+    if icp is not None:
+        ids = [str(f.attrs.get("scan_id", k)) for k, f in enumerate(faces)]
+        record["fusion"] = _fusion_from_icp(icp, ids, pairs, y, oof[lam], record)
     record["fit_seconds"] = time.perf_counter() - t0
     return MetricFit(metric, record)
+
+
+def _fusion_from_icp(icp: dict, ids, pairs, y, oof_z, record) -> dict:
+    """The fusion rule on the ICP training pairs that have an out-of-fold fitted z-score."""
+    try:
+        icp_mean, icp_std = float(icp["mean"]), float(icp["std"])
+        listed = [(str(p["a"]), str(p["b"]), float(p["distance"])) for p in icp["pairs"]]
+    except (KeyError, TypeError, ValueError) as exc:
+        raise MetricError(f"fit: ICP training pairs malformed ({type(exc).__name__}: {exc})") \
+            from None
+    pos = {s: k for k, s in enumerate(ids)}
+    # pair index of (a, b), a < b, in the upper-triangle order of `pairs`
+    index = {(int(a), int(b)): k for k, (a, b) in enumerate(pairs)}
+    z_fit, z_icp, gen = [], [], []
+    for a, b, d in listed:
+        if a not in pos or b not in pos:
+            continue
+        ia, ib = sorted((pos[a], pos[b]))
+        k = index.get((ia, ib))
+        if k is None or not np.isfinite(oof_z[k]):
+            continue
+        z_fit.append(oof_z[k])
+        z_icp.append((d - icp_mean) / icp_std)
+        gen.append(bool(y[k]))
+    if "impostor_stats" not in record:
+        raise MetricError("fit: a fusion rule needs the fitted impostor statistics "
+                          "(impostor_sample > 0)")
+    rule = fit_fusion(np.stack([z_fit, z_icp], axis=1) if z_fit else np.zeros((0, 2)),
+                      np.array(gen, dtype=bool))
+    st = record["impostor_stats"]
+    rule.update({"scores": ["fitted", "icp"],
+                 "stats": [[st["mean"], st["std"]], [icp_mean, icp_std]]})
+    return rule
+
+
+def fit_fusion(z: np.ndarray, genuine: np.ndarray) -> dict[str, Any]:
+    """Weights of a score-level fusion ``sum_m w_m z_m`` fitted on training pairs.
+
+    Class-balanced logistic regression ``P(genuine) = sigmoid(b - sum_m w_m z_m)`` with
+    ``w >= 0``, a weak pull toward equal weights and a small ridge (`FUSION_LAMBDA` times
+    ``(w - u)^2 + 0.01 w^2``, the metric's penalty) that keeps separable pairs bounded; the
+    weights are
+    rescaled to sum to the number of scores, so that equal weights are the plain sum of the
+    z-scores (method.md section 7).
+
+    Parameters
+    ----------
+    z : (P, M) float
+        z-normalised distances of the training pairs, one column per score.
+    genuine : (P,) bool
+
+    Returns
+    -------
+    dict
+        ``weights`` (M,), ``criterion``, ``n_genuine``, ``n_impostor``.
+
+    Raises
+    ------
+    MetricError
+        Without genuine or impostor pairs, or with non-finite scores.
+    """
+    z = np.asarray(z, dtype=np.float64)
+    genuine = np.asarray(genuine, dtype=bool)
+    if z.ndim != 2 or len(z) != len(genuine):
+        raise MetricError(f"fusion fit: z must be (P, M) with P = {len(genuine)} pairs")
+    if not np.isfinite(z).all():
+        raise MetricError("fusion fit: non-finite z-scores")
+    n_gen, n_imp = int(genuine.sum()), int((~genuine).sum())
+    if n_gen == 0 or n_imp == 0:
+        raise MetricError(f"fusion fit: needs genuine and impostor training pairs with both "
+                          f"scores, got {n_gen} genuine and {n_imp} impostor")
+    groups = np.zeros(z.shape[1], dtype=int)
+    b, w, _u, _loss, _th = _fit_logistic(z, genuine, groups, FUSION_LAMBDA, max_iter=1000)
+    if not (w > 0).any():
+        w = np.ones(z.shape[1])
+    w = w * (z.shape[1] / w.sum())
+    return {"weights": [float(v) for v in w],
+            "criterion": ("class-balanced logistic regression on the z-scores of training "
+                          "pairs (the fitted distance out of fold), weights >= 0, pulled "
+                          f"toward equal weights (lambda {FUSION_LAMBDA:g}); rescaled to sum to "
+                          f"{z.shape[1]}"),
+            "n_genuine": n_gen, "n_impostor": n_imp}
 
 
 def _pair_distances(faces, pairs, metric, params=None) -> np.ndarray:

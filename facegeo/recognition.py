@@ -398,6 +398,34 @@ def vr_at_far(roc: pd.DataFrame, target: float) -> float:
     return best
 
 
+def partial_auc(roc: pd.DataFrame, max_far: float) -> float:
+    """Normalised partial area under the ROC polyline, ``(1 / max_far) int_0^max_far VR dFAR``.
+
+    Parameters
+    ----------
+    roc : DataFrame
+        As returned by `roc_curve`.
+    max_far : float
+        Upper end of the false-accept range, in (0, 1].
+
+    Returns
+    -------
+    float
+        In [0, 1]; 1 when every genuine pair is accepted before any impostor pair.
+    """
+    if not 0.0 < max_far <= 1.0:
+        raise RecognitionError(f"partial AUC: max_far {max_far} outside (0, 1]")
+    far = roc["far"].to_numpy(dtype=np.float64)
+    vr = roc["vr"].to_numpy(dtype=np.float64)
+    k = int(np.searchsorted(far, max_far, side="right"))   # points with far <= max_far
+    xs, ys = far[:k], vr[:k]
+    if k < len(far):                                        # cut the crossing segment
+        a = (max_far - far[k - 1]) / (far[k] - far[k - 1])
+        xs = np.r_[xs, max_far]
+        ys = np.r_[ys, vr[k - 1] + a * (vr[k] - vr[k - 1])]
+    return float(np.sum(0.5 * (ys[1:] + ys[:-1]) * np.diff(xs)) / max_far)
+
+
 def verification(distances: np.ndarray, scans: pd.DataFrame,
                  far_target: float = 0.001) -> dict[str, Any]:
     """Verification over all unordered pairs of scans.

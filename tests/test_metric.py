@@ -184,3 +184,61 @@ def test_cli_fit_metric_and_distance(tmp_path, capsys):
     assert main(["distance", str(c), str(c), "--metric", str(out)]) == 2
     err = capsys.readouterr().err
     assert "metric.json" in err and "levels" in err and err.count("\n") == 1
+
+
+def test_fit_fusion_weighs_the_informative_score():
+    rng = np.random.default_rng(4)
+    gen = np.r_[np.ones(100, bool), np.zeros(900, bool)]
+    z = np.stack([np.where(gen, -2.5, 0.0) + rng.normal(size=1000),   # separates
+                  rng.normal(size=1000)], axis=1)                     # noise
+    rule = fm.fit_fusion(z, gen)
+    w = np.array(rule["weights"])
+    assert w.sum() == pytest.approx(2.0) and np.all(w >= 0)
+    assert w[0] > 5 * w[1]
+    assert rule["n_genuine"] == 100 and rule["n_impostor"] == 900
+    # symmetric information: equal weights within a few per cent
+    z2 = np.stack([np.where(gen, -2.0, 0.0) + rng.normal(size=1000),
+                   np.where(gen, -2.0, 0.0) + rng.normal(size=1000)], axis=1)
+    assert np.allclose(fm.fit_fusion(z2, gen)["weights"], 1.0, atol=0.15)
+    with pytest.raises(MetricError, match="genuine and impostor"):
+        fm.fit_fusion(z[~gen], gen[~gen])
+    with pytest.raises(MetricError, match="non-finite"):
+        fm.fit_fusion(np.full((4, 2), np.nan), np.array([True, False, True, False]))
+
+
+def test_fit_metric_fits_a_fusion_rule_on_out_of_fold_training_pairs():
+    faces, subjects, expressions = data_set(1, 8)
+    for k, f in enumerate(faces):
+        f.attrs = {**f.attrs, "scan_id": f"scan{k}"}
+    ids = [f.attrs["scan_id"] for f in faces]
+    sub = np.array(subjects)
+    folds = fm.cv_folds(sub, 4, 0)
+    fold = {s: i for i, held in enumerate(folds) for s in held}
+    assert sorted(fold) == sorted(set(subjects)) and len(folds) == 4
+    rng = np.random.default_rng(0)
+    pairs = []
+    i, j = np.triu_indices(len(faces), k=1)
+    for a, b in zip(i, j):
+        if sub[a] == sub[b] or fold[sub[a]] == fold[sub[b]]:
+            # an "ICP" that nearly separates subjects
+            d = (1.0 if sub[a] == sub[b] else 3.0) + 0.1 * rng.normal()
+            pairs.append({"a": ids[b], "b": ids[a], "distance": d})   # either order
+    pairs.append({"a": "unknown", "b": ids[0], "distance": 1.0})      # not a training face
+    imp = [p["distance"] for p in pairs[:-1] if p["distance"] > 2]
+    icp = {"mean": float(np.mean(imp)), "std": float(np.std(imp, ddof=1)), "pairs": pairs}
+    fit = fm.fit_metric(faces, subjects, expressions, n_folds=4, seed=0, impostor_sample=30,
+                        icp=icp)
+    rule = fit.record["fusion"]
+    assert rule["n_genuine"] == 8 * 6                       # every genuine pair, out of fold
+    assert rule["n_impostor"] == len(imp)
+    assert rule["scores"] == ["fitted", "icp"]
+    assert rule["stats"][1] == [icp["mean"], icp["std"]]
+    assert rule["stats"][0] == [fit.record["impostor_stats"]["mean"],
+                                fit.record["impostor_stats"]["std"]]
+    assert sum(rule["weights"]) == pytest.approx(2.0)
+    assert rule["weights"][1] > rule["weights"][0]            # the better score weighs more
+    cv = fit.record["cross_validation"]
+    assert cv["criterion"].startswith("held-out partial AUC")
+    assert all(0 <= c["heldout_partial_auc"] <= 1 for c in cv["grid"])
+    with pytest.raises(MetricError, match="ICP training pairs"):
+        fm.fit_metric(faces, subjects, n_folds=4, impostor_sample=30, icp={"mean": 1.0})

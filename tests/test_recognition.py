@@ -379,3 +379,17 @@ def test_summarise_methods_fusion_karcher_and_scan_order(tmp_path):
         summarise({"paper": (a, scans, "p"), "icp": (b, shuffled, "i.zarr")}, scans)
     with pytest.raises(RecognitionError, match="no method"):
         summarise({}, scans)
+
+
+def test_partial_auc_hand_computed():
+    from facegeo.recognition import partial_auc
+
+    # genuine 0.1, 0.3; impostors 0.2, 0.4: ROC (0,0) (0,.5) (.5,.5) (.5,1) (1,1)
+    roc = roc_curve(np.array([0.1, 0.2, 0.3, 0.4]), np.array([True, False, True, False]))
+    assert partial_auc(roc, 1.0) == pytest.approx(0.75)       # the full AUC
+    assert partial_auc(roc, 0.5) == pytest.approx(0.5)        # VR 0.5 on [0, 0.5]
+    assert partial_auc(roc, 0.25) == pytest.approx(0.5)       # cut inside a segment
+    perfect = roc_curve(np.array([0.1, 0.2, 0.3]), np.array([True, True, False]))
+    assert partial_auc(perfect, 0.01) == pytest.approx(1.0)
+    with pytest.raises(RecognitionError):
+        partial_auc(roc, 0.0)

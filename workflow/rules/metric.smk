@@ -3,8 +3,10 @@
 #   metric_train_faces  every training scan through the per-scan steps (pre-processing, frame,
 #                       curves at the evaluated set's K, N and L) in one job, threads in
 #                       parallel -> results/metric/train/faces.zarr and canonical meshes
-#   metric_train_icp    ICP baseline on a random subsample of training impostor pairs: the
-#                       mean and spread that z-normalise the ICP score for fusion
+#   metric_train_icp    ICP baseline on every training genuine pair and a random subsample of
+#                       the impostor pairs within the cross-validation folds: the mean and
+#                       spread that z-normalise the ICP score, and the pairs the fusion
+#                       weights are fitted on
 #   metric_fit          the weights (facegeo.metric.fit_metric) -> results/metric/fitted.json
 #   distance_block_fitted / distance_gather_fitted
 #                       distances under the fitted metric -> results/distances_fitted.zarr
@@ -72,6 +74,7 @@ if TRAIN is not None:
             options=config["baseline"],
             pairs=config["metric"]["icp_pairs"],
             seed=config["metric"]["seed"],
+            folds=config["metric"]["folds"],
         threads: 1
         log:
             "logs/metric/train_icp.log",

@@ -260,7 +260,9 @@ properties:
       icp_pairs:
         description: >
           Training impostor pairs whose ICP distances give the mean and spread used to
-          z-normalise the ICP score for fusion (a uniform random subsample).
+          z-normalise the ICP score for fusion (a uniform random subsample of the impostor
+          pairs within the cross-validation folds). ICP also runs on every training genuine
+          pair; the fusion weights are fitted on these pairs.
         type: integer
         minimum: 2
         default: 200

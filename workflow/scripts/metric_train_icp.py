@@ -1,6 +1,8 @@
-"""metric_train_icp: ICP baseline distances of a uniform random subsample of training
-impostor pairs -> their mean and standard deviation (z-normalisation of the ICP score for
-fusion)."""
+"""metric_train_icp: ICP baseline distances of training pairs, for fusion: every genuine
+pair and a uniform random subsample of the impostor pairs within the fit's cross-validation
+folds (facegeo.metric.cv_folds: those pairs get an out-of-fold fitted distance) -> the pairs,
+and the mean and standard deviation over the impostor pairs (z-normalisation of the ICP
+score)."""
 
 import json
 from pathlib import Path
@@ -12,6 +14,7 @@ log_to(snakemake)  # noqa: F821
 smk = snakemake  # noqa: F821
 
 from facegeo.baseline import BaselineParams, pair_distance, prepare  # noqa: E402
+from facegeo.metric import cv_folds  # noqa: E402
 from facegeo.io import read_mesh  # noqa: E402
 from facegeo.store import read_faces  # noqa: E402
 
@@ -21,9 +24,15 @@ faces_dir = Path(smk.input.meshes)
 store = faces_dir.parent / "faces.zarr"
 subjects = {f.attrs["scan_id"]: f.attrs["subject"] for f in read_faces(store)}
 i, j = np.triu_indices(len(ids), k=1)
-imp = np.flatnonzero([subjects[ids[a]] != subjects[ids[b]] for a, b in zip(i, j)])
+sub = np.array([subjects[s] for s in ids])
+fold = {s: f for f, held in enumerate(cv_folds(sub, int(smk.params.folds), int(smk.params.seed)))
+        for s in held}
+genuine = sub[i] == sub[j]
+within = np.array([fold[a] == fold[b] for a, b in zip(sub[i], sub[j])], dtype=bool)
+imp = np.flatnonzero(~genuine & within)
 rng = np.random.default_rng(int(smk.params.seed))
-pick = np.sort(rng.choice(imp, size=min(int(smk.params.pairs), len(imp)), replace=False))
+pick = np.sort(np.r_[np.flatnonzero(genuine),
+                     rng.choice(imp, size=min(int(smk.params.pairs), len(imp)), replace=False)])
 options = dict(smk.params.options)
 options.pop("block_size", None)
 params = BaselineParams(**options)
@@ -32,12 +41,19 @@ prepared = {}
 for scan in needed:
     with step("baseline (read and prepare mesh)", f"training scan {scan}"):
         prepared[scan] = prepare(read_mesh(faces_dir / f"{scan}.ply"), params)
-with step("baseline distances", f"{len(pick)} training impostor pairs"):
+with step("baseline distances", f"{len(pick)} training pairs"):
     d = np.array([pair_distance(prepared[ids[i[p]]], prepared[ids[j[p]]], params)
                   for p in pick])
-write_json(smk.output.json, {"mean": float(d.mean()), "std": float(d.std(ddof=1)),
-                             "n_pairs": int(len(pick)), "n_impostor_pairs": int(len(imp)),
-                             "sample": "uniform random training impostor pairs",
-                             "seed": int(smk.params.seed), "baseline": options})
-print(f"ICP on {len(pick)} of {len(imp)} training impostor pairs: mean {d.mean():.4g} mm, "
-      f"sd {d.std(ddof=1):.4g} mm")
+gen = genuine[pick]
+write_json(smk.output.json, {"mean": float(d[~gen].mean()), "std": float(d[~gen].std(ddof=1)),
+                             "n_pairs": int((~gen).sum()), "n_genuine": int(gen.sum()),
+                             "n_impostor_pairs": int((~genuine).sum()),
+                             "sample": "every genuine training pair and uniform random "
+                                       "training impostor pairs within the fit's "
+                                       "cross-validation folds",
+                             "seed": int(smk.params.seed), "baseline": options,
+                             "pairs": [{"a": ids[i[p]], "b": ids[j[p]], "distance": float(v),
+                                        "genuine": bool(g)}
+                                       for p, v, g in zip(pick, d, gen)]})
+print(f"ICP on {int(gen.sum())} genuine and {int((~gen).sum())} impostor training pairs: "
+      f"impostor mean {d[~gen].mean():.4g} mm, sd {d[~gen].std(ddof=1):.4g} mm")
