@@ -10,6 +10,12 @@ unseen expression. Prints a markdown table and writes a JSON of every number.
         --train-meshes TRAIN/results/canonical --test TEST/results/faces.zarr \
         --test-baseline TEST/results/baseline.zarr --out bench_metric.json
 
+--train, --train-meshes and --test take several stores / folders (concatenated in order), so
+that a data set processed in parts can be used as one. The fusion rule is fitted as the
+workflow does: ICP on every training genuine pair and on --icp-pairs impostor pairs within the
+cross-validation folds, weights by `facegeo.metric.fit_fusion` on out-of-fold fitted scores;
+the plain sum of the z-scores is reported beside it (fusion_sum).
+
 Timings are wall-clock on whatever machine runs it (the README names it); the ratio of the
 fitted metric's cost to the paper's is measured on the same faces in the same run.
 """
@@ -18,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 from pathlib import Path
 
@@ -38,19 +45,38 @@ def table_of(faces):
                          "expression": [f.attrs["expression"] for f in faces]})
 
 
-def icp_impostor_stats(faces, mesh_dir: Path, n_pairs: int, seed: int):
+def icp_training_pairs(faces, mesh_dirs, n_pairs: int, seed: int, folds: int = 4):
+    """ICP on every genuine training pair and `n_pairs` impostor pairs within the folds
+    (as workflow/scripts/metric_train_icp.py)."""
+    from facegeo.metric import cv_folds
+
     ids = [f.attrs["scan_id"] for f in faces]
-    subj = [f.attrs["subject"] for f in faces]
+    sub = np.array([f.attrs["subject"] for f in faces])
+    fold = {s: k for k, held in enumerate(cv_folds(sub, folds, seed)) for s in held}
     i, j = np.triu_indices(len(ids), k=1)
-    imp = np.flatnonzero([subj[a] != subj[b] for a, b in zip(i, j)])
+    genuine = sub[i] == sub[j]
+    within = np.array([fold[a] == fold[b] for a, b in zip(sub[i], sub[j])])
+    imp = np.flatnonzero(~genuine & within)
     rng = np.random.default_rng(seed)
-    pick = np.sort(rng.choice(imp, size=min(n_pairs, len(imp)), replace=False))
+    pick = np.sort(np.r_[np.flatnonzero(genuine),
+                         rng.choice(imp, size=min(n_pairs, len(imp)), replace=False)])
     params = BaselineParams()
+
+    def mesh_path(scan):
+        for d in mesh_dirs:
+            if (Path(d) / f"{scan}.ply").exists():
+                return Path(d) / f"{scan}.ply"
+        raise SystemExit(f"no canonical mesh of {scan} in {mesh_dirs}")
+
     need = sorted({int(i[p]) for p in pick} | {int(j[p]) for p in pick})
-    prepared = {k: prepare(read_mesh(mesh_dir / f"{ids[k]}.ply"), params) for k in need}
+    prepared = {k: prepare(read_mesh(mesh_path(ids[k])), params) for k in need}
     d = np.array([pair_distance(prepared[int(i[p])], prepared[int(j[p])], params)
                   for p in pick])
-    return {"mean": float(d.mean()), "std": float(d.std(ddof=1)), "n_pairs": int(len(pick))}
+    gen = genuine[pick]
+    return {"mean": float(d[~gen].mean()), "std": float(d[~gen].std(ddof=1)),
+            "n_pairs": int((~gen).sum()), "n_genuine": int(gen.sum()),
+            "pairs": [{"a": ids[i[p]], "b": ids[j[p]], "distance": float(v)}
+                      for p, v in zip(pick, d)]}
 
 
 def rank1_on(matrix, scans, expression, gallery_expression="neutral"):
@@ -66,35 +92,44 @@ def rank1_on(matrix, scans, expression, gallery_expression="neutral"):
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--train", required=True)
-    ap.add_argument("--train-meshes", required=True, help="canonical meshes of the training set")
-    ap.add_argument("--test", required=True)
-    ap.add_argument("--test-baseline", help="ICP matrix store of the test set (without it: "
-                    "no icp and fusion rows)")
+    ap.add_argument("--train", required=True, nargs="+")
+    ap.add_argument("--train-meshes", required=True, nargs="+",
+                    help="canonical meshes of the training set")
+    ap.add_argument("--test", required=True, nargs="+")
+    ap.add_argument("--test-baseline", help="ICP matrix of the test set: a matrix store, or "
+                    "an .npz with 'total' and 'scan_id' (without it: no icp and fusion rows)")
     ap.add_argument("--icp-pairs", type=int, default=200)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-loeo", action="store_true", help="skip the leave-one-expression-out fits")
     ap.add_argument("--save-matrices", help="write the paper and fitted matrices here (.npz)")
-    ap.add_argument("--paper-matrix", help=".npz with the test set's paper matrix ('total', in "
+    ap.add_argument("--paper-matrix", help="matrix store or .npz with the test set's paper matrix ('total', in "
                     "the test store's order) instead of recomputing it")
     ap.add_argument("--timing-faces", type=int, default=30)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--out", default="bench_metric.json")
     args = ap.parse_args()
 
-    train = read_faces(args.train)
-    test = read_faces(args.test)
+    train = [f for store in args.train for f in read_faces(store)]
+    test = [f for store in args.test for f in read_faces(store)]
     scans = table_of(test)
     out = {"train": {"store": args.train, "n_scans": len(train),
                      "n_subjects": len({f.attrs["subject"] for f in train})},
            "test": {"store": args.test, "n_scans": len(test),
                     "n_subjects": int(scans["subject"].nunique())}}
 
+    icp_train = None
+    if args.test_baseline:
+        t0 = time.perf_counter()
+        icp_train = icp_training_pairs(train, args.train_meshes, args.icp_pairs, args.seed)
+        out["icp_training_seconds"] = time.perf_counter() - t0
     t0 = time.perf_counter()
+    load0 = os.getloadavg()
     fit = fit_metric(train, [f.attrs["subject"] for f in train],
                      [f.attrs["expression"] for f in train], seed=args.seed,
-                     training={"store": args.train})
+                     training={"store": args.train}, icp=icp_train)
     out["fit_seconds"] = time.perf_counter() - t0
+    out["fit_load_average"] = [load0, os.getloadavg()]
+    out["fusion_rule"] = fit.record.get("fusion")
     out["lambda"] = fit.record["lambda"]
     out["cross_validation"] = fit.record["cross_validation"]
     metric = fit.metric
@@ -120,8 +155,14 @@ def main() -> None:
                      "ratio_fitted_over_paper": t_fitted / t_paper,
                      "velocity_levels_used": int((metric.level[1] > 0).sum())}
     if args.paper_matrix:
-        with np.load(args.paper_matrix) as z:
-            paper = z["total"]
+        if args.paper_matrix.endswith(".npz"):
+            with np.load(args.paper_matrix) as z:
+                paper = z["total"]
+        else:   # a matrix store, reordered to the test faces
+            pm, pscans, _ = read_matrices(args.paper_matrix)
+            pos = {s: k for k, s in enumerate(pscans["scan_id"])}
+            idx = np.array([pos[s] for s in scans["scan_id"]])
+            paper = pm["total"][np.ix_(idx, idx)]
     else:
         paper = fs.pairwise_distances(test).total
     fitted = fs.pairwise_distances(test, weights=metric).total
@@ -133,17 +174,20 @@ def main() -> None:
 
     methods = {"paper": paper, "fitted": fitted}
     if args.test_baseline:
-        matrices, bscans, _ = read_matrices(args.test_baseline)
-        order = {s: k for k, s in enumerate(bscans["scan_id"])}
+        if args.test_baseline.endswith(".npz"):
+            with np.load(args.test_baseline) as z:
+                bmat, bids = z["total"], [str(v) for v in z["scan_id"]]
+        else:
+            matrices, bscans, _ = read_matrices(args.test_baseline)
+            bmat, bids = matrices["total"], list(bscans["scan_id"])
+        order = {s: k for k, s in enumerate(bids)}
         idx = np.array([order[s] for s in scans["scan_id"]])
-        icp = matrices["total"][np.ix_(idx, idx)]
-        stats_icp = icp_impostor_stats(train, Path(args.train_meshes), args.icp_pairs,
-                                       args.seed)
-        stats_fit = fit.record["impostor_stats"]
-        fused = fuse([fitted, icp], [(stats_fit["mean"], stats_fit["std"]),
-                                     (stats_icp["mean"], stats_icp["std"])])
-        out["normalisation"] = {"fitted": stats_fit, "icp": stats_icp}
-        methods.update({"icp": icp, "fusion": fused})
+        icp = bmat[np.ix_(idx, idx)]
+        rule = fit.record["fusion"]
+        stats = [tuple(v) for v in rule["stats"]]
+        out["normalisation"] = {"fitted": stats[0], "icp": stats[1]}
+        methods.update({"icp": icp, "fusion": fuse([fitted, icp], stats, rule["weights"]),
+                        "fusion_sum": fuse([fitted, icp], stats)})
     out["methods"] = {}
     for name, m in methods.items():
         s, *_ = evaluate(m, scans)

@@ -13,12 +13,15 @@ dataset:
   expressions: [neutral, smile, frown, angry, squint, scared]
   seed: 0
 
-# The fitted metric: trained on 8 other ICT identities (seed 101), never on the 20 tested
-# (8 x 6 = 48 training scans: about 20 minutes of per-scan processing on 2 shared cores).
+# The fitted metric: trained on 40 other ICT identities (seed 101), never on the 20 tested.
+# 40 x 6 = 240 training scans: about 10 minutes of per-scan processing on 2 idle cores
+# (2-2.5 s a scan a core; 4-5x that on a loaded machine), then ICP on the 600 genuine and 200
+# impostor training pairs (about 1 minute) and the fit (under a minute). With 20 identities
+# the fitted metric's VR at 0.1% FAR on unseen faces drops from about 0.96 to 0.55 (README).
 metric:
   train:
     kind: morphable
     model: ../shared/data/ict-facekit/ict_face_region.npz
-    subjects: 8
+    subjects: 40
     expressions: [neutral, smile, frown, angry, squint, scared]
     seed: 101
