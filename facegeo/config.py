@@ -12,7 +12,9 @@ Other sections keep their defaults in the schema.
 
 Sweeps: ``sweep.parameters`` nests like the config with a list of values at each swept key;
 `flatten` names them ``section__key``, `sweep_combinations` lists every combination and
-checks that each gives a valid config.
+checks that each gives a valid config. `stage_plan` gives each combination the folders its
+stages write to: stages a swept key does not touch are shared between combinations (keyed by
+a hash of the keys they depend on, `STAGE_KEYS`), so a sweep runs in one Snakemake DAG.
 """
 
 from __future__ import annotations
@@ -25,7 +27,8 @@ from typing import Any
 from facegeo.errors import ConfigError
 
 __all__ = ["SCHEMA", "load_schema", "validate", "library_defaults", "with_defaults", "flatten",
-           "nest", "merge", "sweep_combinations"]
+           "nest", "merge", "sweep_combinations", "STAGE_KEYS", "stage_values", "stage_hash",
+           "Combination", "combination_name", "stage_plan", "train_dataset"]
 
 #: The workflow's config schema.
 SCHEMA = Path(__file__).resolve().parents[1] / "workflow" / "schemas" / "config.schema.yaml"
@@ -190,3 +193,140 @@ def sweep_combinations(config: dict, schema: dict | None = None) -> list[dict[st
             raise ConfigError(f"config sweep: combination {row} gives an invalid config at "
                               f"{_where(exc)}: {exc.message}") from None
     return rows
+
+
+# --------------------------------------------------------------------------- stages
+
+#: Config keys each shared stage depends on (section, key); key None = the whole section.
+#: The frames stage (data, pre-processing, nose tip, frame, surface distance) and the ICP
+#: blocks read the scans; the curves stage adds every ``curves`` key; everything after the
+#: curves (distances, fitted metric, means, recognition, figures) is per combination.
+STAGE_KEYS = {
+    "frames": (("dataset", None), ("preprocess", None), ("on_scan_error", None),
+               ("scans_per_job", None), ("curves", "distance"), ("curves", "safety")),
+}
+STAGE_KEYS["curves"] = STAGE_KEYS["frames"] + (("curves", None),)
+STAGE_KEYS["icp"] = STAGE_KEYS["frames"] + (("baseline", None),)
+
+#: Where the stages of a plain run (no sweep) write: the one layout of the README.
+PLAIN_ROOT = "results"
+#: Where a sweep's shared stages write: ``<SWEEP_STAGES>/<stage>-<hash>``.
+SWEEP_STAGES = "results/sweep/stages"
+#: Keys a sweep may not change (they choose which rules exist).
+UNSWEPT = ("dataset__kind", "metric__train")
+
+
+def stage_values(config: dict, stage: str) -> dict:
+    """The config values the stage depends on (`STAGE_KEYS`), nested like the config."""
+    out: dict = {}
+    for section, key in STAGE_KEYS[stage]:
+        if section not in config:
+            continue
+        if key is None:
+            out[section] = _copy(config[section])
+        elif isinstance(config[section], dict) and key in config[section]:
+            out.setdefault(section, {})[key] = _copy(config[section][key])
+    return out
+
+
+def stage_hash(config: dict, stage: str) -> str:
+    """A 12-hex-digit digest of `stage_values` (canonical JSON: sorted keys, no spaces)."""
+    import hashlib
+    import json
+
+    text = json.dumps(stage_values(config, stage), sort_keys=True, separators=(",", ":"),
+                      default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:12]
+
+
+@dataclasses.dataclass(frozen=True)
+class Combination:
+    """One configuration a run computes, and the folders its stages write to.
+
+    Attributes
+    ----------
+    values : dict
+        The swept values (flat ``section__key`` names); empty for a plain run.
+    config : dict
+        The full config (validated, defaults filled) of this combination.
+    roots : dict
+        ``frames``, ``curves``, ``icp``: the shared stages' folders; ``run``: this
+        combination's own folder (distances, means, recognition, figures, report). All
+        ``results`` in a plain run.
+    """
+
+    values: dict
+    config: dict
+    roots: dict
+
+
+def combination_name(values: dict) -> str:
+    """``section__key~value/...`` in sorted key order (the sweep's folder below results/sweep)."""
+    return "/".join(f"{k}~{values[k]}" for k in sorted(values))
+
+
+def stage_plan(config: dict, schema: dict | None = None) -> list[Combination]:
+    """Every combination of the run with its stage folders.
+
+    A plain run is one combination whose stages all write to ``results/``. A sweep
+    (``config["sweep"]``) is one combination per `sweep_combinations` row; the stages a
+    swept key does not touch are shared: each shared stage writes to
+    ``results/sweep/stages/<stage>-<stage_hash>``, so combinations that agree on the stage's
+    keys (`STAGE_KEYS`) name the same folder and Snakemake computes it once; each
+    combination's own outputs go to ``results/sweep/<combination_name>``.
+
+    Raises
+    ------
+    ConfigError
+        A swept key in `UNSWEPT`, and whatever `sweep_combinations` raises.
+    """
+    if "sweep" not in config:
+        roots = dict.fromkeys(("frames", "curves", "icp", "run"), PLAIN_ROOT)
+        return [Combination({}, config, roots)]
+    schema = load_schema() if schema is None else schema
+    rows = sweep_combinations(config, schema)
+    for name in rows[0]:
+        if any(name == u or name.startswith(u + "__") for u in UNSWEPT):
+            raise ConfigError(f"config sweep.parameters.{name.replace('__', '.')}: this key "
+                              f"cannot be swept (it chooses which steps run); make one run "
+                              f"per value instead")
+    base = {k: v for k, v in config.items() if k != "sweep"}
+    plan = []
+    for row in rows:
+        full = with_defaults(_fill_and_check(merge(base, nest(row)), schema))
+        roots = {stage: f"{SWEEP_STAGES}/{stage}-{stage_hash(full, stage)}"
+                 for stage in ("frames", "curves", "icp")}
+        roots["run"] = f"results/sweep/{combination_name(row)}"
+        plan.append(Combination(dict(row), full, roots))
+    return plan
+
+
+def train_dataset(config: dict, schema: dict | None = None) -> dict | None:
+    """``metric.train`` with the ``dataset`` defaults filled in (None when there is no fit).
+
+    Raises
+    ------
+    ConfigError
+        A morphable training set without ``model``, a folder one without ``manifest``, or a
+        training set that would hold the evaluated identities (same kind and seed, or the
+        same manifest).
+    """
+    train = (config.get("metric") or {}).get("train")
+    if train is None:
+        return None
+    schema = load_schema() if schema is None else schema
+    props = schema["properties"]["dataset"]["properties"]
+    out = {k: _copy(v["default"]) for k, v in props.items() if "default" in v}
+    out.update(train)
+    for key, kind in (("model", "morphable"), ("manifest", "folder")):
+        if out["kind"] == kind and key not in out:
+            raise ConfigError(f"config metric.train: kind {kind} needs {key}")
+    dataset = config["dataset"]
+    same = out["kind"] == dataset["kind"] and (
+        out.get("manifest") == dataset.get("manifest") if out["kind"] == "folder" else
+        out["seed"] == dataset["seed"] and out.get("model") == dataset.get("model"))
+    if same:
+        raise ConfigError("config metric.train: the training data set would hold the evaluated "
+                          "identities (same kind and seed, or the same manifest); fit on other "
+                          "identities (e.g. another seed)")
+    return out

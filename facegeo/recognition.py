@@ -529,7 +529,7 @@ def evaluate(distances: np.ndarray, scans: pd.DataFrame, gallery_expression: str
 # --------------------------------------------------------------------------- matrix stores
 
 
-def assemble_symmetric(blocks, ids) -> np.ndarray:
+def assemble_symmetric(blocks, ids, subset: bool = False) -> np.ndarray:
     """Assemble a symmetric (n, n) matrix from blocks of rows and columns.
 
     Parameters
@@ -540,6 +540,10 @@ def assemble_symmetric(blocks, ids) -> np.ndarray:
         must agree. The diagonal is 0.
     ids : sequence of str, length n
         The order of the matrix.
+    subset : bool
+        Blocks may hold ids outside `ids` (e.g. blocks computed over every scan of a data
+        set, gathered for its accepted scans): their rows and columns are dropped. Without
+        it an unknown id is an error.
 
     Returns
     -------
@@ -554,6 +558,12 @@ def assemble_symmetric(blocks, ids) -> np.ndarray:
     np.fill_diagonal(out, 0.0)
     for b, (rows, cols, values) in enumerate(blocks):
         values = np.asarray(values, dtype=np.float64)
+        if subset:
+            keep_r = [k for k, s in enumerate(rows) if str(s) in pos]
+            keep_c = [k for k, s in enumerate(cols) if str(s) in pos]
+            if values.shape == (len(rows), len(cols)):
+                values = values[np.ix_(keep_r, keep_c)]
+            rows, cols = [rows[k] for k in keep_r], [cols[k] for k in keep_c]
         unknown = [s for s in [*rows, *cols] if str(s) not in pos]
         if unknown:
             raise RecognitionError(f"assemble: block {b} has unknown id {unknown[0]!r}")

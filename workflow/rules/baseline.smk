@@ -1,41 +1,44 @@
 # The baseline distance: rigid ICP then symmetric mean closest-point distance, in blocks of rows
-# and columns (upper triangle), gathered into one matrix store. With baseline.init canonical
-# (default) the blocks read the meshes in their canonical frames (rule frame) and ICP starts
-# from the identity; with pca they read the pre-processed meshes in their own poses.
+# and columns (upper triangle) over every scan of the data set (<ir>/baseline/blocks; a scan
+# rejected by its frame gives NaN), gathered for the accepted scans into <rr>/baseline.zarr.
+# With baseline.init canonical (default) the blocks read the meshes in their canonical frames
+# and ICP starts from the identity; with pca they read the pre-processed meshes in their own
+# poses. In a sweep the blocks are shared by every combination with the same frames and
+# baseline keys.
 
 
 rule baseline_block:
     input:
-        meshes=input_baseline_block,
-        scans="results/data/accepted.csv",
-        table="results/data/scans.csv",
+        batches=input_frame_batches,
+        scans=scans_path,
     output:
-        block="results/baseline/blocks/{row}_{col}.npz",
+        block="{ir}/baseline/blocks/{row}_{col}.npz",
     params:
-        rows=params_block_rows,
-        cols=params_block_cols,
-        options=config["baseline"],
+        rows=params_icp_rows,
+        cols=params_icp_cols,
+        meshes=params_icp_meshes,
+        options=stage_param("icp", "baseline"),
     log:
-        "logs/baseline/{row}_{col}.log",
+        "logs/{ir}/baseline/{row}_{col}.log",
     benchmark:
-        "benchmarks/baseline/{row}_{col}.tsv"
+        "benchmarks/{ir}/baseline/{row}_{col}.tsv"
     script:
         "../scripts/baseline_block.py"
 
 
 rule baseline_gather:
     input:
-        blocks=input_baseline_blocks,
-        scans="results/data/accepted.csv",
-        table="results/data/scans.csv",
+        blocks=input_icp_blocks,
+        scans=accepted_path,
+        table=scans_path,
     output:
-        store=directory("results/baseline.zarr"),
-        csv="results/baseline.csv",
+        store=directory("{rr}/baseline.zarr"),
+        csv="{rr}/baseline.csv",
     params:
-        options=config["baseline"],
+        options=stage_param("run", "baseline"),
     log:
-        "logs/baseline_gather.log",
+        "logs/{rr}/baseline_gather.log",
     benchmark:
-        "benchmarks/baseline_gather.tsv"
+        "benchmarks/{rr}/baseline_gather.tsv"
     script:
         "../scripts/gather_matrix.py"

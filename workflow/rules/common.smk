@@ -1,213 +1,233 @@
-# Helpers shared by the rules: config validation, the scan table, blocks, input functions.
+# Helpers shared by the rules: config validation, the stage plan, the scan tables, batches,
+# blocks, input and params functions.
+#
+# Stages and their folders (facegeo.config.stage_plan). A run computes one or more
+# combinations of the config (a plain run: one; a sweep: one per combination of the swept
+# values). Every rule writes below a root wildcard that names its stage's folder:
+#   {fr}  frames: data, pre-processing, nose tip, frame, surface distance (per scan, batched)
+#   {cr}  curves: L, the curves (per scan, batched), accepted scans, results/faces.zarr
+#   {ir}  ICP blocks over every scan of the data set
+#   {rr}  the combination's own outputs: distances, fitted metric, means, recognition,
+#         figures, report
+# In a plain run all four are `results`, the one layout of the README. In a sweep the shared
+# stages write to results/sweep/stages/<stage>-<hash of the keys they depend on>, so
+# combinations that agree on a stage's keys share its outputs, in one DAG; each combination's
+# own outputs go to results/sweep/<key~value/...>.
 #
 # The scan table is known only once the `data` checkpoint has run (generated data sets are
 # written by it; a user's manifest is validated and normalised by it), so every input
 # function that needs scan ids goes through `scans()`, which asks the checkpoint.
 
-import json
 import math
 import os
+import re
 
 import pandas as pd
 from snakemake.utils import validate
 
+from facegeo import batch as fgbatch
 from facegeo import config as fgconfig
 from facegeo.dataset import SCAN_ID_PATTERN
 
 validate(config, schema="../schemas/config.schema.yaml")
 # defaults of the sections backed by library classes (preprocess, curves) come from them
 config.update(fgconfig.with_defaults(config))
+SCHEMA = fgconfig.load_schema(workflow.source_path("../schemas/config.schema.yaml"))
 
 DATASET = config["dataset"]
 
-if config["curves"]["min_levels"] is not None and \
-        config["curves"]["min_levels"] > config["curves"]["levels"]:
-    raise ValueError(f"config curves.min_levels = {config['curves']['min_levels']} exceeds "
-                     f"curves.levels = {config['curves']['levels']}")
 
-def _train_dataset():
-    """metric.train with the dataset defaults filled in (None when no fit)."""
-    import yaml
-
-    train = config["metric"]["train"]
-    if train is None:
-        return None
-    with open(workflow.source_path("../schemas/config.schema.yaml")) as fh:
-        props = yaml.safe_load(fh)["properties"]["dataset"]["properties"]
-    out = {k: v["default"] for k, v in props.items() if "default" in v}
-    out.update(train)
-    for key, kind in (("model", "morphable"), ("manifest", "folder")):
-        if out["kind"] == kind and key not in out:
-            raise ValueError(f"config metric.train: kind {kind} needs {key}")
-    same = out["kind"] == DATASET["kind"] and (
-        out.get("manifest") == DATASET.get("manifest") if out["kind"] == "folder" else
-        out["seed"] == DATASET["seed"] and out.get("model") == DATASET.get("model"))
-    if same:
-        raise ValueError("config metric.train: the training data set would hold the evaluated "
-                         "identities (same kind and seed, or the same manifest); fit on other "
-                         "identities (e.g. another seed)")
-    return out
+def _check_combination(cfg):
+    if cfg["curves"]["min_levels"] is not None and \
+            cfg["curves"]["min_levels"] > cfg["curves"]["levels"]:
+        raise ValueError(f"config curves.min_levels = {cfg['curves']['min_levels']} exceeds "
+                         f"curves.levels = {cfg['curves']['levels']}")
 
 
-TRAIN = _train_dataset()
-# The fitted metric: a given file, or the one fitted on metric.train (None: paper only).
-METRIC_FILE = (config["distance"]["metric"] if config["distance"]["metric"] is not None
-               else ("results/metric/fitted.json" if TRAIN is not None else None))
+PLAN = fgconfig.stage_plan(config, SCHEMA)
+for _c in PLAN:
+    _check_combination(_c.config)
+
+# root -> the config of a combination that uses it (all such combinations agree on the keys
+# the stage depends on)
+FRAMES = {c.roots["frames"]: c.config for c in PLAN}
+CURVES = {c.roots["curves"]: c.config for c in PLAN}
+ICP = {c.roots["icp"]: c.config for c in PLAN}
+RUNS = {c.roots["run"]: c for c in PLAN}
+CURVES_FRAMES = {c.roots["curves"]: c.roots["frames"] for c in PLAN}
+ICP_FRAMES = {c.roots["icp"]: c.roots["frames"] for c in PLAN}
+
+# The fitted metric of each combination: a given file, or the one fitted on metric.train
+# (None: the paper's metric only).
+TRAIN = {root: fgconfig.train_dataset(c.config, SCHEMA) for root, c in RUNS.items()}
+
+
+def metric_file(rr):
+    cfg = RUNS[rr].config
+    if cfg["distance"]["metric"] is not None:
+        return cfg["distance"]["metric"]
+    return f"{rr}/metric/fitted.json" if TRAIN[rr] is not None else None
+
+
+ANY_TRAIN = next((t for t in TRAIN.values() if t is not None), None)
+ANY_METRIC = any(metric_file(rr) is not None for rr in RUNS)
+
+
+def _alternatives(values):
+    return "|".join(re.escape(v) for v in sorted(set(values), key=len, reverse=True))
+
 
 # Scan ids and subject labels become file names and wildcard values; facegeo.dataset allows
 # exactly these scan ids, and the data rule rejects subject labels outside this pattern.
 ID_PATTERN = SCAN_ID_PATTERN.pattern
 
 
-def _scan_constraint():
-    """A user's manifest is known now: constrain {scan} to its ids exactly. Generated data sets
-    get their ids from the data checkpoint, so {scan} is constrained to the id pattern."""
-    import re
-
-    if DATASET["kind"] == "folder" and os.path.isfile(DATASET["manifest"]):
-        from facegeo.dataset import read_manifest
-
-        ids = read_manifest(DATASET["manifest"], check_files=False)["scan_id"]
-        return "|".join(re.escape(i) for i in sorted(ids, key=len, reverse=True))
-    return ID_PATTERN
-
-
 wildcard_constraints:
-    scan=_scan_constraint(),
+    fr=_alternatives(FRAMES),
+    cr=_alternatives(CURVES),
+    ir=_alternatives(ICP),
+    rr=_alternatives(RUNS),
+    scan=ID_PATTERN,
     subject=ID_PATTERN,
+    batch="[0-9]+",
     row="[0-9]+",
     col="[0-9]+",
 
 
-# ---------------------------------------------------------------------------- scan table
+def run_config(wildcards):
+    """The full config of the combination whose outputs the job writes ({rr})."""
+    return RUNS[wildcards.rr].config
 
 
-_SCANS_CACHE = {}
+def frames_root(wildcards):
+    """The frames root of the job: {fr} itself, or the one below its curves, ICP or run root."""
+    names = wildcards.keys()
+    if "fr" in names:
+        return wildcards.fr
+    if "cr" in names:
+        return CURVES_FRAMES[wildcards.cr]
+    if "ir" in names:
+        return ICP_FRAMES[wildcards.ir]
+    return RUNS[wildcards.rr].roots["frames"]
 
 
-def scans():
-    """The scan table (scan_id, subject, expression, path, ...) written by the data checkpoint
-    (read once per version of the file: input functions call this for every job)."""
-    path = checkpoints.data.get().output.scans
+def curves_root(wildcards):
+    return wildcards.cr if "cr" in wildcards.keys() else RUNS[wildcards.rr].roots["curves"]
+
+
+def icp_root(wildcards):
+    return RUNS[wildcards.rr].roots["icp"]
+
+
+def stage_param(stage, *keys):
+    """A params function: the value at `keys` of the job's config for `stage` ("frames",
+    "curves", "icp", "run")."""
+    tables = {"frames": ("fr", FRAMES), "curves": ("cr", CURVES), "icp": ("ir", ICP)}
+
+    def param(wildcards):
+        if stage == "run":
+            value = run_config(wildcards)
+        else:
+            name, table = tables[stage]
+            value = table[getattr(wildcards, name)]
+        for key in keys:
+            value = value[key]
+        return value
+
+    param.__name__ = f"param_{stage}_{'_'.join(keys)}"
+    return param
+
+
+# ---------------------------------------------------------------------------- scan tables
+
+_TABLES = {}
+
+
+def _read_table(path):
+    """A scan table (scan_id, subject, expression, path, ...), read once per version of the
+    file: input functions call this for every job."""
     key = (path, os.stat(path).st_mtime_ns)
-    if key not in _SCANS_CACHE:
-        _SCANS_CACHE.clear()
-        _SCANS_CACHE[key] = pd.read_csv(path, dtype={"scan_id": str, "subject": str,
-                                                     "expression": str, "path": str},
-                                        keep_default_na=False)
-    return _SCANS_CACHE[key].copy()
+    if _TABLES.get(path, (None,))[0] != key:
+        table = pd.read_csv(path, dtype={"scan_id": str, "subject": str, "expression": str,
+                                         "path": str}, keep_default_na=False)
+        rows = {sid: table.iloc[i] for i, sid in enumerate(table["scan_id"])}
+        _TABLES[path] = (key, table, rows)
+    return _TABLES[path]
 
 
-def scan_ids():
-    return scans()["scan_id"].tolist()
+def scans_path(wildcards):
+    return f"{frames_root(wildcards)}/data/scans.csv"
 
 
-_ACCEPTED_CACHE = {}
+def accepted_path(wildcards):
+    return f"{curves_root(wildcards)}/data/accepted.csv"
 
 
-def accepted():
+def scans(wildcards):
+    """The scan table of the job's frames root (data checkpoint)."""
+    path = checkpoints.data.get(fr=frames_root(wildcards)).output.scans
+    return _read_table(path)[1].copy()
+
+
+def scan_ids(wildcards):
+    return scans(wildcards)["scan_id"].tolist()
+
+
+def accepted(wildcards):
     """The scans every step after the curves uses: the scan table without the rejected
-    scans, written by the `accepted` checkpoint (results/data/accepted.csv)."""
-    path = checkpoints.accepted.get().output.scans
-    key = (path, os.stat(path).st_mtime_ns)
-    if key not in _ACCEPTED_CACHE:
-        _ACCEPTED_CACHE.clear()
-        _ACCEPTED_CACHE[key] = pd.read_csv(path, dtype={"scan_id": str, "subject": str,
-                                                        "expression": str, "path": str},
-                                           keep_default_na=False)
-    return _ACCEPTED_CACHE[key].copy()
+    scans, written by the `accepted` checkpoint (<curves root>/data/accepted.csv)."""
+    path = checkpoints.accepted.get(cr=curves_root(wildcards)).output.scans
+    return _read_table(path)[1].copy()
 
 
-def accepted_ids():
-    return accepted()["scan_id"].tolist()
+def accepted_ids(wildcards):
+    return accepted(wildcards)["scan_id"].tolist()
 
 
-def subjects():
-    return sorted(accepted()["subject"].unique().tolist())
+def subjects(wildcards):
+    return sorted(accepted(wildcards)["subject"].unique().tolist())
 
 
-_ROWS_CACHE = {}
-
-
-def scan_row(scan):
-    """The scan's row of the scan table (a dict from scan id to row, built once per version
-    of the table: per-scan input functions call this for every job)."""
-    path = checkpoints.data.get().output.scans
-    key = (path, os.stat(path).st_mtime_ns)
-    if key not in _ROWS_CACHE:
-        _ROWS_CACHE.clear()
-        table = scans()
-        _ROWS_CACHE[key] = {sid: table.iloc[i] for i, sid in enumerate(table["scan_id"])}
-    row = _ROWS_CACHE[key].get(scan)
+def scan_row(wildcards, scan):
+    """The scan's row of the scan table."""
+    path = checkpoints.data.get(fr=frames_root(wildcards)).output.scans
+    row = _read_table(path)[2].get(scan)
     if row is None:
         raise ValueError(f"scan {scan!r} is not in the scan table {path}")
     return row.copy()
 
 
-# ---------------------------------------------------------------------------- blocks
+# ---------------------------------------------------------------------------- batches
 
 
-def block_count(block_size):
-    return max(1, math.ceil(len(accepted()) / int(block_size)))
+def scan_batches(wildcards):
+    """The batches of the per-scan stages (facegeo.batch.batches over the scan table)."""
+    cfg = FRAMES[frames_root(wildcards)]
+    return fgbatch.batches(scan_ids(wildcards), cfg["scans_per_job"])
 
 
-def block_pairs(block_size):
-    """Upper-triangle block indices (row <= col) covering the symmetric matrix."""
-    n = block_count(block_size)
-    return [(r, c) for r in range(n) for c in range(r, n)]
+def batch_ids(wildcards):
+    return scan_batches(wildcards)[int(wildcards.batch)]
 
 
-def block_slice(index, block_size):
-    """Scan ids of one block of rows or columns (accepted scans)."""
-    ids = accepted_ids()
-    size = int(block_size)
-    return ids[int(index) * size: (int(index) + 1) * size]
+def input_frame_batches(wildcards):
+    """Every frames batch's status table (the tracked output of rule frames)."""
+    root = frames_root(wildcards)
+    return [f"{root}/batches/frames/{b}.csv" for b in range(len(scan_batches(wildcards)))]
 
 
-# ---------------------------------------------------------------------------- input functions
+def input_curve_batches(wildcards):
+    root = curves_root(wildcards)
+    return [f"{root}/batches/curves/{b}.csv" for b in range(len(scan_batches(wildcards)))]
 
 
-def input_model(wildcards):
-    """The morphable-model file (morphable data sets), so that a new model reruns the data."""
-    return [DATASET["model"]] if DATASET["kind"] == "morphable" else []
-
-
-def input_scan_file(wildcards):
-    return scan_row(wildcards.scan)["path"]
-
-
-def input_all_preprocessed(wildcards):
-    return expand("results/preprocessed/{scan}.ply", scan=scan_ids())
-
-
-def input_all_frames(wildcards):
-    return expand("results/canonical/{scan}.json", scan=scan_ids())
-
-
-def input_all_curves(wildcards):
-    return expand("results/curves/{scan}.zarr", scan=scan_ids())
-
-
-def input_accepted_curves(wildcards):
-    return expand("results/curves/{scan}.zarr", scan=accepted_ids())
-
-
-def params_units(wildcards):
-    """The scan's units: its manifest `units` cell when given, else dataset.units."""
-    row = scan_row(wildcards.scan)
+def _units(row, default):
     cell = str(row["units"]).strip() if "units" in row.index else ""
-    return cell if cell not in ("", "nan") else DATASET["units"]
+    return cell if cell not in ("", "nan") else default
 
 
-def params_scan_row(wildcards):
-    """The scan's manifest row (scan_id, subject, expression, ...) as a plain dict."""
-    row = scan_row(wildcards.scan)
-    return {k: str(v) for k, v in row.items() if k in ("scan_id", "subject", "expression", "path")}
-
-
-def params_nose_tip(wildcards):
-    """A nose tip given in the manifest (scan coordinates, mm), or None to detect it."""
-    row = scan_row(wildcards.scan)
+def _nose_tip(row):
+    """A nose tip given in the manifest (scan coordinates), or None to detect it."""
     if all(k in row.index for k in ("nose_x", "nose_y", "nose_z")):
         values = [row["nose_x"], row["nose_y"], row["nose_z"]]
         if all(str(v).strip() not in ("", "nan") for v in values):
@@ -215,65 +235,151 @@ def params_nose_tip(wildcards):
     return None
 
 
-def input_baseline_block(wildcards):
-    """The block's meshes: in their canonical frames (init canonical), else pre-processed."""
-    size = config["baseline"]["block_size"]
-    ids = sorted(set(block_slice(wildcards.row, size)) | set(block_slice(wildcards.col, size)))
-    folder = "canonical" if config["baseline"]["init"] == "canonical" else "preprocessed"
-    return expand(f"results/{folder}/{{scan}}.ply", scan=ids)
+def input_batch_sources(wildcards):
+    """The scan files of a frames batch, so that a changed scan reruns its batch."""
+    return [str(scan_row(wildcards, s)["path"]) for s in batch_ids(wildcards)]
 
 
-def input_baseline_blocks(wildcards):
-    size = config["baseline"]["block_size"]
-    return [f"results/baseline/blocks/{r}_{c}.npz" for r, c in block_pairs(size)]
+def params_frames_rows(wildcards):
+    """Per scan of the batch: scan_id, path, units (its manifest cell, else dataset.units),
+    nose_tip (the manifest's, or None)."""
+    units = FRAMES[wildcards.fr]["dataset"]["units"]
+    out = []
+    for s in batch_ids(wildcards):
+        row = scan_row(wildcards, s)
+        out.append({"scan_id": s, "path": str(row["path"]), "units": _units(row, units),
+                    "nose_tip": _nose_tip(row)})
+    return out
+
+
+def params_curves_rows(wildcards):
+    """Per scan of the batch: scan_id, subject, expression, path."""
+    out = []
+    for s in batch_ids(wildcards):
+        row = scan_row(wildcards, s)
+        out.append({k: str(row[k]) for k in ("scan_id", "subject", "expression", "path")})
+    return out
+
+
+def params_frame_summaries(wildcards):
+    root = frames_root(wildcards)
+    return [fgbatch.frame_paths(root, s)["canonical_summary"] for s in scan_ids(wildcards)]
+
+
+def params_curve_stores(wildcards):
+    """Every scan's curve store (a rejection marker for a rejected scan)."""
+    root = curves_root(wildcards)
+    return {s: fgbatch.curve_path(root, s) for s in scan_ids(wildcards)}
+
+
+def params_accepted_stores(wildcards):
+    root = curves_root(wildcards)
+    return [fgbatch.curve_path(root, s) for s in accepted_ids(wildcards)]
+
+
+# ---------------------------------------------------------------------------- blocks
+
+
+def _blocks(n, block_size):
+    count = max(1, math.ceil(n / int(block_size)))
+    return [(r, c) for r in range(count) for c in range(r, count)]
+
+
+def _slice(ids, index, block_size):
+    size = int(block_size)
+    return ids[int(index) * size: (int(index) + 1) * size]
 
 
 def input_distance_blocks(wildcards):
-    size = config["distance"]["block_size"]
-    return [f"results/distances/blocks/{r}_{c}.npz" for r, c in block_pairs(size)]
+    size = run_config(wildcards)["distance"]["block_size"]
+    return [f"{wildcards.rr}/distances/blocks/{r}_{c}.npz"
+            for r, c in _blocks(len(accepted(wildcards)), size)]
 
 
 def input_fitted_distance_blocks(wildcards):
-    size = config["distance"]["block_size"]
-    return [f"results/distances_fitted/blocks/{r}_{c}.npz" for r, c in block_pairs(size)]
+    size = run_config(wildcards)["distance"]["block_size"]
+    return [f"{wildcards.rr}/distances_fitted/blocks/{r}_{c}.npz"
+            for r, c in _blocks(len(accepted(wildcards)), size)]
 
 
 def params_distance_rows(wildcards):
-    return block_slice(wildcards.row, config["distance"]["block_size"])
+    size = run_config(wildcards)["distance"]["block_size"]
+    return _slice(accepted_ids(wildcards), wildcards.row, size)
 
 
 def params_distance_cols(wildcards):
-    return block_slice(wildcards.col, config["distance"]["block_size"])
+    size = run_config(wildcards)["distance"]["block_size"]
+    return _slice(accepted_ids(wildcards), wildcards.col, size)
 
 
-def params_block_rows(wildcards):
-    return block_slice(wildcards.row, config["baseline"]["block_size"])
+# ICP blocks cover every scan of the data set (a scan rejected later gives no row in the
+# gathered matrix), so that combinations that differ in their curves share them.
 
 
-def params_block_cols(wildcards):
-    return block_slice(wildcards.col, config["baseline"]["block_size"])
+def _icp_size(wildcards):
+    return ICP[wildcards.ir]["baseline"]["block_size"]
 
 
-# ---------------------------------------------------------------------------- sweeps
+def params_icp_rows(wildcards):
+    return _slice(scan_ids(wildcards), wildcards.row, _icp_size(wildcards))
 
 
-def sweep_base_config():
-    """This run's config without the sweep: what every combination starts from."""
-    return {k: v for k, v in config.items() if k != "sweep"}
+def params_icp_cols(wildcards):
+    return _slice(scan_ids(wildcards), wildcards.col, _icp_size(wildcards))
 
 
-def sweep_table():
-    """One row per combination of the sweep's values (columns: section__key), each checked
-    to give a valid config (facegeo.config.sweep_combinations)."""
-    schema = fgconfig.load_schema(workflow.source_path("../schemas/config.schema.yaml"))
-    rows = fgconfig.sweep_combinations(config, schema)
-    return pd.DataFrame(rows, columns=sorted(rows[0]))
+def params_icp_meshes(wildcards):
+    """The block's meshes: in their canonical frames (baseline.init canonical), else the
+    pre-processed meshes in their own poses."""
+    ids = sorted(set(params_icp_rows(wildcards)) | set(params_icp_cols(wildcards)))
+    key = ("canonical_mesh" if ICP[wildcards.ir]["baseline"]["init"] == "canonical"
+           else "preprocessed_mesh")
+    root = frames_root(wildcards)
+    return {s: fgbatch.frame_paths(root, s)[key] for s in ids}
 
 
-def params_sweep_values(wildcards):
-    """The combination's values, nested like the config (numpy scalars made plain)."""
-    values = SWEEP.instance(wildcards)
-    return fgconfig.nest({k: (v.item() if hasattr(v, "item") else v) for k, v in values.items()})
+def input_icp_blocks(wildcards):
+    root = icp_root(wildcards)
+    size = ICP[root]["baseline"]["block_size"]
+    return [f"{root}/baseline/blocks/{r}_{c}.npz"
+            for r, c in _blocks(len(scans(wildcards)), size)]
+
+
+# ---------------------------------------------------------------------------- inputs
+
+
+def input_model(wildcards):
+    """The morphable-model file (morphable data sets), so that a new model reruns the data."""
+    ds = FRAMES[wildcards.fr]["dataset"]
+    return [ds["model"]] if ds["kind"] == "morphable" else []
+
+
+def input_manifest(wildcards):
+    return FRAMES[wildcards.fr]["dataset"]["manifest"]
+
+
+def input_curves_batch(wildcards):
+    root = frames_root(wildcards)
+    return {"frames": f"{root}/batches/frames/{wildcards.batch}.csv",
+            "max_level": f"{wildcards.cr}/canonical/max_level.json",
+            "scans": f"{root}/data/scans.csv"}
+
+
+def input_run_common(wildcards):
+    """faces, the accepted table and the scan table of the job's combination."""
+    cr = curves_root(wildcards)
+    return {"faces": f"{cr}/faces.zarr", "scans": f"{cr}/data/accepted.csv",
+            "table": f"{frames_root(wildcards)}/data/scans.csv"}
+
+
+def input_metric(wildcards):
+    """The fitted metric file, for rules that work under it (none: the paper's weights)."""
+    path = metric_file(wildcards.rr)
+    return {"metric": path} if path is not None else {}
+
+
+def input_run_common_metric(wildcards):
+    return {**input_run_common(wildcards), **input_metric(wildcards)}
 
 
 # ---------------------------------------------------------------------------- outputs
@@ -288,27 +394,27 @@ def final_outputs(wildcards):
         "results/means/_all.zarr",
         "results/recognition/summary.json",
         "results/report.html",
-        *input_report_figures(wildcards),
+        *report_figures("results"),
     ]
 
 
 # ---------------------------------------------------------------------------- means
 
 
-def subject_members(subject):
-    table = accepted()
+def subject_members(wildcards, subject):
+    table = accepted(wildcards)
     return sorted(table[table["subject"] == subject]["scan_id"].tolist())
 
 
-def loo_scans():
+def loo_scans(wildcards):
     """Scans whose subject has other scans: they get a leave-one-out mean."""
-    table = accepted()
+    table = accepted(wildcards)
     counts = table["subject"].value_counts()
     return sorted(table[table["subject"].map(counts) >= 2]["scan_id"].tolist())
 
 
 def params_subject_members(wildcards):
-    return subject_members(wildcards.subject)
+    return subject_members(wildcards, wildcards.subject)
 
 
 def params_subject_label(wildcards):
@@ -316,96 +422,93 @@ def params_subject_label(wildcards):
 
 
 def params_loo_members(wildcards):
-    subject = scan_row(wildcards.scan)["subject"]
-    return [s for s in subject_members(subject) if s != wildcards.scan]
+    subject = scan_row(wildcards, wildcards.scan)["subject"]
+    return [s for s in subject_members(wildcards, subject) if s != wildcards.scan]
 
 
 def params_loo_label(wildcards):
-    return f"subject {scan_row(wildcards.scan)['subject']} without {wildcards.scan}"
+    return f"subject {scan_row(wildcards, wildcards.scan)['subject']} without {wildcards.scan}"
 
 
 def input_subject_means(wildcards):
-    return expand("results/means/{subject}.zarr", subject=subjects())
+    return [f"{wildcards.rr}/means/{s}.zarr" for s in subjects(wildcards)]
 
 
 def input_loo_means(wildcards):
-    return expand("results/means/loo/{scan}.zarr", scan=loo_scans())
+    return [f"{wildcards.rr}/means/loo/{s}.zarr" for s in loo_scans(wildcards)]
 
 
 def input_figure_subject_mean(wildcards):
-    return f"results/means/{scan_row(figure_scan())['subject']}.zarr"
+    return f"{wildcards.rr}/means/{scan_row(wildcards, figure_scan(wildcards))['subject']}.zarr"
 
 
 def params_figure_subject_members(wildcards):
-    return subject_members(scan_row(figure_scan())["subject"])
+    return subject_members(wildcards, scan_row(wildcards, figure_scan(wildcards))["subject"])
 
 
 # ---------------------------------------------------------------------------- recognition
 
-# Each recognition method and the matrix store holding its (n, n) distances ("total"):
-# paper (the seed's equal weights, distance.weights), fitted (the fitted metric, when there is
-# one), icp. karcher and fusion are computed by the recognition rule from other inputs.
-MATRIX_STORES = {
-    "paper": "results/distances.zarr",
-    **({"fitted": "results/distances_fitted.zarr"} if METRIC_FILE is not None else {}),
-    "icp": "results/baseline.zarr",
-}
+
+def matrix_stores(rr):
+    """Each recognition method of the combination and the matrix store holding its (n, n)
+    distances ("total"): paper (the seed's equal weights, distance.weights), fitted (the
+    fitted metric, when there is one), icp. karcher and fusion are computed by the
+    recognition rule from other inputs."""
+    return {"paper": f"{rr}/distances.zarr",
+            **({"fitted": f"{rr}/distances_fitted.zarr"} if metric_file(rr) is not None
+               else {}),
+            "icp": f"{rr}/baseline.zarr"}
+
 
 wildcard_constraints:
-    method="|".join(MATRIX_STORES),
+    method="paper|fitted|icp",
 
 
 def input_recognition(wildcards):
-    inputs = {f"matrix_{name}": path for name, path in MATRIX_STORES.items()}
-    inputs["karcher"] = "results/recognition/karcher_distances.csv"
-    inputs["scans"] = "results/data/accepted.csv"
-    inputs["all_scans"] = "results/data/scans.csv"
-    inputs["rejected"] = "results/rejected.csv"
-    if METRIC_FILE is not None:
-        inputs["metric"] = METRIC_FILE
+    rr = wildcards.rr
+    inputs = {f"matrix_{name}": path for name, path in matrix_stores(rr).items()}
+    inputs["karcher"] = f"{rr}/recognition/karcher_distances.csv"
+    inputs["scans"] = accepted_path(wildcards)
+    inputs["all_scans"] = scans_path(wildcards)
+    inputs["rejected"] = f"{curves_root(wildcards)}/rejected.csv"
+    inputs.update(input_metric(wildcards))
     return inputs
 
 
-def input_metric(wildcards):
-    """The fitted metric file, for rules that work under it (none: the paper's weights)."""
-    return [METRIC_FILE] if METRIC_FILE is not None else []
-
-
-def input_train_model(wildcards):
-    return [TRAIN["model"]] if TRAIN is not None and TRAIN["kind"] == "morphable" else []
-
-
-def input_train_manifest(wildcards):
-    return [TRAIN["manifest"]] if TRAIN is not None and TRAIN["kind"] == "folder" else []
-
-
 def input_matrix_store(wildcards):
-    return MATRIX_STORES[wildcards.method]
+    return matrix_stores(wildcards.rr)[wildcards.method]
 
 
-def figure_scan():
+def params_expressions(wildcards):
+    return FRAMES[frames_root(wildcards)]["dataset"]["expressions"]
+
+
+def figure_scan(wildcards):
     """The scan shown in the per-scan figures (config figures.scan, else the first gallery scan)."""
-    chosen = config["figures"]["scan"]
-    table = accepted()
+    cfg = run_config(wildcards)
+    chosen = cfg["figures"]["scan"]
+    table = accepted(wildcards)
     if chosen is not None:
         if chosen not in set(table["scan_id"]):
-            if chosen in set(scans()["scan_id"]):
+            if chosen in set(scans(wildcards)["scan_id"]):
                 raise ValueError(f"config figures.scan: scan {chosen!r} was rejected (see "
-                                 f"results/rejected.csv); choose another or null")
+                                 f"{curves_root(wildcards)}/rejected.csv); choose another or "
+                                 f"null")
             raise ValueError(f"config figures.scan: {chosen!r} is not a scan id of the data set")
         return chosen
     if table.empty:
-        raise ValueError("every scan was rejected (see results/rejected.csv): nothing to analyse")
-    gallery = table[table["expression"] == config["recognition"]["gallery_expression"]]
+        raise ValueError(f"every scan was rejected (see {curves_root(wildcards)}/rejected.csv): "
+                         f"nothing to analyse")
+    gallery = table[table["expression"] == cfg["recognition"]["gallery_expression"]]
     return sorted((gallery if len(gallery) else table)["scan_id"])[0]
 
 
-def figure_pairs():
+def figure_pairs(wildcards):
     """Scan pairs of the geodesic-path figures: the figure scan to another expression of the
     same subject ("same": smile when there is one) and to the next subject's scan of the same
     expression ("different")."""
-    table = accepted().sort_values("scan_id")
-    a = figure_scan()
+    table = accepted(wildcards).sort_values("scan_id")
+    a = figure_scan(wildcards)
     ra = table[table["scan_id"] == a].iloc[0]
     own = table[(table["subject"] == ra["subject"]) & (table["scan_id"] != a)]
     smile = own[own["expression"] == "smile"]
@@ -420,61 +523,76 @@ def figure_pairs():
 
 
 def params_figure_pairs(wildcards):
-    return {k: list(v) for k, v in figure_pairs().items()}
+    return {k: list(v) for k, v in figure_pairs(wildcards).items()}
 
 
 def input_figure_scan(wildcards):
-    scan = figure_scan()
-    return {"raw": scan_row(scan)["path"], "preprocessed": f"results/preprocessed/{scan}.ply",
-            "canonical": f"results/canonical/{scan}.ply", "arrays": f"results/canonical/{scan}.npz",
-            "store": f"results/curves/{scan}.zarr"}
+    """The figure scan's files (they exist once the accepted checkpoint has run)."""
+    scan = figure_scan(wildcards)
+    paths = fgbatch.frame_paths(frames_root(wildcards), scan)
+    return {"raw": str(scan_row(wildcards, scan)["path"]),
+            "preprocessed": paths["preprocessed_mesh"], "canonical": paths["canonical_mesh"],
+            "arrays": paths["canonical_arrays"],
+            "store": fgbatch.curve_path(curves_root(wildcards), scan)}
 
 
 FIGURE_CAPTIONS = {
-    **{f"results/figures/distance_matrix_{m}.png":
+    **{f"figures/distance_matrix_{m}.png":
        f"Distance matrix ({m}), scans grouped by subject (cf. paper Fig. 13): dark is near."
-       for m in MATRIX_STORES},
-    "results/figures/cmc.png": "Identification: cumulative match characteristic per method.",
-    "results/figures/roc.png": "Verification: ROC per method (log FAR axis; dashed: FAR 0.001).",
-    "results/figures/geodesic_same.png": "Geodesic path in the face space between two scans "
-                                         "of one person, five surfaces along it and the path "
-                                         "energy per straightening iteration (cf. Figs. 8-9).",
-    "results/figures/geodesic_different.png": "Geodesic path between two different people, "
-                                              "with its energy (cf. paper Figs. 10-11).",
-    "results/figures/deformation.png": "Deformation magnitude |dPsi/dt(0)| of the same-person "
-                                       "geodesic on the source face (cf. paper Fig. 12).",
-    "results/figures/mean_subject.png": "Karcher mean of one subject's expressions beside "
-                                        "them (cf. paper Fig. 14).",
-    "results/figures/mean_all.png": "Karcher mean of all subjects' means beside them "
-                                    "(cf. paper Fig. 15).",
-    "results/figures/curves.png": "Level curves of the surface distance from the nose tip on "
-                                  "one scan, canonical frame (cf. paper Fig. 4).",
-    "results/figures/preprocess.png": "One scan before and after pre-processing, seen in its "
-                                      "canonical frame (cf. paper Fig. 2).",
+       for m in ("paper", "fitted", "icp")},
+    "figures/cmc.png": "Identification: cumulative match characteristic per method.",
+    "figures/roc.png": "Verification: ROC per method (log FAR axis; dashed: FAR 0.001).",
+    "figures/geodesic_same.png": "Geodesic path in the face space between two scans of one "
+                                 "person, five surfaces along it and the path energy per "
+                                 "straightening iteration (cf. Figs. 8-9).",
+    "figures/geodesic_different.png": "Geodesic path between two different people, with its "
+                                      "energy (cf. paper Figs. 10-11).",
+    "figures/deformation.png": "Deformation magnitude |dPsi/dt(0)| of the same-person "
+                               "geodesic on the source face (cf. paper Fig. 12).",
+    "figures/mean_subject.png": "Karcher mean of one subject's expressions beside them "
+                                "(cf. paper Fig. 14).",
+    "figures/mean_all.png": "Karcher mean of all subjects' means beside them "
+                            "(cf. paper Fig. 15).",
+    "figures/curves.png": "Level curves of the surface distance from the nose tip on one "
+                          "scan, canonical frame (cf. paper Fig. 4).",
+    "figures/preprocess.png": "One scan before and after pre-processing, seen in its "
+                              "canonical frame (cf. paper Fig. 2).",
+    "figures/metric_weights.png": "The fitted metric painted on the curves of the mean face: "
+                                  "the velocity weight of every level and arc (colour, log "
+                                  "scale), the start-point weight of every level (dot size), "
+                                  "and each part's weight per level.",
 }
 
 
-if METRIC_FILE is not None:
-    FIGURE_CAPTIONS["results/figures/metric_weights.png"] = (
-        "The fitted metric painted on the curves of the mean face: the velocity weight of "
-        "every level and arc (colour, log scale), the start-point weight of every level (dot "
-        "size), and each part's weight per level.")
+def report_figures(rr):
+    """The combination's figures (the distance matrices of its methods, the fitted metric's
+    weights when there is one), with their captions."""
+    methods = matrix_stores(rr)
+    out = {}
+    for name, caption in FIGURE_CAPTIONS.items():
+        if name.startswith("figures/distance_matrix_") and \
+                name[len("figures/distance_matrix_"):-len(".png")] not in methods:
+            continue
+        if name == "figures/metric_weights.png" and metric_file(rr) is None:
+            continue
+        out[f"{rr}/{name}"] = caption
+    return out
 
 
 def input_report_figures(wildcards):
-    return list(FIGURE_CAPTIONS)
+    return list(report_figures(wildcards.rr))
 
 
 def report_captions(wildcards):
-    return dict(FIGURE_CAPTIONS)
+    return report_figures(wildcards.rr)
 
 
 def input_report_views(wildcards):
     """What the report's 3D views show: the figure scan (canonical mesh and its curves) and
     its subject's Karcher mean."""
-    scan = figure_scan()
-    return {"view_mesh": f"results/canonical/{scan}.ply",
-            "view_store": f"results/curves/{scan}.zarr",
+    scan = figure_scan(wildcards)
+    return {"view_mesh": fgbatch.frame_paths(frames_root(wildcards), scan)["canonical_mesh"],
+            "view_store": fgbatch.curve_path(curves_root(wildcards), scan),
             "view_mean": input_figure_subject_mean(wildcards)}
 
 
@@ -482,3 +600,55 @@ def params_benchmark_patterns(wildcards):
     """Each rule's benchmark path pattern, so that the report credits every benchmark file to
     its rule."""
     return {r.name: str(r.benchmark) for r in workflow.rules if r.benchmark}
+
+
+# ---------------------------------------------------------------------------- metric
+
+
+def train_config(wildcards):
+    return TRAIN[wildcards.rr]
+
+
+def input_train_model(wildcards):
+    train = TRAIN[wildcards.rr]
+    return [train["model"]] if train is not None and train["kind"] == "morphable" else []
+
+
+def input_train_manifest(wildcards):
+    train = TRAIN[wildcards.rr]
+    return [train["manifest"]] if train is not None and train["kind"] == "folder" else []
+
+
+def input_metric_file(wildcards):
+    return metric_file(wildcards.rr)
+
+
+def input_max_level(wildcards):
+    return f"{curves_root(wildcards)}/canonical/max_level.json"
+
+
+# ---------------------------------------------------------------------------- sweeps
+
+
+def input_sweep_summaries(wildcards):
+    return [f"{c.roots['run']}/recognition/summary.json" for c in PLAN]
+
+
+def params_sweep_values():
+    """Each combination's swept values, in the order of the summaries."""
+    return [dict(c.values) for c in PLAN]
+
+
+# ---------------------------------------------------------------------------- report
+
+
+def input_faces(wildcards):
+    return f"{curves_root(wildcards)}/faces.zarr"
+
+
+def input_rejected(wildcards):
+    return f"{curves_root(wildcards)}/rejected.csv"
+
+
+def input_levels(wildcards):
+    return f"{curves_root(wildcards)}/levels.csv"

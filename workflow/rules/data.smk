@@ -1,17 +1,26 @@
 # The data set: a checkpoint, because the scan ids of a generated data set exist only once it
 # is generated; downstream rules read them through `scans()` (common.smk).
+# Then the per-scan stages that need nothing but the scan, in batches of scans_per_job scans
+# per job (facegeo.batch; a per-scan job would spend more on start-up than on work):
+#   frames   pre-processing (units to mm, cleaning, hole filling, a regular mesh), then the
+#            nose tip, symmetry plane, canonical frame, surface distance from the tip, and the
+#            largest level at which every level set is still one closed loop. Per scan:
+#            <fr>/preprocessed/<scan>.ply|json and <fr>/canonical/<scan>.ply|npz|json; the
+#            batch's status table <fr>/batches/frames/<batch>.csv is the tracked output.
+# A scan that fails is rejected (on_scan_error: reject): its outputs become rejection
+# markers (facegeo.rejection), later stages pass them on, and the run goes on.
 
 if DATASET["kind"] == "folder":
 
     checkpoint data:
         input:
-            manifest=DATASET["manifest"],
+            manifest=input_manifest,
         output:
-            scans="results/data/scans.csv",
+            scans="{fr}/data/scans.csv",
         log:
-            "logs/data.log",
+            "logs/{fr}/data.log",
         benchmark:
-            "benchmarks/data.tsv"
+            "benchmarks/{fr}/data.tsv"
         script:
             "../scripts/data_folder.py"
 
@@ -21,31 +30,34 @@ else:
         input:
             model=input_model,
         output:
-            scans="results/data/scans.csv",
-            generated=directory("results/data/generated"),
+            scans="{fr}/data/scans.csv",
+            generated=directory("{fr}/data/generated"),
         params:
-            dataset=DATASET,
+            dataset=stage_param("frames", "dataset"),
         log:
-            "logs/data.log",
+            "logs/{fr}/data.log",
         benchmark:
-            "benchmarks/data.tsv"
+            "benchmarks/{fr}/data.tsv"
         script:
             "../scripts/data_generate.py"
 
 
-rule preprocess:
+rule frames:
     input:
-        scan=input_scan_file,
+        scans="{fr}/data/scans.csv",
+        sources=input_batch_sources,
     output:
-        mesh="results/preprocessed/{scan}.ply",
-        summary="results/preprocessed/{scan}.json",
+        status="{fr}/batches/frames/{batch}.csv",
     params:
-        options=config["preprocess"],
-        units=params_units,
-        on_scan_error=config["on_scan_error"],
+        root="{fr}",
+        rows=params_frames_rows,
+        preprocess=stage_param("frames", "preprocess"),
+        distance=stage_param("frames", "curves", "distance"),
+        safety=stage_param("frames", "curves", "safety"),
+        on_scan_error=stage_param("frames", "on_scan_error"),
     log:
-        "logs/preprocess/{scan}.log",
+        "logs/{fr}/frames/{batch}.log",
     benchmark:
-        "benchmarks/preprocess/{scan}.tsv"
+        "benchmarks/{fr}/frames/{batch}.tsv"
     script:
-        "../scripts/preprocess.py"
+        "../scripts/frames.py"

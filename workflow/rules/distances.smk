@@ -1,70 +1,71 @@
 # Geodesic distances in the face space H between all pairs of scans, in blocks of rows and
 # columns (upper triangle; block size: distance.block_size), gathered into
-# results/distances.zarr (total and the three parts) and results/distances.csv.
+# <rr>/distances.zarr (total and the three parts) and <rr>/distances.csv.
 
 
 rule distance_block:
     input:
-        faces="results/faces.zarr",
-        scans="results/data/accepted.csv",
-        table="results/data/scans.csv",
+        unpack(input_run_common),
     output:
-        block="results/distances/blocks/{row}_{col}.npz",
+        block="{rr}/distances/blocks/{row}_{col}.npz",
     params:
         rows=params_distance_rows,
         cols=params_distance_cols,
-        weights=config["distance"]["weights"],
-        geodesic=config["geodesic"],
+        weights=stage_param("run", "distance", "weights"),
+        geodesic=stage_param("run", "geodesic"),
     threads: 1
     log:
-        "logs/distances/{row}_{col}.log",
+        "logs/{rr}/distances/{row}_{col}.log",
     benchmark:
-        "benchmarks/distances/{row}_{col}.tsv"
+        "benchmarks/{rr}/distances/{row}_{col}.tsv"
     script:
         "../scripts/distance_block.py"
+
+
+def params_distance_options(wildcards):
+    cfg = run_config(wildcards)
+    return {"weights": cfg["distance"]["weights"], "geodesic": cfg["geodesic"]}
 
 
 rule distance_gather:
     input:
         blocks=input_distance_blocks,
-        scans="results/data/accepted.csv",
-        table="results/data/scans.csv",
+        scans=accepted_path,
+        table=scans_path,
     output:
-        store=directory("results/distances.zarr"),
-        csv="results/distances.csv",
+        store=directory("{rr}/distances.zarr"),
+        csv="{rr}/distances.csv",
     params:
-        options={"weights": config["distance"]["weights"], "geodesic": config["geodesic"]},
+        options=params_distance_options,
     log:
-        "logs/distance_gather.log",
+        "logs/{rr}/distance_gather.log",
     benchmark:
-        "benchmarks/distance_gather.tsv"
+        "benchmarks/{rr}/distance_gather.tsv"
     script:
         "../scripts/gather_matrix.py"
 
 
 rule figure_geodesics:
     input:
-        faces="results/faces.zarr",
-        scans="results/data/accepted.csv",
-        table="results/data/scans.csv",
+        unpack(input_run_common),
     output:
-        same_png=report("results/figures/geodesic_same.png", caption="../report/geodesic.rst",
+        same_png=report("{rr}/figures/geodesic_same.png", caption="../report/geodesic.rst",
                         category="Geodesics"),
-        same_pdf="results/figures/geodesic_same.pdf",
-        different_png=report("results/figures/geodesic_different.png",
+        same_pdf="{rr}/figures/geodesic_same.pdf",
+        different_png=report("{rr}/figures/geodesic_different.png",
                              caption="../report/geodesic.rst", category="Geodesics"),
-        different_pdf="results/figures/geodesic_different.pdf",
-        deformation_png=report("results/figures/deformation.png",
+        different_pdf="{rr}/figures/geodesic_different.pdf",
+        deformation_png=report("{rr}/figures/deformation.png",
                                caption="../report/deformation.rst", category="Geodesics"),
-        deformation_pdf="results/figures/deformation.pdf",
+        deformation_pdf="{rr}/figures/deformation.pdf",
     params:
         pairs=params_figure_pairs,
-        steps=config["figures"]["path_steps"],
-        weights=config["distance"]["weights"],
-        geodesic=config["geodesic"],
+        steps=stage_param("run", "figures", "path_steps"),
+        weights=stage_param("run", "distance", "weights"),
+        geodesic=stage_param("run", "geodesic"),
     log:
-        "logs/figures/geodesics.log",
+        "logs/{rr}/figures/geodesics.log",
     benchmark:
-        "benchmarks/figures/geodesics.tsv"
+        "benchmarks/{rr}/figures/geodesics.tsv"
     script:
         "../scripts/figure_geodesics.py"

@@ -9,20 +9,26 @@
 #   distance_block_fitted / distance_gather_fitted
 #                       distances under the fitted metric -> results/distances_fitted.zarr
 # With distance.metric: FILE the training rules do not run; the file is used as it is.
+# All below the combination's folder <rr> (results/ in a plain run).
 
-if TRAIN is not None:
 
-    if TRAIN["kind"] == "folder":
+def params_fitted_options(wildcards):
+    return {"metric": metric_file(wildcards.rr), "geodesic": run_config(wildcards)["geodesic"]}
+
+
+if ANY_TRAIN is not None:
+
+    if ANY_TRAIN["kind"] == "folder":
 
         rule metric_train_data:
             input:
                 manifest=input_train_manifest,
             output:
-                scans="results/metric/train/scans.csv",
+                scans="{rr}/metric/train/scans.csv",
             log:
-                "logs/metric/train_data.log",
+                "logs/{rr}/metric/train_data.log",
             benchmark:
-                "benchmarks/metric/train_data.tsv"
+                "benchmarks/{rr}/metric/train_data.tsv"
             script:
                 "../scripts/data_folder.py"
 
@@ -32,125 +38,123 @@ if TRAIN is not None:
             input:
                 model=input_train_model,
             output:
-                scans="results/metric/train/scans.csv",
-                generated=directory("results/metric/train/generated"),
+                scans="{rr}/metric/train/scans.csv",
+                generated=directory("{rr}/metric/train/generated"),
             params:
-                dataset=TRAIN,
+                dataset=train_config,
             log:
-                "logs/metric/train_data.log",
+                "logs/{rr}/metric/train_data.log",
             benchmark:
-                "benchmarks/metric/train_data.tsv"
+                "benchmarks/{rr}/metric/train_data.tsv"
             script:
                 "../scripts/data_generate.py"
 
     rule metric_train_faces:
         input:
-            scans="results/metric/train/scans.csv",
-            max_level="results/canonical/max_level.json",
+            scans="{rr}/metric/train/scans.csv",
+            max_level=input_max_level,
         output:
-            store=directory("results/metric/train/faces.zarr"),
-            meshes=directory("results/metric/train/canonical"),
-            summary="results/metric/train/summary.json",
+            store=directory("{rr}/metric/train/faces.zarr"),
+            meshes=directory("{rr}/metric/train/canonical"),
+            summary="{rr}/metric/train/summary.json",
         params:
-            preprocess=config["preprocess"],
-            curves=config["curves"],
+            preprocess=stage_param("run", "preprocess"),
+            curves=stage_param("run", "curves"),
         threads: 8  # scaled down to --cores
         log:
-            "logs/metric/train_faces.log",
+            "logs/{rr}/metric/train_faces.log",
         benchmark:
-            "benchmarks/metric/train_faces.tsv"
+            "benchmarks/{rr}/metric/train_faces.tsv"
         script:
             "../scripts/metric_train_faces.py"
 
     rule metric_train_icp:
         input:
-            meshes="results/metric/train/canonical",
-            summary="results/metric/train/summary.json",
+            meshes="{rr}/metric/train/canonical",
+            summary="{rr}/metric/train/summary.json",
         output:
-            json="results/metric/train/icp_impostors.json",
+            json="{rr}/metric/train/icp_impostors.json",
         params:
-            options=config["baseline"],
-            pairs=config["metric"]["icp_pairs"],
-            seed=config["metric"]["seed"],
+            options=stage_param("run", "baseline"),
+            pairs=stage_param("run", "metric", "icp_pairs"),
+            seed=stage_param("run", "metric", "seed"),
         threads: 1
         log:
-            "logs/metric/train_icp.log",
+            "logs/{rr}/metric/train_icp.log",
         benchmark:
-            "benchmarks/metric/train_icp.tsv"
+            "benchmarks/{rr}/metric/train_icp.tsv"
         script:
             "../scripts/metric_train_icp.py"
 
     rule metric_fit:
         input:
-            faces="results/metric/train/faces.zarr",
-            summary="results/metric/train/summary.json",
-            icp="results/metric/train/icp_impostors.json",
+            faces="{rr}/metric/train/faces.zarr",
+            summary="{rr}/metric/train/summary.json",
+            icp="{rr}/metric/train/icp_impostors.json",
         output:
-            metric="results/metric/fitted.json",
+            metric="{rr}/metric/fitted.json",
         params:
-            metric=config["metric"],
-            train=TRAIN,
-            geodesic=config["geodesic"],
+            metric=stage_param("run", "metric"),
+            train=train_config,
+            geodesic=stage_param("run", "geodesic"),
         log:
-            "logs/metric/fit.log",
+            "logs/{rr}/metric/fit.log",
         benchmark:
-            "benchmarks/metric/fit.tsv"
+            "benchmarks/{rr}/metric/fit.tsv"
         script:
             "../scripts/metric_fit.py"
 
 
-if METRIC_FILE is not None:
+if ANY_METRIC:
 
     rule distance_block_fitted:
         input:
-            faces="results/faces.zarr",
-            scans="results/data/accepted.csv",
-            table="results/data/scans.csv",
-            metric=METRIC_FILE,
+            unpack(input_run_common),
+            metric=input_metric_file,
         output:
-            block="results/distances_fitted/blocks/{row}_{col}.npz",
+            block="{rr}/distances_fitted/blocks/{row}_{col}.npz",
         params:
             rows=params_distance_rows,
             cols=params_distance_cols,
-            weights=config["distance"]["weights"],
-            geodesic=config["geodesic"],
+            weights=stage_param("run", "distance", "weights"),
+            geodesic=stage_param("run", "geodesic"),
         threads: 1
         log:
-            "logs/distances_fitted/{row}_{col}.log",
+            "logs/{rr}/distances_fitted/{row}_{col}.log",
         benchmark:
-            "benchmarks/distances_fitted/{row}_{col}.tsv"
+            "benchmarks/{rr}/distances_fitted/{row}_{col}.tsv"
         script:
             "../scripts/distance_block.py"
 
     rule distance_gather_fitted:
         input:
             blocks=input_fitted_distance_blocks,
-            scans="results/data/accepted.csv",
-            table="results/data/scans.csv",
-            metric=METRIC_FILE,
+            scans=accepted_path,
+            table=scans_path,
+            metric=input_metric_file,
         output:
-            store=directory("results/distances_fitted.zarr"),
-            csv="results/distances_fitted.csv",
+            store=directory("{rr}/distances_fitted.zarr"),
+            csv="{rr}/distances_fitted.csv",
         params:
-            options={"metric": METRIC_FILE, "geodesic": config["geodesic"]},
+            options=params_fitted_options,
         log:
-            "logs/distance_gather_fitted.log",
+            "logs/{rr}/distance_gather_fitted.log",
         benchmark:
-            "benchmarks/distance_gather_fitted.tsv"
+            "benchmarks/{rr}/distance_gather_fitted.tsv"
         script:
             "../scripts/gather_matrix.py"
 
     rule figure_metric_weights:
         input:
-            metric=METRIC_FILE,
-            mean="results/means/_all.zarr",
+            metric=input_metric_file,
+            mean="{rr}/means/_all.zarr",
         output:
-            png=report("results/figures/metric_weights.png",
+            png=report("{rr}/figures/metric_weights.png",
                        caption="../report/metric_weights.rst", category="Fitted metric"),
-            pdf="results/figures/metric_weights.pdf",
+            pdf="{rr}/figures/metric_weights.pdf",
         log:
-            "logs/figures/metric_weights.log",
+            "logs/{rr}/figures/metric_weights.log",
         benchmark:
-            "benchmarks/figures/metric_weights.tsv"
+            "benchmarks/{rr}/figures/metric_weights.tsv"
         script:
             "../scripts/figure_metric_weights.py"

@@ -6,17 +6,18 @@ rule recognition:
     input:
         unpack(input_recognition),
     output:
-        summary="results/recognition/summary.json",
-        cmc="results/recognition/cmc.csv",
-        roc="results/recognition/roc.csv",
-        ranks="results/recognition/ranks.csv",
+        summary="{rr}/recognition/summary.json",
+        cmc="{rr}/recognition/cmc.csv",
+        roc="{rr}/recognition/roc.csv",
+        ranks="{rr}/recognition/ranks.csv",
     params:
-        gallery_expression=config["recognition"]["gallery_expression"],
-        far_target=config["recognition"]["far_target"],
+        gallery_expression=stage_param("run", "recognition", "gallery_expression"),
+        config=run_config,
+        far_target=stage_param("run", "recognition", "far_target"),
     log:
-        "logs/recognition.log",
+        "logs/{rr}/recognition.log",
     benchmark:
-        "benchmarks/recognition.tsv"
+        "benchmarks/{rr}/recognition.tsv"
     script:
         "../scripts/recognition.py"
 
@@ -25,35 +26,35 @@ rule figure_distance_matrix:
     input:
         store=input_matrix_store,
     output:
-        png=report("results/figures/distance_matrix_{method}.png",
+        png=report("{rr}/figures/distance_matrix_{method}.png",
                    caption="../report/distance_matrix.rst", category="Distances",
                    labels={"method": "{method}"}),
-        pdf="results/figures/distance_matrix_{method}.pdf",
+        pdf="{rr}/figures/distance_matrix_{method}.pdf",
     params:
-        expressions=DATASET["expressions"],
+        expressions=params_expressions,
     log:
-        "logs/figures/distance_matrix_{method}.log",
+        "logs/{rr}/figures/distance_matrix_{method}.log",
     benchmark:
-        "benchmarks/figures/distance_matrix_{method}.tsv"
+        "benchmarks/{rr}/figures/distance_matrix_{method}.tsv"
     script:
         "../scripts/figure_distance_matrix.py"
 
 
 rule figure_recognition:
     input:
-        summary="results/recognition/summary.json",
-        cmc="results/recognition/cmc.csv",
-        roc="results/recognition/roc.csv",
+        summary="{rr}/recognition/summary.json",
+        cmc="{rr}/recognition/cmc.csv",
+        roc="{rr}/recognition/roc.csv",
     output:
-        cmc_png=report("results/figures/cmc.png", caption="../report/cmc.rst",
+        cmc_png=report("{rr}/figures/cmc.png", caption="../report/cmc.rst",
                        category="Recognition"),
-        cmc_pdf="results/figures/cmc.pdf",
-        roc_png=report("results/figures/roc.png", caption="../report/roc.rst",
+        cmc_pdf="{rr}/figures/cmc.pdf",
+        roc_png=report("{rr}/figures/roc.png", caption="../report/roc.rst",
                        category="Recognition"),
-        roc_pdf="results/figures/roc.pdf",
+        roc_pdf="{rr}/figures/roc.pdf",
     log:
-        "logs/figures/recognition.log",
+        "logs/{rr}/figures/recognition.log",
     benchmark:
-        "benchmarks/figures/recognition.tsv"
+        "benchmarks/{rr}/figures/recognition.tsv"
     script:
         "../scripts/figure_recognition.py"

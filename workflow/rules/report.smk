@@ -7,27 +7,27 @@
 rule report:
     input:
         unpack(input_report_views),
-        summary="results/recognition/summary.json",
+        summary="{rr}/recognition/summary.json",
         figures=input_report_figures,
-        scans="results/data/scans.csv",
-        ranks="results/recognition/ranks.csv",
-        faces="results/faces.zarr",
-        rejected="results/rejected.csv",
-        levels="results/levels.csv",
+        scans=scans_path,
+        ranks="{rr}/recognition/ranks.csv",
+        faces=input_faces,
+        rejected=input_rejected,
+        levels=input_levels,
     output:
-        html="results/report.html",
-        inputs="results/inputs_sha256.csv",
+        html="{rr}/report.html",
+        inputs="{rr}/inputs_sha256.csv",
     params:
-        config=config,
+        config=run_config,
         captions=report_captions,
         pairs=params_figure_pairs,
         members=params_figure_subject_members,
-        weights=config["distance"]["weights"],
-        geodesic=config["geodesic"],
+        weights=stage_param("run", "distance", "weights"),
+        geodesic=stage_param("run", "geodesic"),
         benchmarks=params_benchmark_patterns,
     log:
-        "logs/report.log",
+        "logs/{rr}/report.log",
     benchmark:
-        "benchmarks/report.tsv"
+        "benchmarks/{rr}/report.tsv"
     script:
         "../scripts/report.py"

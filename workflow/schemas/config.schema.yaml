@@ -19,6 +19,16 @@ properties:
     enum: [reject, stop]
     default: reject
 
+  scans_per_job:
+    description: >
+      Scans per job of the per-scan stages (pre-processing and frame; curves). A job costs
+      about 2 s of start-up, as much as the work on a small scan, so scans are done in
+      batches: ceil(n / scans_per_job) jobs per stage, scans dealt round-robin. Each scan
+      still gets its own files and its own rejection; results do not depend on this value.
+    type: integer
+    minimum: 1
+    default: 8
+
   dataset:
     description: Which scans the pipeline runs on.
     type: object

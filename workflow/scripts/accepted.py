@@ -15,9 +15,7 @@ from facegeo.rejection import read_rejection, rejected_table  # noqa: E402
 from facegeo.store import read_face  # noqa: E402
 
 scans = pd.read_csv(smk.input.scans, dtype=str, keep_default_na=False)
-by_id = {}
-for path in smk.input.stores:
-    by_id[path.rsplit("/", 1)[-1][: -len(".zarr")]] = path
+by_id = dict(smk.params.stores)  # scan id -> its curve store (or rejection marker)
 markers, levels, keep = [], [], []
 for scan in scans["scan_id"]:
     content = read_rejection(by_id[scan])

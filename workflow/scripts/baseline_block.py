@@ -1,10 +1,9 @@
 """baseline_block: ICP baseline distances of one block of rows x columns.
 
 Every mesh of the block is read and prepared (trees, subsample, normals) once; the meshes are
-in their canonical frames or pre-processed poses, as baseline.init asks (input function).
+in their canonical frames or pre-processed poses, as baseline.init asks. A scan whose frame
+was rejected (its mesh is a rejection marker) gets NaN: it is not in any gathered matrix.
 """
-
-from pathlib import Path
 
 import numpy as np
 from _helpers import log_to, save_npz, step
@@ -14,21 +13,29 @@ smk = snakemake  # noqa: F821
 
 from facegeo.baseline import BaselineParams, block_distances, prepare  # noqa: E402
 from facegeo.io import read_mesh  # noqa: E402
+from facegeo.rejection import read_rejection  # noqa: E402
 
 options = dict(smk.params.options)
 options.pop("block_size", None)
 params = BaselineParams(**options)
-by_id = {Path(p).stem: p for p in smk.input.meshes}
+meshes = dict(smk.params.meshes)
+rows, cols = list(smk.params.rows), list(smk.params.cols)
+rejected = {s for s, p in meshes.items() if read_rejection(p) is not None}
 prepared = {}
-for scan in sorted(set(smk.params.rows) | set(smk.params.cols)):
+for scan in sorted(set(meshes) - rejected):
     with step("baseline (read and prepare mesh)", f"scan {scan}"):
-        prepared[scan] = prepare(read_mesh(by_id[scan]), params)
+        prepared[scan] = prepare(read_mesh(meshes[scan]), params)
+keep_rows = [s for s in rows if s not in rejected]
+keep_cols = [s for s in cols if s not in rejected]
 block = f"block {smk.wildcards.row}_{smk.wildcards.col}"
-with step("baseline distances", block):
-    values = block_distances([prepared[s] for s in smk.params.rows],
-                             [prepared[s] for s in smk.params.cols], params,
-                             row_ids=smk.params.rows, col_ids=smk.params.cols)
-save_npz(smk.output.block, rows=np.array(smk.params.rows), cols=np.array(smk.params.cols),
-         total=values)
-print(f"{block}: {values.shape[0]} x {values.shape[1]} pairs, init {params.init}, "
-      f"{params.max_points} ICP points")
+values = np.full((len(rows), len(cols)), np.nan)
+if keep_rows and keep_cols:
+    with step("baseline distances", block):
+        computed = block_distances([prepared[s] for s in keep_rows],
+                                   [prepared[s] for s in keep_cols], params,
+                                   row_ids=keep_rows, col_ids=keep_cols)
+    values[np.ix_([rows.index(s) for s in keep_rows], [cols.index(s) for s in keep_cols])] = \
+        computed
+save_npz(smk.output.block, rows=np.array(rows), cols=np.array(cols), total=values)
+print(f"{block}: {len(rows)} x {len(cols)} scans ({len(rejected)} rejected), init "
+      f"{params.init}, {params.max_points} ICP points")

@@ -10,7 +10,7 @@ from facegeo.store import read_face  # noqa: E402
 
 scans = pd.read_csv(smk.input.scans, dtype=str, keep_default_na=False)
 by_id = {}
-for path in smk.input.stores:
+for path in smk.params.stores:
     face = read_face(path)
     by_id[face.attrs["scan_id"]] = face
 with step("gather", str(smk.output.store)):

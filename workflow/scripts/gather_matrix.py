@@ -21,7 +21,8 @@ for path in smk.input.blocks:
         for k in keys:
             blocks.setdefault(k, []).append((z["rows"].tolist(), z["cols"].tolist(), z[k]))
 with step("gather", str(smk.output.store)):
-    matrices = {k: assemble_symmetric(blocks[k], ids) for k in names}
+    # blocks may cover more scans than were accepted (ICP blocks cover every scan)
+    matrices = {k: assemble_symmetric(blocks[k], ids, subset=True) for k in names}
     write_matrices(smk.output.store, matrices, scans, {"parameters": dict(smk.params.options)})
     write_csv(smk.output.csv, pairs_table(matrices, scans))
 print(f"{len(ids)} scans, matrices {names}")

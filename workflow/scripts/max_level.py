@@ -16,7 +16,7 @@ from facegeo.pipeline import choose_max_level  # noqa: E402
 from facegeo.rejection import read_rejection  # noqa: E402
 
 per_scan = {}
-for path in smk.input.summaries:
+for path in smk.params.summaries:
     if read_rejection(path) is not None:
         continue
     s = json.loads(Path(path).read_text())

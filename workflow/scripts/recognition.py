@@ -94,6 +94,6 @@ write_csv(smk.output.roc, pd.concat(rocs)[["method", "threshold", "far", "vr"]])
 write_csv(smk.output.ranks, pd.concat(ranks)[["method", "scan_id", "subject", "rank"]])
 from facegeo.provenance import with_provenance  # noqa: E402
 
-write_json(smk.output.summary, with_provenance(summary, smk.config, all_scans))
+write_json(smk.output.summary, with_provenance(summary, dict(smk.params.config), all_scans))
 for method, s in summary.items():
     print(method, s)

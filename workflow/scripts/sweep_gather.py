@@ -13,8 +13,7 @@ from facegeo.figures import sweep_figure  # noqa: E402
 from facegeo.provenance import split_summary  # noqa: E402
 
 rows = []
-for pattern, path in zip(smk.params.patterns, smk.input.summaries):
-    values = dict(part.split("~", 1) for part in pattern.split("/"))
+for values, path in zip(smk.params.values, smk.input.summaries):
     for method, s in split_summary(json.loads(Path(path).read_text()))[0].items():
         rows.append({**values, "method": method,
                      **{k: v for k, v in s.items() if not isinstance(v, (str, dict, list))}})

@@ -1,0 +1,301 @@
+"""The workflow's per-scan work, done for a batch of scans in one process.
+
+A per-scan job costs about 2 s of interpreter start-up (python, numpy, scipy, open3d, the
+Snakemake script preamble), as much as the work on a small scan, so the workflow runs the
+per-scan stages a batch of scans at a time (``scans_per_job``). Each scan still gets its own
+files, written atomically, in the layout a reader expects::
+
+    <frames root>/preprocessed/<scan>.ply, .json     pre-processed mesh, its summary
+    <frames root>/canonical/<scan>.ply, .npz, .json  canonical mesh; distance, frame; summary
+    <curves root>/curves/<scan>.zarr                 the facial curves (`facegeo.store`)
+
+and one scan that fails never stops the batch: with ``on_scan_error: reject`` its outputs
+become rejection markers (`facegeo.rejection`) and the batch goes on; later stages pass the
+marker on. Each batch returns a status table that the workflow writes as the job's one
+tracked output.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import traceback
+from collections.abc import Iterator, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from facegeo._atomic import atomic_output, write_text
+from facegeo.rejection import read_rejection, rejection_reason, write_rejected
+
+__all__ = ["FRAME_OUTPUTS", "CURVE_OUTPUTS", "frame_paths", "curve_path", "batches",
+           "ScanGuard", "scan_guard", "frames_batch", "curves_batch"]
+
+#: Per-scan outputs of the frames stage: name -> path below the frames root.
+FRAME_OUTPUTS = {"preprocessed_mesh": "preprocessed/{scan}.ply",
+                 "preprocessed_summary": "preprocessed/{scan}.json",
+                 "canonical_mesh": "canonical/{scan}.ply",
+                 "canonical_arrays": "canonical/{scan}.npz",
+                 "canonical_summary": "canonical/{scan}.json"}
+#: Per-scan output of the curves stage, below the curves root.
+CURVE_OUTPUTS = {"store": "curves/{scan}.zarr"}
+
+
+def frame_paths(root: str | os.PathLike, scan: str) -> dict[str, str]:
+    """The frames stage's per-scan paths of `scan` below `root` (`FRAME_OUTPUTS`)."""
+    return {k: f"{root}/{v.format(scan=scan)}" for k, v in FRAME_OUTPUTS.items()}
+
+
+def curve_path(root: str | os.PathLike, scan: str) -> str:
+    """The curve store of `scan` below the curves root."""
+    return f"{root}/{CURVE_OUTPUTS['store'].format(scan=scan)}"
+
+
+def batches(scan_ids: Sequence[str], scans_per_job: int) -> list[list[str]]:
+    """Split scan ids into ``ceil(n / scans_per_job)`` batches dealt round-robin, so that
+    batch sizes differ by at most one (9 scans at 8 per job: 5 and 4, not 8 and 1).
+
+    Parameters
+    ----------
+    scan_ids : sequence of str, length n
+    scans_per_job : int >= 1
+
+    Returns
+    -------
+    list of lists of str
+        In scan-table order within each batch; at least one batch (possibly empty).
+    """
+    size = int(scans_per_job)
+    if size < 1:
+        raise ValueError(f"scans_per_job must be >= 1, got {scans_per_job}")
+    ids = [str(s) for s in scan_ids]
+    count = max(1, -(-len(ids) // size))
+    return [ids[b::count] for b in range(count)]
+
+
+class _Upstream(Exception):
+    """An input of the scan is a rejection marker: pass it on."""
+
+    def __init__(self, content):
+        super().__init__(content["reason"])
+        self.content = content
+
+
+class ScanGuard:
+    """The state of one scan's work inside `scan_guard`.
+
+    Attributes
+    ----------
+    step : str
+        The step now running (``read``, ``units``, ``preprocess``, ``frame``, ``curves``):
+        recorded as the failing step when the work raises.
+    status : dict
+        ``{"scan_id", "status": "ok" | "rejected", "step", "reason"}`` once the block ends.
+    """
+
+    def __init__(self, scan: str):
+        self.scan, self.step = scan, "start"
+        self.status = {"scan_id": scan, "status": "ok", "step": "", "reason": ""}
+
+    def upstream(self, *paths) -> None:
+        """Stop here, passing the marker on, when any of `paths` is a rejection marker."""
+        for path in paths:
+            content = read_rejection(path)
+            if content is not None:
+                raise _Upstream(content)
+
+
+@contextlib.contextmanager
+def scan_guard(scan: str, outputs: Sequence[str | os.PathLike],
+               on_scan_error: str = "reject", log=print) -> Iterator[ScanGuard]:
+    """Run one scan's work; on failure reject the scan (every output becomes a rejection
+    marker) or, with ``on_scan_error="stop"``, raise.
+
+    Every exception rejects the scan, not only `FacegeoError`: one odd scan must never stop a
+    run over thousands; an unexpected exception's type is kept in the reason and its traceback
+    goes to the log. The block must hold all of the scan's work, writes included.
+
+    Parameters
+    ----------
+    scan : str
+    outputs : sequence of path-like
+        The scan's outputs; those ending in ``.zarr`` are folders.
+    on_scan_error : {"reject", "stop"}
+    log : callable
+        Where messages go (default `print`: the job's log).
+    """
+    guard = ScanGuard(scan)
+    outputs = [str(p) for p in outputs]
+    folders = [p for p in outputs if p.endswith(".zarr")]
+    files = [p for p in outputs if not p.endswith(".zarr")]
+    try:
+        yield guard
+    except _Upstream as up:
+        write_rejected(files, folders, scan, up.content["step"], up.content["reason"])
+        guard.status.update(status="rejected", step=up.content["step"],
+                            reason=up.content["reason"])
+        log(f"scan {scan}: rejected upstream at step {up.content['step']!r}: "
+            f"{up.content['reason']}")
+    except Exception as exc:
+        log(traceback.format_exc().rstrip())
+        if on_scan_error == "stop":
+            raise RuntimeError(f"scan {scan}: {guard.step} failed: {type(exc).__name__}: "
+                               f"{exc}") from exc
+        content = write_rejected(files, folders, scan, guard.step, rejection_reason(exc))
+        guard.status.update(status="rejected", step=guard.step, reason=content["reason"])
+        log(f"scan {scan}: rejected at step {guard.step!r}: {content['reason']}")
+
+
+def _write_json(path, obj) -> None:
+    from facegeo.store import jsonable
+
+    write_text(path, json.dumps(jsonable(obj), indent=2) + "\n")
+
+
+def _save_npz(path, **arrays) -> None:
+    with atomic_output(path) as tmp, open(tmp, "wb") as fh:
+        np.savez(fh, **arrays)
+
+
+def frames_batch(rows: Sequence[Mapping[str, Any]], root: str | os.PathLike, *,
+                 preprocess: Mapping[str, Any], distance: str, safety: float,
+                 on_scan_error: str = "reject", log=print) -> list[dict]:
+    """Pre-process each scan, then find its canonical frame and surface distance.
+
+    Parameters
+    ----------
+    rows : sequence of mappings
+        One per scan: ``scan_id``, ``path`` (the scan file), ``units`` (mm, cm, m or auto),
+        ``nose_tip`` (3 floats in the file's units, or None to detect it).
+    root : path-like
+        The frames root: outputs go to `frame_paths(root, scan)`.
+    preprocess : mapping
+        `facegeo.preprocess.PreprocessOptions` fields.
+    distance : {"heat", "exact", "dijkstra"}
+        Surface-distance method (config curves.distance).
+    safety : float
+        The largest valid level is ``safety`` x the critical level.
+    on_scan_error : {"reject", "stop"}
+
+    Returns
+    -------
+    list of dict
+        Each scan's status (`ScanGuard.status`), in the order of `rows`.
+    """
+    from facegeo.io import read_mesh, write_mesh
+    from facegeo.pipeline import canonicalise
+    from facegeo.preprocess import PreprocessOptions, preprocess as run_preprocess
+    from facegeo.units import resolve_units
+
+    options = PreprocessOptions(**dict(preprocess))
+    statuses = []
+    for row in rows:
+        scan = str(row["scan_id"])
+        paths = frame_paths(root, scan)
+        pre_outputs = [paths["preprocessed_mesh"], paths["preprocessed_summary"]]
+        with scan_guard(scan, pre_outputs, on_scan_error, log) as job:
+            job.step = "read"
+            mesh = read_mesh(row["path"])
+            job.step = "units"
+            mesh_mm, units = resolve_units(mesh, row["units"])
+            job.step = "preprocess"
+            clean, summary = run_preprocess(mesh_mm, options)
+            summary = {"scan_id": scan, "source": str(row["path"]), "units": units, **summary}
+            write_mesh(paths["preprocessed_mesh"], clean)
+            _write_json(paths["preprocessed_summary"], summary)
+            log(f"scan {scan}: {mesh.n_vertices} -> {clean.n_vertices} vertices "
+                f"(units {units['unit']}, x{units['factor']:g})")
+        frame_outputs = [paths["canonical_mesh"], paths["canonical_arrays"],
+                         paths["canonical_summary"]]
+        with scan_guard(scan, frame_outputs, on_scan_error, log) as job:
+            job.upstream(*pre_outputs)
+            job.step = "frame"
+            nose_tip = row.get("nose_tip")
+            if nose_tip is not None:  # manifest nose tips are in the scan file's units
+                nose_tip = np.asarray(nose_tip, dtype=np.float64) * units["factor"]
+            canonical = canonicalise(clean, nose_tip=nose_tip, distance=distance)
+            crit = canonical.critical
+            write_mesh(paths["canonical_mesh"], canonical.mesh)
+            _save_npz(paths["canonical_arrays"], distance=canonical.distance,
+                      frame=canonical.frame, nose_tip=canonical.nose_tip)
+            _write_json(paths["canonical_summary"], {
+                "scan_id": scan, "nose_tip": canonical.nose_tip, "frame": canonical.frame,
+                "landmarks": canonical.landmarks, "distance_method": distance,
+                "critical_level": float(crit.level), "critical_kind": crit.kind,
+                "critical_vertex": int(crit.vertex), "critical_point": crit.point,
+                "critical_description": crit.describe(),
+                "largest_valid_level": float(safety * crit.level),
+            })
+            log(f"scan {scan}: critical level {crit.level:.2f} mm ({crit.describe()})")
+        statuses.append(job.status)
+    return statuses
+
+
+def curves_batch(rows: Sequence[Mapping[str, Any]], frames_root: str | os.PathLike,
+                 curves_root: str | os.PathLike, *, max_level: float,
+                 curves: Mapping[str, Any], on_scan_error: str = "reject",
+                 log=print) -> list[dict]:
+    """Extract each scan's K level curves of N samples up to `max_level`.
+
+    Levels beyond where a scan's curves break are missing (`Face.valid`); a scan with fewer
+    valid levels than ``curves["min_levels"]``, or whose frame was rejected, is rejected.
+
+    Parameters
+    ----------
+    rows : sequence of mappings
+        ``scan_id``, ``subject``, ``expression``, ``path`` (the source scan) per scan.
+    frames_root, curves_root : path-like
+        Where the frames stage wrote (`frame_paths`) and where the stores go (`curve_path`).
+    max_level : float, mm
+        L, the same for every scan (rule max_level).
+    curves : mapping
+        The config's ``curves`` section (levels, points, max_level, distance, extraction,
+        min_levels).
+    on_scan_error : {"reject", "stop"}
+
+    Returns
+    -------
+    list of dict
+        Each scan's status, in the order of `rows`.
+    """
+    from facegeo.curves import CriticalLevel
+    from facegeo.io import read_mesh
+    from facegeo.pipeline import (CanonicalScan, CurveOptions, default_min_levels,
+                                  face_from_canonical, scan_attrs)
+    from facegeo.store import write_face
+
+    cfg = dict(curves)
+    min_levels = cfg.get("min_levels")
+    if min_levels is None:
+        min_levels = default_min_levels(int(cfg["levels"]))
+    options = CurveOptions(n_levels=int(cfg["levels"]), n_samples=int(cfg["points"]),
+                           max_level=cfg["max_level"], distance=cfg["distance"],
+                           extraction=cfg["extraction"], min_levels=int(min_levels))
+    statuses = []
+    for row in rows:
+        scan = str(row["scan_id"])
+        paths = frame_paths(frames_root, scan)
+        store = curve_path(curves_root, scan)
+        with scan_guard(scan, [store], on_scan_error, log) as job:
+            job.upstream(paths["canonical_summary"], paths["preprocessed_summary"])
+            job.step = "curves"
+            summary = json.loads(Path(paths["canonical_summary"]).read_text())
+            with np.load(paths["canonical_arrays"]) as z:
+                canonical = CanonicalScan(
+                    mesh=read_mesh(paths["canonical_mesh"]), distance=z["distance"],
+                    frame=z["frame"], nose_tip=z["nose_tip"], landmarks=summary["landmarks"],
+                    critical=CriticalLevel(summary["critical_level"],
+                                           summary["critical_vertex"], summary["critical_kind"],
+                                           np.asarray(summary["critical_point"])))
+            preprocessing = json.loads(Path(paths["preprocessed_summary"]).read_text())
+            face = face_from_canonical(canonical, options, max_level=float(max_level),
+                                       preprocessing=preprocessing)
+            face.attrs = {**scan_attrs(row["path"], scan, row["subject"], row["expression"]),
+                          "units": preprocessing.get("units"), **face.attrs}
+            write_face(store, face)
+            log(f"scan {scan}: {face.n_valid} of {face.n_levels} levels valid x "
+                f"{face.n_samples} points up to {float(max_level):.2f} mm")
+        statuses.append(job.status)
+    return statuses
