@@ -284,12 +284,12 @@ def stage_plan(config: dict, schema: dict | None = None) -> list[Combination]:
         roots = dict.fromkeys(("frames", "curves", "icp", "run"), PLAIN_ROOT)
         return [Combination({}, config, roots)]
     schema = load_schema() if schema is None else schema
-    rows = sweep_combinations(config, schema)
-    for name in rows[0]:
+    for name in flatten(config["sweep"]["parameters"]):
         if any(name == u or name.startswith(u + "__") for u in UNSWEPT):
             raise ConfigError(f"config sweep.parameters.{name.replace('__', '.')}: this key "
                               f"cannot be swept (it chooses which steps run); make one run "
                               f"per value instead")
+    rows = sweep_combinations(config, schema)
     base = {k: v for k, v in config.items() if k != "sweep"}
     plan = []
     for row in rows:

@@ -86,3 +86,67 @@ def test_sweep_combinations():
     bad = fc.merge(cfg, {"sweep": {"parameters": {"curves": {"levels": 5}}}})
     with pytest.raises(ConfigError, match="non-empty list"):
         fc.sweep_combinations(bad)
+
+
+def test_stage_plan_of_a_plain_run_is_the_one_results_layout():
+    cfg = fc.validate(_load("config.yaml"))
+    (only,) = fc.stage_plan(cfg)
+    assert only.values == {} and set(only.roots.values()) == {"results"}
+
+
+def test_stage_plan_shares_what_a_swept_key_does_not_touch():
+    cfg = fc.validate(fc.merge(_load("config.yaml"), _load("sweep.yaml")))
+    plan = fc.stage_plan(cfg)
+    assert len(plan) == 12
+    roots = {stage: {c.roots[stage] for c in plan} for stage in ("frames", "curves", "icp", "run")}
+    # curves.levels x curves.points x distance.weights.velocity: one frames stage and one set
+    # of ICP blocks, a curves stage per (levels, points), a folder per combination
+    assert [len(roots[s]) for s in ("frames", "icp", "curves", "run")] == [1, 1, 6, 12]
+    first = plan[0]
+    assert first.roots["run"] == ("results/sweep/curves__levels~5/curves__points~50/"
+                                  "distance__weights__velocity~1.0")
+    assert first.config["curves"]["levels"] == 5
+    assert first.config["distance"]["weights"]["velocity"] == 1.0
+    for c in plan:  # combinations that agree on a stage's keys share its folder, only they
+        for d in plan:
+            same_curves = (c.config["curves"] == d.config["curves"])
+            assert (c.roots["curves"] == d.roots["curves"]) == same_curves
+    # a swept pre-processing key splits the frames (and so everything after them)
+    pre = fc.merge(cfg, {"sweep": {"parameters": {"preprocess": {"remesh_iterations": [2, 3]}}}})
+    plan = fc.stage_plan(fc.validate(pre))
+    assert len({c.roots["frames"] for c in plan}) == 2
+    assert len({c.roots["icp"] for c in plan}) == 2
+
+
+def test_stage_hash_depends_on_the_stage_keys_only():
+    cfg = fc.validate(_load("config.yaml"))
+    other = fc.merge(cfg, {"distance": {"weights": {"velocity": 3.0}}, "figures": {"path_steps": 7}})
+    for stage in ("frames", "curves", "icp"):
+        assert fc.stage_hash(cfg, stage) == fc.stage_hash(other, stage)
+    levels = fc.merge(cfg, {"curves": {"levels": 7}})
+    assert fc.stage_hash(cfg, "frames") == fc.stage_hash(levels, "frames")
+    assert fc.stage_hash(cfg, "curves") != fc.stage_hash(levels, "curves")
+    safety = fc.merge(cfg, {"curves": {"safety": 0.9}})
+    assert fc.stage_hash(cfg, "frames") != fc.stage_hash(safety, "frames")
+    icp = fc.merge(cfg, {"baseline": {"max_points": 123}})
+    assert fc.stage_hash(cfg, "icp") != fc.stage_hash(icp, "icp")
+    assert fc.stage_hash(cfg, "curves") == fc.stage_hash(icp, "curves")
+
+
+def test_keys_that_choose_the_rules_cannot_be_swept():
+    cfg = fc.validate(_load("config.yaml"))
+    bad = fc.merge(cfg, {"sweep": {"parameters": {"dataset": {"kind": ["synthetic", "morphable"]}}}})
+    with pytest.raises(ConfigError, match="dataset.kind: this key cannot be swept"):
+        fc.stage_plan(bad)
+
+
+def test_train_dataset_fills_defaults_and_refuses_the_evaluated_identities():
+    cfg = fc.validate(_load("config.yaml"))
+    train = fc.train_dataset(cfg)
+    assert train["seed"] == 100 and train["units"] == "mm" and train["kind"] == "synthetic"
+    assert fc.train_dataset(fc.merge(cfg, {"metric": {"train": None}})) is None
+    same = fc.merge(cfg, {"metric": {"train": {"seed": cfg["dataset"]["seed"]}}})
+    with pytest.raises(ConfigError, match="would hold the evaluated identities"):
+        fc.train_dataset(same)
+    with pytest.raises(ConfigError, match="kind folder needs manifest"):
+        fc.train_dataset(fc.merge(cfg, {"metric": {"train": {"kind": "folder"}}}))

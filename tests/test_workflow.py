@@ -128,7 +128,7 @@ def test_local_cluster_profile_runs_every_job_from_its_own_script(tmp_path):
     assert len(scripts) == n_jobs - 1
     assert len(set(pids)) == len(pids) and str(os.getpid()) not in pids
     assert all("snakejob." in Path(s).name for s in scripts)
-    assert {Path(s).name.split(".")[1] for s in scripts} >= {"data", "preprocess", "baseline_block",
+    assert {Path(s).name.split(".")[1] for s in scripts} >= {"data", "frames", "curves", "baseline_block",
                                                               "recognition", "report"}
 
 
@@ -144,18 +144,24 @@ def test_interrupted_run_resumes_without_redoing_finished_jobs(tmp_path):
            "--configfile", str(ROOT / "config" / "smoke.yaml")]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             start_new_session=True)
-    pre = tmp_path / "results" / "preprocessed"
+    batches = tmp_path / "results" / "batches" / "frames"
     deadline = time.time() + 600
-    while time.time() < deadline and len(list(pre.glob("*.json"))) < 4:
+    while time.time() < deadline and not list(batches.glob("*.csv")):
         time.sleep(0.5)
     time.sleep(4)
     os.killpg(proc.pid, signal.SIGKILL)  # the whole process group, mid-way, no clean-up
     killed = time.time_ns()
     proc.wait()
-    # jobs certainly finished (and recorded by Snakemake) well before the kill
-    done = {p: p.stat().st_mtime_ns for p in pre.glob("*.ply")
-            if p.with_suffix(".json").exists()
-            and p.with_suffix(".json").stat().st_mtime_ns < killed - 3_000_000_000}
+    # batches certainly finished (and recorded by Snakemake) well before the kill, with the
+    # per-scan files they wrote
+    done = {}
+    for status in batches.glob("*.csv"):
+        if status.stat().st_mtime_ns < killed - 3_000_000_000:
+            done[status] = status.stat().st_mtime_ns
+            for line in status.read_text().splitlines()[1:]:
+                scan = line.split(",")[0]
+                for path in (tmp_path / "results").glob(f"*/{scan}.*"):
+                    done[path] = path.stat().st_mtime_ns
     assert done, "nothing finished before the kill"
     assert not (tmp_path / "results" / "report.html").exists()
     # a SIGKILL leaves Snakemake's lock behind; --unlock removes it, then the run resumes
@@ -174,7 +180,10 @@ def test_sweep_dryrun_and_invalid_combination(tmp_path):
     r = snakemake(tmp_path, "-n", "--configfile", str(ROOT / "config" / "sweep.yaml"))
     assert r.returncode == 0, r.stdout + r.stderr
     counts = {ln.split()[0]: ln.split()[1] for ln in r.stdout.splitlines() if len(ln.split()) == 2}
-    assert counts.get("sweep_run") == "12"  # 3 levels x 2 points x 2 velocity weights
+    # one DAG: the data (and the frames and ICP after it) once, the curves once per
+    # (levels, points), the rest once per combination of 3 levels x 2 points x 2 weights
+    assert (counts.get("data"), counts.get("accepted"), counts.get("recognition")) == \
+        ("1", "6", "12")
     cfg = tmp_path / "bad_sweep.yaml"
     cfg.write_text("sweep:\n  parameters:\n    curves:\n      levels: [5, 0]\n")
     r = snakemake(tmp_path, "-n", "--configfile", str(cfg))

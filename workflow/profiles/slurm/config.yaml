@@ -24,8 +24,8 @@ default-resources:
   # slurm_partition: "my_partition"
 set-resources:
   data: {runtime: 120, mem_mb: 4000}
-  preprocess: {runtime: 30, mem_mb: 4000}
-  curves: {runtime: 30, mem_mb: 4000}
+  frames: {runtime: 60, mem_mb: 4000}     # a batch of scans_per_job scans
+  curves: {runtime: 60, mem_mb: 4000}
   gather_faces: {runtime: 20, mem_mb: 4000}
   distance_block: {runtime: 240, mem_mb: 4000}
   distance_gather: {runtime: 20, mem_mb: 4000}

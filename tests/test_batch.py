@@ -1,0 +1,95 @@
+"""facegeo.batch: the workflow's per-scan stages done a batch of scans at a time."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from facegeo import batch as fb
+from facegeo.dataset import read_manifest
+from facegeo.io import read_mesh
+from facegeo.pipeline import CurveOptions, scan_to_face
+from facegeo.preprocess import PreprocessOptions
+from facegeo.rejection import read_rejection
+from facegeo.store import read_face
+
+
+def test_batches_are_balanced_round_robin_and_cover_every_scan_once():
+    ids = [f"s{i}" for i in range(9)]
+    out = fb.batches(ids, 8)
+    assert [len(b) for b in out] == [5, 4]
+    assert out[0] == ["s0", "s2", "s4", "s6", "s8"]
+    for n in range(0, 30):
+        for size in (1, 3, 8, 50):
+            got = fb.batches(ids[:0] + [f"x{i}" for i in range(n)], size)
+            sizes = [len(b) for b in got]
+            assert len(got) == max(1, -(-n // size))
+            assert max(sizes) - min(sizes) <= 1 and max(sizes) <= size
+            assert sorted(s for b in got for s in b) == sorted(f"x{i}" for i in range(n))
+    with pytest.raises(ValueError, match="scans_per_job"):
+        fb.batches(ids, 0)
+
+
+def test_scan_guard_rejects_stops_and_passes_markers_on(tmp_path):
+    outs = [tmp_path / "a.ply", tmp_path / "a.zarr"]
+    with fb.scan_guard("a", outs, "reject", log=lambda *_: None) as job:
+        job.step = "read"
+        raise OSError("truncated file")
+    assert job.status["status"] == "rejected" and job.status["step"] == "read"
+    for p in outs:
+        marker = read_rejection(p)
+        assert marker["scan_id"] == "a" and marker["step"] == "read"
+        assert "OSError" in marker["reason"] and "truncated" in marker["reason"]
+    # a later stage passes the first failing step on
+    later = tmp_path / "b.json"
+    with fb.scan_guard("a", [later], "reject", log=lambda *_: None) as job:
+        job.upstream(outs[0])
+        raise AssertionError("not reached")
+    assert read_rejection(later)["step"] == "read" and job.status["step"] == "read"
+    with pytest.raises(RuntimeError, match="scan a: frame failed: ValueError"):
+        with fb.scan_guard("a", [tmp_path / "c.json"], "stop", log=lambda *_: None) as job:
+            job.step = "frame"
+            raise ValueError("no nose")
+    assert not (tmp_path / "c.json").exists()
+    with fb.scan_guard("a", [tmp_path / "d.json"], "reject") as job:
+        pass
+    assert job.status == {"scan_id": "a", "status": "ok", "step": "", "reason": ""}
+
+
+def test_frames_and_curves_batches_match_the_one_scan_pipeline(tmp_path):
+    """The batch writes what `scan_to_face` computes in memory, scan by scan, and a broken
+    scan in the batch is rejected without stopping the others."""
+    from facegeo.synth import generate_synth
+
+    generate_synth(tmp_path / "data", 1, ["neutral", "smile"], seed=3, n_vertices=4000,
+                   show_progress=False)
+    table = read_manifest(tmp_path / "data" / "manifest.csv")
+    good = table.iloc[:2]
+    broken = tmp_path / "broken.ply"
+    broken.write_bytes(b"ply\nformat ascii 1.0\nelement vertex 10\n")
+    rows = [{"scan_id": r.scan_id, "path": r.path, "units": "mm", "nose_tip": None}
+            for r in good.itertuples()]
+    rows.insert(1, {"scan_id": "broken", "path": str(broken), "units": "mm", "nose_tip": None})
+    pre = PreprocessOptions()
+    cfg = {"levels": 6, "points": 40, "max_level": 50.0, "distance": "heat",
+           "extraction": "isoline", "min_levels": None}
+    quiet = dict(log=lambda *_: None)
+    status = fb.frames_batch(rows, tmp_path / "fr", preprocess=dataclasses.asdict(pre),
+                             distance="heat", safety=0.95, **quiet)
+    assert [s["status"] for s in status] == ["ok", "rejected", "ok"]
+    assert status[1]["step"] == "read"
+    curve_rows = [{"scan_id": r["scan_id"], "subject": "x", "expression": "y", "path": r["path"]}
+                  for r in rows]
+    status = fb.curves_batch(curve_rows, tmp_path / "fr", tmp_path / "cr", max_level=50.0,
+                             curves=cfg, **quiet)
+    assert [s["status"] for s in status] == ["ok", "rejected", "ok"]
+    assert read_rejection(fb.curve_path(tmp_path / "cr", "broken"))["step"] == "read"
+    options = CurveOptions(n_levels=6, n_samples=40, max_level=50.0)
+    for r in good.itertuples():
+        face = read_face(fb.curve_path(tmp_path / "cr", r.scan_id))
+        direct = scan_to_face(read_mesh(r.path), preprocess_options=pre,
+                              curve_options=options).face
+        # the batch reads the meshes back from PLY files (float32 coordinates)
+        np.testing.assert_allclose(face.points, direct.points, atol=1e-3)
+        assert np.array_equal(face.valid, direct.valid)
+        assert face.attrs["scan_id"] == r.scan_id
