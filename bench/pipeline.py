@@ -15,7 +15,7 @@ seconds. ``startup`` is the median wall time of three fresh interpreters running
 ``import facegeo.pipeline`` and starting open3d (what every workflow job pays first).
 Printed: one line per scan, then a table of medians and maxima; with ``--json`` the last line
 is ``{"preprocess": s, "frame": s, "curves": s, ...}`` (medians of wall time, ``*_cpu`` of CPU
-time, ``*_max`` of the wall-time maxima, ``n_scans``, ``startup``).
+time, ``*_max`` of the wall-time maxima, ``n_scans``, ``startup``, ``load_1min``: the 1-minute load average at the end).
 
 Options (`--edge`, `--levels`, `--points`, `--max-level`, `--distance`) default to the
 library's defaults (`PreprocessOptions`, `CurveOptions`).
@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import subprocess
 import sys
@@ -128,6 +129,7 @@ def main(argv=None) -> int:
                  args.max_level, args.distance)
     if not args.no_startup:
         result["startup"] = _startup()
+    result["load_1min"] = os.getloadavg()[0]
     print(f"\nmedians over {result['n_scans']} scans ({result['vertices_in']:.0f} -> "
           f"{result['vertices_out']:.0f} vertices):")
     print(f"{'stage':>12s} {'wall s':>8s} {'cpu s':>8s} {'max wall s':>11s}")
@@ -135,6 +137,7 @@ def main(argv=None) -> int:
         print(f"{s:>12s} {result[s]:8.3f} {result[s + '_cpu']:8.3f} {result[s + '_max']:11.3f}")
     if "startup" in result:
         print(f"{'startup':>12s} {result['startup']:8.3f}")
+    print(f"load average (1 min) at the end: {result['load_1min']:.2f}")
     if args.json:
         print(json.dumps(result))
     return 0

@@ -313,3 +313,284 @@ def split_designated(te, L, allowed):
                 best = j
         k[t] = best
     return k
+
+
+@_jit
+def _key_greater(lo, hi, x, y):
+    """Is edge of half-edge `x` after the edge of `y` in (lo, hi) order (the edge-index
+    order of `edge_table`)?"""
+    return lo[x] > lo[y] or (lo[x] == lo[y] and hi[x] > hi[y])
+
+
+@_jit
+def split_rounds(V, F, twin, flags, use_flags, max_len, max_rounds):
+    """Rounds of longest-edge bisection, as ``preprocess._split_pass`` repeated until no
+    edge splits (at most `max_rounds`), with the twin half-edges updated in place of a new
+    edge table every round.
+
+    Parameters: `V` (n, 3), `F` (m, 3) int64 (every edge on at most two triangles,
+    consistently oriented), `twin` (3m,) the opposite half-edge of ``3 t + k`` or -1 on the
+    boundary, `flags` (n,) bool (only edges with a flagged end split when `use_flags`).
+    Returns V, F, twin, flags and the number of splits. Same vertices and triangles, in the
+    same order, as the round-by-round numpy code: an edge splits when it is longer than
+    `max_len` and the longest (by length, then (lo, hi)) edge of every triangle on it; new
+    vertices are numbered in (lo, hi) order of their edges; the kept triangles come first,
+    then the halves ``(a, m, c)`` and then ``(m, b, c)`` of the split ones, in order.
+    """
+    total = 0
+    for _ in range(max_rounds):
+        m = F.shape[0]
+        n = V.shape[0]
+        H = 3 * m
+        lo = np.empty(H, dtype=np.int64)
+        hi = np.empty(H, dtype=np.int64)
+        L = np.empty(H)
+        allowed = np.empty(H, dtype=np.bool_)
+        for h in range(H):
+            t, k = h // 3, h % 3
+            u, v = F[t, k], F[t, (k + 1) % 3]
+            if u > v:
+                u, v = v, u
+            lo[h], hi[h] = u, v
+            dx = V[u, 0] - V[v, 0]
+            dy = V[u, 1] - V[v, 1]
+            dz = V[u, 2] - V[v, 2]
+            L[h] = np.sqrt(dx * dx + dy * dy + dz * dz)
+            allowed[h] = (not use_flags) or flags[u] or flags[v]
+        kk = np.zeros(m, dtype=np.int64)
+        for t in range(m):
+            best = 0
+            for j in range(1, 3):
+                x, y = 3 * t + j, 3 * t + best
+                if not allowed[x]:
+                    continue
+                if (not allowed[y] or L[x] > L[y]
+                        or (L[x] == L[y] and _key_greater(lo, hi, x, y))):
+                    best = j
+            kk[t] = best
+        # selected edges, by their first half-edge (the smaller of the pair)
+        cand = np.empty(m, dtype=np.int64)
+        nsel = 0
+        for t in range(m):
+            h = 3 * t + kk[t]
+            g = twin[h]
+            if g >= 0 and g < h:
+                continue
+            if not (allowed[h] and L[h] > max_len):
+                continue
+            if g >= 0 and kk[g // 3] != g % 3:
+                continue
+            cand[nsel] = h
+            nsel += 1
+        if nsel == 0:
+            break
+        cand = cand[:nsel]
+        keys = np.empty(nsel, dtype=np.int64)
+        for i in range(nsel):
+            keys[i] = lo[cand[i]] * n + hi[cand[i]]
+        order = np.argsort(keys)
+        mid = np.full(m, -1, dtype=np.int64)      # new vertex on the split edge of t
+        Vn = np.empty((n + nsel, 3))
+        Vn[:n] = V
+        fn = np.empty(n + nsel, dtype=np.bool_)
+        fn[:n] = flags
+        for r in range(nsel):
+            h = cand[order[r]]
+            u, v = lo[h], hi[h]
+            for c in range(3):
+                Vn[n + r, c] = 0.5 * (V[u, c] + V[v, c])
+            fn[n + r] = flags[u] or flags[v]
+            mid[h // 3] = n + r
+            g = twin[h]
+            if g >= 0:
+                mid[g // 3] = n + r
+        # new triangle numbering: kept ones first, then the (a, m, c) halves, then (m, b, c)
+        pos = np.empty(m, dtype=np.int64)
+        kept = 0
+        for t in range(m):
+            if mid[t] < 0:
+                pos[t] = kept
+                kept += 1
+        ns = m - kept
+        r = 0
+        for t in range(m):
+            if mid[t] >= 0:
+                pos[t] = kept + r
+                r += 1
+        mn = kept + 2 * ns
+        Fn = np.empty((mn, 3), dtype=np.int64)
+        tw = np.empty(3 * mn, dtype=np.int64)
+        for t in range(m):
+            if mid[t] < 0:
+                for k in range(3):
+                    Fn[pos[t], k] = F[t, k]
+        for t in range(m):
+            if mid[t] >= 0:
+                k0 = kk[t]
+                a, b, c = F[t, k0], F[t, (k0 + 1) % 3], F[t, (k0 + 2) % 3]
+                A, B = pos[t], pos[t] + ns
+                Fn[A, 0], Fn[A, 1], Fn[A, 2] = a, mid[t], c
+                Fn[B, 0], Fn[B, 1], Fn[B, 2] = mid[t], b, c
+        # new half-edge of an old one that is not on a split edge
+        newh = np.empty(H, dtype=np.int64)
+        for t in range(m):
+            if mid[t] < 0:
+                for k in range(3):
+                    newh[3 * t + k] = 3 * pos[t] + k
+            else:
+                k0 = kk[t]
+                newh[3 * t + k0] = -1
+                newh[3 * t + (k0 + 1) % 3] = 3 * (pos[t] + ns) + 1   # b -> c
+                newh[3 * t + (k0 + 2) % 3] = 3 * pos[t] + 2          # c -> a
+        for t in range(m):
+            if mid[t] < 0:
+                for k in range(3):
+                    g = twin[3 * t + k]
+                    tw[3 * pos[t] + k] = newh[g] if g >= 0 else -1
+            else:
+                k0 = kk[t]
+                A, B = pos[t], pos[t] + ns
+                g = twin[3 * t + k0]
+                if g >= 0:
+                    t2 = g // 3
+                    tw[3 * A] = 3 * (pos[t2] + ns)     # a -> m  against  m -> a
+                    tw[3 * B] = 3 * pos[t2]            # m -> b  against  b -> m
+                else:
+                    tw[3 * A] = -1
+                    tw[3 * B] = -1
+                tw[3 * A + 1] = 3 * B + 2
+                tw[3 * B + 2] = 3 * A + 1
+                g = twin[3 * t + (k0 + 2) % 3]
+                tw[3 * A + 2] = newh[g] if g >= 0 else -1
+                g = twin[3 * t + (k0 + 1) % 3]
+                tw[3 * B + 1] = newh[g] if g >= 0 else -1
+        V, F, twin, flags = Vn, Fn, tw, fn
+        total += nsel
+    return V, F, twin, flags, total
+
+
+@_jit
+def collapse_pass(V, F, E, count, min_len, max_len, cos_min):
+    """One pass of ``preprocess._collapse_pass`` after its edge table (`E`, `count` of
+    `edge_table`): collapse an independent set of edges shorter than `min_len` (link
+    condition, no new edge longer than `max_len`, boundary kept on the boundary, no triangle
+    normal turning past ``arccos(cos_min)``). Returns the compacted V, F and the number of
+    collapses (V, F unchanged when none)."""
+    n = V.shape[0]
+    ne = E.shape[0]
+    L = np.empty(ne)
+    for e in range(ne):
+        u, v = E[e, 0], E[e, 1]
+        dx = V[u, 0] - V[v, 0]
+        dy = V[u, 1] - V[v, 1]
+        dz = V[u, 2] - V[v, 2]
+        L[e] = np.sqrt(dx * dx + dy * dy + dz * dz)
+    bvert = np.zeros(n, dtype=np.bool_)
+    for e in range(ne):
+        if count[e] == 1:
+            bvert[E[e, 0]] = True
+            bvert[E[e, 1]] = True
+    nc = 0
+    for e in range(ne):
+        if L[e] < min_len and count[e] <= 2:
+            nc += 1
+    if nc == 0:
+        return V, F, 0
+    indptr, indices = csr_adjacency(E, n)
+    cand = np.empty(nc, dtype=np.int64)
+    ca = np.empty(nc, dtype=np.int64)
+    cb = np.empty(nc, dtype=np.int64)
+    tg = np.empty((nc, 3))
+    k = 0
+    for e in range(ne):
+        if not (L[e] < min_len and count[e] <= 2):
+            continue
+        a, b = E[e, 0], E[e, 1]
+        isb = count[e] == 1
+        ba, bb = bvert[a], bvert[b]
+        if ba and bb and not isb:
+            continue
+        for c in range(3):
+            if ba and not bb:
+                tg[k, c] = V[a, c]
+            elif bb and not ba:
+                tg[k, c] = V[b, c]
+            else:
+                tg[k, c] = 0.5 * (V[a, c] + V[b, c])
+        cand[k], ca[k], cb[k] = e, a, b
+        k += 1
+    cand, ca, cb, tg = cand[:k], ca[:k], cb[:k], tg[:k]
+    isb = np.empty(k, dtype=np.bool_)
+    for i in range(k):
+        isb[i] = count[cand[i]] == 1
+    common = common_neighbours(indptr, indices, ca, cb)
+    ok = no_long_edges(indptr, indices, V, ca, tg, max_len) & no_long_edges(
+        indptr, indices, V, cb, tg, max_len)
+    for i in range(k):
+        ok[i] = ok[i] and common[i] == (1 if isb[i] else 2)
+    keep = np.flatnonzero(ok)
+    if keep.shape[0] == 0:
+        return V, F, 0
+    cand, ca, cb, tg = cand[keep], ca[keep], cb[keep], tg[keep]
+    k = cand.shape[0]
+    # independent set: closed one-rings of selected edges are disjoint; priority by
+    # (length, edge index)
+    Lc = np.empty(k)
+    for i in range(k):
+        Lc[i] = L[cand[i]]
+    order = np.argsort(Lc, kind="mergesort")
+    p = np.empty(k, dtype=np.int64)
+    for r in range(k):
+        p[order[r]] = r
+    prio = np.full(n, np.iinfo(np.int64).max, dtype=np.int64)
+    scatter_min(prio, ca, p)
+    scatter_min(prio, cb, p)
+    m2 = row_min(indptr, indices, prio)
+    sel = np.empty(k, dtype=np.bool_)
+    for i in range(k):
+        sel[i] = p[i] == m2[ca[i]] and p[i] == m2[cb[i]]
+    idx = np.flatnonzero(sel)
+    ca, cb, tg = ca[idx], cb[idx], tg[idx]
+    vptr, vt = vertex_triangles(F, n)
+    ok = collapse_keeps_normals(V, F, vptr, vt, ca, cb, ca, tg, cos_min) & \
+        collapse_keeps_normals(V, F, vptr, vt, ca, cb, cb, tg, cos_min)
+    idx = np.flatnonzero(ok)
+    if idx.shape[0] == 0:
+        return V, F, 0
+    Vn = V.copy()
+    remap = np.arange(n)
+    for i in idx:
+        for c in range(3):
+            Vn[ca[i], c] = tg[i, c]
+        remap[cb[i]] = ca[i]
+    m = F.shape[0]
+    used = np.zeros(n, dtype=np.bool_)
+    tk = np.zeros(m, dtype=np.bool_)
+    nt = 0
+    for t in range(m):
+        x, y, z = remap[F[t, 0]], remap[F[t, 1]], remap[F[t, 2]]
+        if x != y and y != z and z != x:
+            tk[t] = True
+            nt += 1
+            used[x] = True
+            used[y] = True
+            used[z] = True
+    new = np.empty(n, dtype=np.int64)
+    nv = 0
+    for v in range(n):
+        new[v] = nv
+        if used[v]:
+            nv += 1
+    Vo = np.empty((nv, 3))
+    for v in range(n):
+        if used[v]:
+            for c in range(3):
+                Vo[new[v], c] = Vn[v, c]
+    Fo = np.empty((nt, 3), dtype=np.int64)
+    j = 0
+    for t in range(m):
+        if tk[t]:
+            for c in range(3):
+                Fo[j, c] = new[remap[F[t, c]]]
+            j += 1
+    return Vo, Fo, idx.shape[0]

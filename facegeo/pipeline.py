@@ -11,6 +11,7 @@ message, and no store is written unless every step succeeded.
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,7 +21,7 @@ import numpy as np
 
 from facegeo.curves import (DEFAULT_N_LEVELS, DEFAULT_N_SAMPLES, EXTRACTIONS, CriticalLevel,
                             critical_level, extract_curves)
-from facegeo.errors import ConfigError, FacegeoError
+from facegeo.errors import ConfigError, FacegeoError, LevelCurveError
 from facegeo.face import Face
 from facegeo.io import read_mesh, write_mesh
 from facegeo.landmarks import canonical_frame
@@ -31,7 +32,8 @@ from facegeo.surface_distance import METHODS, SurfaceDistance
 from facegeo.units import resolve_units
 
 __all__ = ["CurveOptions", "CanonicalScan", "ScanResult", "canonicalise", "face_from_canonical",
-           "scan_attrs", "scan_to_face", "process_scan", "choose_max_level", "default_min_levels"]
+           "scan_attrs", "scan_to_face", "process_scan", "choose_max_level", "max_level_from_summaries",
+           "default_min_levels"]
 
 #: Default maximum level `L`, mm. Synthetic and ICT faces, after hole filling, allow about
 #: 95 to 130 mm (the outer rim); 80 mm covers the nose, eyes, cheeks, mouth and chin.
@@ -89,6 +91,59 @@ def choose_max_level(per_scan: dict[str, float], requested: float | str,
     return {"max_level": level, "auto": auto, "coverage": float(coverage), "rule": rule,
             "n_scans": n, "n_reaching": n - len(short), "short_scans": short,
             "per_scan": dict(per_scan)}
+
+
+def max_level_from_summaries(paths, requested: float | str,
+                             coverage: float = DEFAULT_AUTO_COVERAGE) -> dict[str, Any]:
+    """`choose_max_level` over the frame summaries of a data set (the workflow's
+    ``results/canonical/{scan}.json``, one JSON object per scan with ``scan_id`` and
+    ``largest_valid_level``, mm).
+
+    Rejected scans (a rejection marker in place of the summary, `facegeo.rejection`) take no
+    part. With ``requested = "auto"`` and every scan rejected (or no paths) there is no `L`
+    (``max_level`` None, ``n_scans`` 0); a number is used as given whatever the scans.
+
+    Parameters
+    ----------
+    paths : iterable of path-like
+        Frame summaries (or markers), in scan-table order.
+    requested : float (mm) or "auto"
+        ``curves.max_level``.
+    coverage : float in (0, 1]
+        ``curves.auto_coverage``.
+
+    Returns
+    -------
+    dict
+        As `choose_max_level`; ``per_scan`` holds the accepted scans only.
+
+    Raises
+    ------
+    LevelCurveError
+        A summary that is not a JSON object with a ``scan_id`` and a finite, non-negative
+        ``largest_valid_level``, or two summaries of one scan (the message names the file).
+    ConfigError
+        `coverage` outside (0, 1].
+    """
+    from facegeo.rejection import read_rejection
+
+    per_scan: dict[str, float] = {}
+    for path in paths:
+        if read_rejection(path) is not None:
+            continue
+        try:
+            s = json.loads(Path(path).read_text(encoding="utf-8"))
+            scan, level = str(s["scan_id"]), float(s["largest_valid_level"])
+        except (OSError, ValueError, TypeError, KeyError) as exc:
+            raise LevelCurveError(f"{path}: not a frame summary with scan_id and "
+                                  f"largest_valid_level ({type(exc).__name__}: {exc})") from exc
+        if not (np.isfinite(level) and level >= 0):
+            raise LevelCurveError(f"{path}: largest_valid_level must be a finite, non-negative "
+                                  f"number of mm, got {level!r}")
+        if scan in per_scan:
+            raise LevelCurveError(f"{path}: a second summary of scan {scan!r}")
+        per_scan[scan] = level
+    return choose_max_level(per_scan, requested, coverage)
 
 
 @dataclass(frozen=True)

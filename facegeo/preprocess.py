@@ -276,7 +276,36 @@ def _split_pass(V, F, max_len, flags=None, patch_only=False):
     return Vnew, Fnew, flags, int(sel.sum())
 
 
+def _manifold_twins(F, n):
+    """The twin (3m,) of every half-edge ``3 t + k`` (-1 on the boundary), or None when an
+    edge holds more than two triangles or two triangles on an edge disagree in orientation
+    (the cases the incremental split kernel does not handle)."""
+    E, he2e, count = _edge_table(F, n)
+    if len(count) and count.max() > 2:
+        return None
+    first, second = _mk.edge_half_edges(he2e, len(E))
+    pair = count == 2
+    h1, h2 = first[pair], second[pair]
+    src = F.reshape(-1)
+    if (src[h1] == src[h2]).any():
+        return None
+    twin = np.full(3 * len(F), -1, dtype=np.int64)
+    twin[h1] = h2
+    twin[h2] = h1
+    return twin
+
+
 def _split_all(V, F, max_len, flags=None, patch_only=False, max_rounds=60):
+    """`_split_pass` repeated until nothing splits (at most `max_rounds`): on a manifold,
+    consistently oriented mesh by the compiled kernel `split_rounds` (one edge table, then
+    twins updated round by round; the same output), else round by round."""
+    twin = _manifold_twins(F, len(V))
+    if twin is not None:
+        f = flags if flags is not None else np.zeros(len(V), dtype=bool)
+        V, F, _, f, total = _mk.split_rounds(
+            np.ascontiguousarray(V, dtype=np.float64), np.ascontiguousarray(F, dtype=np.int64),
+            twin, np.ascontiguousarray(f), bool(patch_only), float(max_len), int(max_rounds))
+        return V, F, (f if flags is not None else None), int(total)
     total = 0
     for _ in range(max_rounds):
         V, F, flags, k = _split_pass(V, F, max_len, flags, patch_only)
@@ -296,63 +325,23 @@ def _split_patches(V, F, first, flags, target):
 
 
 def _collapse_pass(V, F, min_len, max_len):
-    """Collapse an independent set of edges shorter than `min_len`."""
-    n = len(V)
-    E, he2e, count = _edge_table(F, n)
-    L = np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)
-    bedge = count == 1
-    bvert = np.zeros(n, dtype=bool)
-    bvert[E[bedge].reshape(-1)] = True
-    cand = np.flatnonzero((L < min_len) & (count <= 2))
-    if len(cand) == 0:
-        return V, F, 0
-    a, b = E[cand, 0], E[cand, 1]
-    isb = bedge[cand]
-    ba, bb = bvert[a], bvert[b]
-    ok = ~(ba & bb & ~isb)
-    target = 0.5 * (V[a] + V[b])
-    only_a = ba & ~bb
-    only_b = bb & ~ba
-    target[only_a] = V[a[only_a]]
-    target[only_b] = V[b[only_b]]
-    indptr, indices = _mk.csr_adjacency(E, n)
-    common = _mk.common_neighbours(indptr, indices, a, b)
-    ok &= common == np.where(isb, 1, 2)
-    # no new edge longer than max_len
-    for ends in (a, b):
-        ok &= _mk.no_long_edges(indptr, indices, V, ends, target, float(max_len))
-    cand, a, b, target = cand[ok], a[ok], b[ok], target[ok]
-    if len(cand) == 0:
-        return V, F, 0
-    # independent set: closed one-rings of selected edges are disjoint
-    prio = np.full(n, np.iinfo(np.int64).max, dtype=np.int64)
-    order = np.lexsort((cand, L[cand]))
-    p = np.empty(len(cand), dtype=np.int64)
-    p[order] = np.arange(len(cand))
-    _mk.scatter_min(prio, a, p)
-    _mk.scatter_min(prio, b, p)
-    m2 = _mk.row_min(indptr, indices, prio)
-    sel = (p == m2[a]) & (p == m2[b])
-    a, b, target = a[sel], b[sel], target[sel]
-    # no triangle normal turns by more than the allowed angle (checked on the selected
-    # collapses only; a refused one waits for the next pass)
-    vptr, vt = _mk.vertex_triangles(F, n)
+    """Collapse an independent set of edges shorter than `min_len` (compiled:
+    `facegeo._mesh_kernels.collapse_pass`).
+
+    Candidates: edges on at most two triangles, not an interior edge between two boundary
+    vertices; a boundary vertex stays put (the edge collapses onto it), else the midpoint.
+    Kept if the ends have exactly the common neighbours of an edge (link condition), no new
+    edge is longer than `max_len`, and (on the selected set only: a refused one waits for the
+    next pass) no triangle normal turns by more than the allowed angle. The set: closed
+    one-rings disjoint, priority by (length, edge index)."""
+    E, _, count = _edge_table(F, len(V))
     cos_min = float(np.cos(np.radians(PREPROCESS_COLLAPSE_MAX_NORMAL_TURN)))
-    ok = np.ones(len(a), dtype=bool)
-    target = np.ascontiguousarray(target)
-    for ends in (a, b):
-        ok &= _mk.collapse_keeps_normals(V, F, vptr, vt, a, b, ends, target, cos_min)
-    a, b, target = a[ok], b[ok], target[ok]
-    if len(a) == 0:
+    Vn, Fn, k = _mk.collapse_pass(np.ascontiguousarray(V, dtype=np.float64),
+                                  np.ascontiguousarray(F, dtype=np.int64), E, count,
+                                  float(min_len), float(max_len), cos_min)
+    if k == 0:
         return V, F, 0
-    V = V.copy()
-    V[a] = target
-    remap = np.arange(n)
-    remap[b] = a
-    F = remap[F]
-    keep = (F[:, 0] != F[:, 1]) & (F[:, 1] != F[:, 2]) & (F[:, 2] != F[:, 0])
-    V, F, _ = _compact(V, F[keep])
-    return V, F, int(len(a))
+    return Vn, Fn, int(k)
 
 
 def _flip_pass(V, F):

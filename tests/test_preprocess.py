@@ -268,3 +268,31 @@ def test_rim_pinched_against_itself_keeps_the_open_bay():
     # the rim keeps the open part of the notch (from x = i1 h to the rim, both walls)
     expected = 4 * SIZE_PINCH + 2 * (N_PINCH - i1) * H_PINCH
     assert _perimeter(out.vertices, loops[0]) == pytest.approx(expected, rel=0.02)
+
+
+@pytest.mark.parametrize("patch_only", [False, True])
+def test_split_kernel_equals_the_round_by_round_splits(patch_only):
+    """The compiled split rounds (twins updated in place of a new edge table) give the same
+    vertices, triangles and flags, in the same order, as `_split_pass` repeated; checked on
+    an irregular sheet with a boundary, coarse edges and (patch_only) a flagged patch."""
+    from facegeo import preprocess as pp
+
+    V, F = grid(12, jitter=0.45, seed=5, z=dome)
+    F = F[np.random.default_rng(1).permutation(len(F))]
+    flags = np.zeros(len(V), dtype=bool)
+    flags[np.linalg.norm(V[:, :2] - 20.0, axis=1) < 12.0] = True
+    max_len = 0.6 * np.median(np.linalg.norm(V[F[:, 0]] - V[F[:, 1]], axis=1))
+    a = pp._split_all(V, F, max_len, flags.copy(), patch_only=patch_only)
+    Vb, Fb, fb, total = V, F, flags.copy(), 0
+    for _ in range(60):
+        Vb, Fb, fb, k = pp._split_pass(Vb, Fb, max_len, fb, patch_only)
+        total += k
+        if k == 0:
+            break
+    assert total > len(F) // 4  # several rounds of real work
+    assert np.array_equal(a[0], Vb) and np.array_equal(a[1], Fb)
+    assert np.array_equal(a[2], fb) and a[3] == total
+    # a non-manifold edge falls back to the round-by-round path (same answer)
+    Fn = np.concatenate([F, [[F[0, 0], F[0, 1], len(V)]]])
+    Vn = np.concatenate([V, [[5.0, 5.0, 30.0]]])
+    assert pp._manifold_twins(Fn, len(Vn)) is None

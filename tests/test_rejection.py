@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from facegeo.errors import ConfigError, LandmarkError
-from facegeo.pipeline import choose_max_level, default_min_levels
+from facegeo.errors import ConfigError, LandmarkError, LevelCurveError
+from facegeo.pipeline import choose_max_level, default_min_levels, max_level_from_summaries
 from facegeo.rejection import (MARKER_FILE, read_rejection, rejected_table, rejection_reason,
                                write_rejected)
 from facegeo.store import write_face
@@ -111,3 +111,52 @@ def test_max_level_auto_is_a_coverage_percentile():
     with pytest.raises(ConfigError):
         choose_max_level(per_scan, "auto", 0.0)
     assert default_min_levels(20) == 10 and default_min_levels(5) == 3 and default_min_levels(1) == 1
+
+
+def _summary(path, scan, level):
+    path.write_text(json.dumps({"scan_id": scan, "largest_valid_level": level}))
+    return path
+
+
+def test_max_level_from_summaries_skips_markers_and_handles_few_scans(tmp_path):
+    levels = [101.0, 57.4, 120.0, 99.5, 110.0]
+    paths = [_summary(tmp_path / f"s{i}.json", f"s{i}", v) for i, v in enumerate(levels)]
+    # a rejected scan's marker: it takes no part, even though it would be the minimum
+    paths.append(tmp_path / "r.json")
+    write_rejected([paths[-1]], [], "r", "frame", "no nose tip")
+    choice = max_level_from_summaries(paths, "auto", 0.8)
+    # 5 accepted scans: ceil(0.8 * 5) = 4 must reach L -> the second smallest, 99.5
+    assert choice["n_scans"] == 5 and choice["max_level"] == 99.5
+    assert choice["short_scans"] == ["s1"] and "r" not in choice["per_scan"]
+    assert choice == choose_max_level(dict(zip([f"s{i}" for i in range(5)], levels)), "auto", 0.8)
+    assert max_level_from_summaries(paths, "auto", 1.0)["max_level"] == 57.4
+    assert max_level_from_summaries(paths, "auto", 0.2)["max_level"] == 120.0
+    # a fixed number is used as given; the scans below it are listed
+    fixed = max_level_from_summaries(paths, 100.0, 0.95)
+    assert fixed["max_level"] == 100.0 and fixed["short_scans"] == ["s1", "s3"]
+    # too few scans: one accepted scan gives its own level; none gives no L under auto
+    assert max_level_from_summaries(paths[:1] + paths[-1:], "auto")["max_level"] == 101.0
+    none = max_level_from_summaries(paths[-1:], "auto")
+    assert none["max_level"] is None and none["n_scans"] == 0 and none["n_reaching"] == 0
+    assert max_level_from_summaries([], 80.0)["max_level"] == 80.0
+    with pytest.raises(ConfigError, match="auto_coverage"):
+        max_level_from_summaries(paths, "auto", 1.5)
+
+
+def test_max_level_from_summaries_names_a_bad_summary(tmp_path):
+    good = _summary(tmp_path / "a.json", "a", 90.0)
+    bad = tmp_path / "b.json"
+    bad.write_text('{"scan_id": "b"}')
+    with pytest.raises(LevelCurveError, match="b.json.*largest_valid_level"):
+        max_level_from_summaries([good, bad], "auto")
+    bad.write_text("not json")
+    with pytest.raises(LevelCurveError, match="b.json"):
+        max_level_from_summaries([good, bad], "auto")
+    _summary(bad, "b", float("nan"))
+    with pytest.raises(LevelCurveError, match="b.json.*finite"):
+        max_level_from_summaries([good, bad], "auto")
+    _summary(bad, "a", 80.0)
+    with pytest.raises(LevelCurveError, match="second summary of scan 'a'"):
+        max_level_from_summaries([good, bad], "auto")
+    with pytest.raises(LevelCurveError, match="missing.json"):
+        max_level_from_summaries([good, tmp_path / "missing.json"], "auto")
