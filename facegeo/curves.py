@@ -66,7 +66,6 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import (connected_components, depth_first_order, dijkstra,
                                   minimum_spanning_tree)
-from scipy.spatial import cKDTree
 
 from facegeo import topology as _topology
 from facegeo.curve_space import project_to_curves
@@ -432,6 +431,8 @@ def strip_curve(mesh: Mesh, distance: Any, level: float, half_width: float,
             f"increase strip_half_width", level=lam)
     x = mesh.vertices[sel]
     kk = min(n_neighbours + 1, len(sel))
+    from scipy.spatial import cKDTree  # lazy: scipy.spatial costs ~0.1 s to import
+
     dist, nb = cKDTree(x).query(x, k=kk)
     rows = np.repeat(np.arange(len(sel)), kk - 1)
     w = dist[:, 1:].ravel()

@@ -46,7 +46,6 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
-from scipy.spatial import cKDTree
 
 from facegeo._open3d import open3d
 from facegeo import topology as _topology
@@ -90,6 +89,14 @@ class NoseTip:
 
 
 # --------------------------------------------------------------------------- geometry helpers
+
+
+def _kd_tree(points):
+    """`scipy.spatial.cKDTree` of `points`, imported on first use (scipy.spatial costs about
+    0.1 s to import; jobs that only read this module's constants do not pay it)."""
+    from scipy.spatial import cKDTree
+
+    return cKDTree(points)
 
 
 def _triangle_area_vectors(V, F):
@@ -200,7 +207,7 @@ def find_nose_tip(mesh: Mesh, details: bool = False):
     h = _cap_height(V, F, N, mass, name)
     bnd = _boundary_vertices(F, len(V))
     if len(bnd):
-        far = cKDTree(V[bnd]).query(V)[0] > NOSE_BOUNDARY_MARGIN
+        far = _kd_tree(V[bnd]).query(V)[0] > NOSE_BOUNDARY_MARGIN
     else:
         far = np.ones(len(V), dtype=bool)
     if not far.any():
@@ -238,7 +245,7 @@ def find_nose_tip(mesh: Mesh, details: bool = False):
     j = _hill_climb(F, len(V), g, j)
     margin = ratio
     point = _refine_tip(V, F, j, d)
-    vertex = int(cKDTree(V).query(point)[1])
+    vertex = int(_kd_tree(V).query(point)[1])
     if details:
         return NoseTip(point, vertex, d, float(h[j]), margin)
     return point, vertex
@@ -312,7 +319,7 @@ def _cap_height(V, F, N, mass, name):
 def _min_curvature(V, N, idx, radius):
     """Smaller principal curvature (1/mm, positive on outward caps) of a quadric fitted to
     the surface within `radius` of each vertex in `idx`, (len(idx),) float."""
-    tree = cKDTree(V)
+    tree = _kd_tree(V)
     nbrs = tree.query_ball_point(V[idx], radius)
     lens = np.array([len(x) for x in nbrs])
     owner = np.repeat(np.arange(len(idx)), lens)
@@ -527,7 +534,7 @@ def canonical_frame(mesh: Mesh, nose_tip: np.ndarray | None = None,
         if tip.shape != (3,) or not np.isfinite(tip).all():
             raise LandmarkError(f"{mesh.name}: nose_tip must be 3 finite coordinates, "
                                 f"got {nose_tip!r}")
-        vertex = int(cKDTree(V).query(tip)[1])
+        vertex = int(_kd_tree(V).query(tip)[1])
     frontal = _frontal_direction(V, mass, N, tip, FRAME_RADIUS)
     n, sym = symmetry_plane(mesh, tip, frontal, N)
     z = frontal - (frontal @ n) * n

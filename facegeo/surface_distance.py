@@ -35,7 +35,6 @@ from typing import Any, Sequence
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components, dijkstra
-from scipy.spatial import cKDTree
 
 from facegeo import topology as _topology
 from facegeo.errors import SurfaceDistanceError
@@ -120,7 +119,7 @@ class SurfaceDistance:
             raise SurfaceDistanceError(f"{mesh.name}: all edges have zero length")
         self._check_connected()
         self._lengths = lengths
-        self._tree: cKDTree | None = None
+        self._tree = None  # scipy.spatial.cKDTree, built on first use
         self._vertex_triangles: sp.csr_matrix | None = None
         self._solver_obj: Any = None
         self._graph_obj: sp.csr_matrix | None = None
@@ -244,6 +243,8 @@ class SurfaceDistance:
         if max_offset is None:
             max_offset = self.mean_edge_length
         if self._tree is None:
+            from scipy.spatial import cKDTree  # lazy: ~0.1 s to import
+
             self._tree = cKDTree(self.vertices)
             m = len(self.triangles)
             rows = self.triangles.reshape(-1)
