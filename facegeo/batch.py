@@ -299,3 +299,84 @@ def curves_batch(rows: Sequence[Mapping[str, Any]], frames_root: str | os.PathLi
                 f"{face.n_samples} points up to {float(max_level):.2f} mm")
         statuses.append(job.status)
     return statuses
+
+
+def write_mean(folder_or_paths, result, label: str, members: Sequence[str],
+               subject: str | None = None) -> None:
+    """Write a Karcher mean: its store, a mesh of it and a JSON summary.
+
+    Parameters
+    ----------
+    folder_or_paths : mapping with ``store``, ``mesh``, ``summary`` paths
+    result : facegeo.karcher.KarcherResult
+    label : str
+        What the mean is of (e.g. ``subject s01 without s01_smile``).
+    members : sequence of str
+        The scan ids (or subjects) averaged, in the order of ``result.distances``.
+    subject : str, optional
+        Recorded in the store's attributes.
+    """
+    from facegeo.face_space import face_mesh
+    from facegeo.io import write_mesh
+    from facegeo.mesh import Mesh
+    from facegeo.store import write_face
+
+    paths = dict(folder_or_paths)
+    mean = result.mean
+    mean.attrs.update({"label": label, "members": list(members)})
+    if subject is not None:
+        mean.attrs["subject"] = subject
+    write_face(paths["store"], mean)
+    vertices, triangles = face_mesh(mean)
+    write_mesh(paths["mesh"], Mesh(vertices, triangles, name=label))
+    _write_json(paths["summary"], {
+        "label": label, "members": list(members), "variance": result.variance,
+        "gradient_norm": result.gradient_norm,
+        "distances": dict(zip(members, result.distances)), "iterations": result.iterations,
+        "converged": result.converged, "step": result.step, "weights": result.weights,
+        "metric": result.metric.name})
+
+
+def leave_one_out_means(faces: Mapping[str, Any], subject: str, out: str | os.PathLike,
+                        metric, *, karcher: Mapping[str, Any], params=None,
+                        log=print) -> list[str]:
+    """For each scan of one subject, the Karcher mean of the subject's other scans, written
+    to ``out/<scan>.zarr``, ``.ply``, ``.json`` (one folder per subject, atomically).
+
+    Parameters
+    ----------
+    faces : mapping of scan id -> Face
+        The subject's scans (at least 2).
+    subject : str
+    out : path-like
+        The subject's folder of leave-one-out means.
+    metric : FaceMetric or (3,) weights
+    karcher : mapping
+        `facegeo.karcher.karcher_mean` options: ``tol``, ``max_iter``, ``max_halvings``,
+        ``exp_steps``.
+    params : GeodesicParams, optional
+
+    Returns
+    -------
+    list of str
+        The scan ids, in the order written.
+    """
+    from facegeo.karcher import karcher_mean
+
+    ids = sorted(faces)
+    if len(ids) < 2:
+        raise ValueError(f"subject {subject}: a leave-one-out mean needs 2 or more scans, "
+                         f"got {len(ids)}")
+    k = dict(karcher)
+    with atomic_output(out, directory=True) as tmp:
+        for scan in ids:
+            members = [s for s in ids if s != scan]
+            label = f"subject {subject} without {scan}"
+            result = karcher_mean([faces[s] for s in members], metric, tol=k["tol"],
+                                  max_iter=k["max_iter"], max_halvings=k["max_halvings"],
+                                  exp_steps=k["exp_steps"], params=params)
+            write_mean({"store": tmp / f"{scan}.zarr", "mesh": tmp / f"{scan}.ply",
+                        "summary": tmp / f"{scan}.json"}, result, label, members)
+            log(f"{label}: {len(members)} faces, {result.iterations} iterations, converged "
+                f"{result.converged}")
+    return ids

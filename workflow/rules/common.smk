@@ -406,11 +406,10 @@ def subject_members(wildcards, subject):
     return sorted(table[table["subject"] == subject]["scan_id"].tolist())
 
 
-def loo_scans(wildcards):
-    """Scans whose subject has other scans: they get a leave-one-out mean."""
-    table = accepted(wildcards)
-    counts = table["subject"].value_counts()
-    return sorted(table[table["subject"].map(counts) >= 2]["scan_id"].tolist())
+def loo_subjects(wildcards):
+    """Subjects with 2 or more scans: each of their scans gets a leave-one-out mean."""
+    counts = accepted(wildcards)["subject"].value_counts()
+    return sorted(counts[counts >= 2].index.tolist())
 
 
 def params_subject_members(wildcards):
@@ -421,21 +420,13 @@ def params_subject_label(wildcards):
     return f"subject {wildcards.subject}"
 
 
-def params_loo_members(wildcards):
-    subject = scan_row(wildcards, wildcards.scan)["subject"]
-    return [s for s in subject_members(wildcards, subject) if s != wildcards.scan]
-
-
-def params_loo_label(wildcards):
-    return f"subject {scan_row(wildcards, wildcards.scan)['subject']} without {wildcards.scan}"
-
-
 def input_subject_means(wildcards):
     return [f"{wildcards.rr}/means/{s}.zarr" for s in subjects(wildcards)]
 
 
 def input_loo_means(wildcards):
-    return [f"{wildcards.rr}/means/loo/{s}.zarr" for s in loo_scans(wildcards)]
+    """Each subject's folder of leave-one-out means."""
+    return [f"{wildcards.rr}/means/loo/{s}" for s in loo_subjects(wildcards)]
 
 
 def input_figure_subject_mean(wildcards):

@@ -1,6 +1,7 @@
 # Karcher means (method.md section 5): one per subject, one of all subjects' means, and for
 # the karcher recognition method one per scan of its subject's other scans (leave one out, so
-# that no probe takes part in the mean it is compared with).
+# that no probe takes part in the mean it is compared with), one job per subject:
+# <rr>/means/loo/<subject>/<scan>.zarr|ply|json.
 
 
 rule mean_subject:
@@ -28,21 +29,18 @@ rule mean_loo:
     input:
         unpack(input_run_common_metric),
     output:
-        store=directory("{rr}/means/loo/{scan}.zarr"),
-        mesh="{rr}/means/loo/{scan}.ply",
-        summary="{rr}/means/loo/{scan}.json",
+        folder=directory("{rr}/means/loo/{subject}"),
     params:
-        members=params_loo_members,
-        label=params_loo_label,
+        members=params_subject_members,
         karcher=stage_param("run", "karcher"),
         weights=stage_param("run", "distance", "weights"),
         geodesic=stage_param("run", "geodesic"),
     log:
-        "logs/{rr}/means/loo/{scan}.log",
+        "logs/{rr}/means/loo/{subject}.log",
     benchmark:
-        "benchmarks/{rr}/means/loo/{scan}.tsv"
+        "benchmarks/{rr}/means/loo/{subject}.tsv"
     script:
-        "../scripts/mean.py"
+        "../scripts/mean_loo.py"
 
 
 rule mean_all:

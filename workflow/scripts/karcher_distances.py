@@ -14,7 +14,10 @@ from facegeo.recognition import leave_one_out_mean_distances  # noqa: E402
 from facegeo.store import read_face  # noqa: E402
 
 scans = pd.read_csv(smk.input.scans, dtype=str, keep_default_na=False)
-loo = {Path(p).name[: -len(".zarr")]: p for p in smk.input.loo}
+loo = {}  # scan id -> its leave-one-out mean, in its subject's folder
+for folder in smk.input.loo:
+    for store in sorted(Path(folder).glob("*.zarr")):
+        loo[store.name[: -len(".zarr")]] = store
 probes = scans[scans["scan_id"].isin(loo)].reset_index(drop=True)  # subjects with >= 2 scans
 means = [read_face(p) for p in smk.input.means]
 subjects = [m.attrs["subject"] for m in means]

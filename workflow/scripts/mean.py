@@ -1,15 +1,13 @@
-"""mean: Karcher mean of a set of faces (a subject, a subject without one scan, or all means)."""
+"""mean: Karcher mean of a set of faces (a subject, or all subjects' means)."""
 
-from _helpers import geodesic_params, log_to, metric_or_weights, read_faces, step, write_json
+from _helpers import geodesic_params, log_to, metric_or_weights, read_faces, step
 
 log_to(snakemake)  # noqa: F821
 smk = snakemake  # noqa: F821
 
-from facegeo.face_space import face_mesh  # noqa: E402
-from facegeo.io import write_mesh  # noqa: E402
+from facegeo.batch import write_mean  # noqa: E402
 from facegeo.karcher import karcher_mean  # noqa: E402
-from facegeo.mesh import Mesh  # noqa: E402
-from facegeo.store import read_face, write_face  # noqa: E402
+from facegeo.store import read_face  # noqa: E402
 from facegeo.tolerances import CURVE_LOG_TOL  # noqa: E402
 
 label = smk.params.label
@@ -27,17 +25,8 @@ with step("Karcher mean", label):
                           max_iter=k["max_iter"], max_halvings=k["max_halvings"],
                           exp_steps=k["exp_steps"],
                           params=geodesic_params(smk.params.geodesic, tol=CURVE_LOG_TOL))
-mean = result.mean
-mean.attrs.update({"label": label, "members": members})
-if "subject" in smk.wildcards.keys():
-    mean.attrs["subject"] = smk.wildcards.subject
-write_face(smk.output.store, mean)
-vertices, triangles = face_mesh(mean)
-write_mesh(smk.output.mesh, Mesh(vertices, triangles, name=label))
-write_json(smk.output.summary, {
-    "label": label, "members": members, "variance": result.variance,
-    "gradient_norm": result.gradient_norm, "distances": dict(zip(members, result.distances)),
-    "iterations": result.iterations, "converged": result.converged, "step": result.step,
-    "weights": result.weights, "metric": result.metric.name})
+write_mean({"store": smk.output.store, "mesh": smk.output.mesh,
+            "summary": smk.output.summary}, result, label, members,
+           subject=smk.wildcards.subject if "subject" in smk.wildcards.keys() else None)
 print(f"{label}: {len(members)} faces, {result.iterations} iterations, converged "
       f"{result.converged}, variance {result.variance[0]:.4g} -> {result.variance[-1]:.4g}")
