@@ -148,7 +148,8 @@ def test_interrupted_run_resumes_without_redoing_finished_jobs(tmp_path):
     deadline = time.time() + 600
     while time.time() < deadline and not list(batches.glob("*.csv")):
         time.sleep(0.5)
-    time.sleep(4)
+    # Snakemake touches a job's outputs after it ends (seconds later on a loaded machine)
+    time.sleep(8)
     os.killpg(proc.pid, signal.SIGKILL)  # the whole process group, mid-way, no clean-up
     killed = time.time_ns()
     proc.wait()

@@ -38,62 +38,6 @@ def step(name: str, what: str):
         raise RuntimeError(f"{what}: {name} failed: {type(exc).__name__}: {exc}") from exc
 
 
-class _Upstream(Exception):
-    """An input of the job is a rejection marker: pass it on."""
-
-    def __init__(self, content):
-        super().__init__(content["reason"])
-        self.content = content
-
-
-class ScanJob:
-    """The state of one per-scan job inside `per_scan`: the step now running."""
-
-    def __init__(self, smk, scan):
-        self.smk, self.scan, self.step = smk, scan, "start"
-
-    def upstream(self, *paths) -> None:
-        """Stop here, passing the marker on, when any of `paths` is a rejection marker."""
-        from facegeo.rejection import read_rejection
-
-        for path in paths:
-            content = read_rejection(path)
-            if content is not None:
-                raise _Upstream(content)
-
-
-@contextlib.contextmanager
-def per_scan(smk, scan, on_scan_error="reject"):
-    """Run one scan's job; on failure reject the scan (write every output as a rejection
-    marker, `facegeo.rejection`) or, with ``on_scan_error: stop``, fail the job.
-
-    Every exception rejects the scan, not only `FacegeoError`: one odd scan must never stop
-    a run over thousands; an unexpected exception's type is recorded in the reason, and its
-    traceback goes to the job's log. Use ``job.step = ...`` to name the step now running
-    and ``job.upstream(path)`` to pass on a marker found in an input. The block must hold
-    all of the job's work, writes included: after a rejection the script just ends.
-    """
-    from facegeo.rejection import rejection_reason, write_rejected
-
-    job = ScanJob(smk, scan)
-    outputs = [str(p) for p in smk.output]
-    folders = [p for p in outputs if p.endswith(".zarr")]
-    files = [p for p in outputs if not p.endswith(".zarr")]
-    try:
-        yield job
-    except _Upstream as up:
-        write_rejected(files, folders, scan, up.content["step"], up.content["reason"])
-        print(f"scan {scan}: rejected upstream at step {up.content['step']!r}: "
-              f"{up.content['reason']}")
-    except Exception as exc:
-        traceback.print_exc()
-        if on_scan_error == "stop":
-            raise RuntimeError(f"scan {scan}: {job.step} failed: {type(exc).__name__}: {exc}") \
-                from exc
-        content = write_rejected(files, folders, scan, job.step, rejection_reason(exc))
-        print(f"scan {scan}: rejected at step {job.step!r}: {content['reason']}")
-
-
 def write_csv(path, frame: pd.DataFrame) -> None:
     """Write a DataFrame as CSV (no index), atomically."""
     write_text(path, frame.to_csv(index=False, lineterminator="\n"))
