@@ -90,18 +90,42 @@ class EdgeTable:
         return self.count == 1
 
 
+def _loaded_kernels():
+    """`facegeo._mesh_kernels` when it is already imported (the remesher ran in this process),
+    else None. Importing numba and loading a cached kernel costs about 0.6 s of CPU, more
+    than a frame or curves job spends on all its edge tables with numpy; both paths give
+    the same arrays (`tests/test_topology.py`)."""
+    import sys
+
+    if _FORCE_KERNELS:
+        from facegeo import _mesh_kernels
+
+        return _mesh_kernels
+    return sys.modules.get("facegeo._mesh_kernels")
+
+
+#: Tests set this to use the compiled edge table and adjacency even before the remesher ran.
+_FORCE_KERNELS = False
+
+
 def edge_table(F, n: int | None = None) -> EdgeTable:
     """Unique edges of triangles `F` (m, 3), the edge of every half-edge and the triangles
     on every edge. `n` (number of vertices) is only a key range; any ``n > F.max()`` gives
     the same answer."""
-    from facegeo._mesh_kernels import edge_table as _kernel
-
     F = np.ascontiguousarray(_triangles(F))
     n = max(_size(F, n), 1)
     if F.size and (F.min() < 0 or F.max() >= n):
         raise ValueError(f"triangle indices must lie in [0, {n - 1}]")
-    E, he2e, count = _kernel(F, n)          # == np.unique of the keys lo * n + hi
-    return EdgeTable(E, he2e, count)
+    kernels = _loaded_kernels()
+    if kernels is not None:
+        E, he2e, count = kernels.edge_table(F, n)   # == np.unique of the keys lo * n + hi
+        return EdgeTable(E, he2e, count)
+    a = F.reshape(-1)
+    b = np.roll(F, -1, axis=1).reshape(-1)
+    keys = np.minimum(a, b) * n + np.maximum(a, b)
+    uniq, he2e, count = np.unique(keys, return_inverse=True, return_counts=True)
+    E = np.stack([uniq // n, uniq % n], axis=1)
+    return EdgeTable(E, he2e.reshape(-1).astype(np.int64), count.astype(np.int64))
 
 
 def edges(F, n: int | None = None) -> np.ndarray:
@@ -153,10 +177,10 @@ def adjacency(E: np.ndarray, n: int, weights: np.ndarray | None = None) -> sp.cs
     if weights is None and len(E) and (E[:, 0] < E[:, 1]).all() and (
             np.diff(E[:, 0] * n + E[:, 1]) > 0).all():
         # unique sorted edges (an EdgeTable's): the compiled builder gives the same matrix
-        from facegeo._mesh_kernels import csr_adjacency
-
-        indptr, indices = csr_adjacency(E, int(n))
-        return sp.csr_matrix((np.ones(len(indices)), indices, indptr), shape=(n, n))
+        kernels = _loaded_kernels()
+        if kernels is not None:
+            indptr, indices = kernels.csr_adjacency(E, int(n))
+            return sp.csr_matrix((np.ones(len(indices)), indices, indptr), shape=(n, n))
     w = np.ones(len(E), dtype=np.float64) if weights is None else np.asarray(weights, float)
     A = sp.csr_matrix((np.r_[w, w], (np.r_[E[:, 0], E[:, 1]], np.r_[E[:, 1], E[:, 0]])),
                       shape=(n, n))

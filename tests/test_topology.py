@@ -143,3 +143,29 @@ def test_closest_points_on_a_square():
     want = np.array([[0.5, 0.7, 0.0], [1.2, 1.9, 0.0], [0.0, 1.0, 0.0]])
     np.testing.assert_allclose(tp.closest_points(V, F, P), want, atol=1e-5)
     np.testing.assert_allclose(tp.ClosestPoints(V, F)(P), want, atol=1e-5)
+
+
+def test_numpy_and_compiled_edge_tables_agree(monkeypatch):
+    """`edge_table` and `adjacency` use numpy until the numba kernels are loaded; both paths
+    give the same arrays (shuffled grid with a hole, plus a non-manifold fin and an edge
+    with two equally oriented triangles)."""
+    V, F = grid(17, 13, hole=(4, 7, 3, 6))
+    F = F[np.random.default_rng(2).permutation(len(F))]
+    F = np.concatenate([F, [[0, 1, 221], [0, 1, 222], [14, 15, 223]]])
+    n = 230
+    monkeypatch.setattr(tp, "_FORCE_KERNELS", False)
+    monkeypatch.delitem(__import__("sys").modules, "facegeo._mesh_kernels", raising=False)
+    a = tp.edge_table(F, n)
+    Aa = tp.adjacency(a.edges, n)
+    monkeypatch.setattr(tp, "_FORCE_KERNELS", True)
+    b = tp.edge_table(F, n)
+    Ab = tp.adjacency(b.edges, n)
+    for x, y in ((a.edges, b.edges), (a.he2e, b.he2e), (a.count, b.count)):
+        assert x.dtype == y.dtype == np.int64 and np.array_equal(x, y)
+    assert a.count.max() == 3 and (a.count == 1).any()
+    assert (Aa != Ab).nnz == 0 and np.array_equal(Aa.indices, Ab.indices)
+    assert np.array_equal(Aa.indptr, Ab.indptr)
+    # and against the definition: np.unique of the undirected keys
+    keys = np.sort(np.stack([F.reshape(-1), np.roll(F, -1, axis=1).reshape(-1)], 1), axis=1)
+    uniq, inv = np.unique(keys, axis=0, return_inverse=True)
+    assert np.array_equal(b.edges, uniq) and np.array_equal(b.he2e, inv.reshape(-1))
