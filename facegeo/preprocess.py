@@ -124,10 +124,22 @@ class _LazyKernels:
 _mk = _LazyKernels()
 
 
+#: The last triangle array `_edge_table` saw and its table. The passes of a remeshing round
+#: often ask again for the table of an array that did not change (the split after the
+#: relaxation, the relaxation after a flip pass that flipped nothing): that array object is
+#: held here and its table returned. Nothing in this module writes triangles in place (the
+#: flip pass copies first). Cleared when `preprocess` returns.
+_last_table: list = [None, None, None]
+
+
 def _edge_table(F: np.ndarray, n: int):
-    """``(E, he2e, count)`` of `facegeo.topology.edge_table` (half-edge ``3 t + k``)."""
+    """``(E, he2e, count)`` of `facegeo.topology.edge_table` (half-edge ``3 t + k``); the
+    arrays are shared with later callers for the same `F`, so treat them as read-only."""
+    if _last_table[0] is F and _last_table[1] == n:
+        return _last_table[2]
     t = _topology.edge_table(F, n)
-    return t.edges, t.he2e, t.count
+    _last_table[:] = [F, n, (t.edges, t.he2e, t.count)]
+    return _last_table[2]
 
 
 _adjacency = _topology.adjacency
@@ -572,6 +584,13 @@ def preprocess(mesh: Mesh, options: PreprocessOptions | None = None) -> tuple[Me
     PreprocessError
         When the mesh has no triangles, nothing is left after cleaning, or options are invalid.
     """
+    try:
+        return _preprocess(mesh, options)
+    finally:
+        _last_table[:] = [None, None, None]
+
+
+def _preprocess(mesh: Mesh, options: PreprocessOptions | None) -> tuple[Mesh, dict[str, Any]]:
     options = options or PreprocessOptions()
     name = mesh.name
     options.validate(f"{name}: preprocess options")
