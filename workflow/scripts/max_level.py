@@ -11,7 +11,7 @@ smk = snakemake  # noqa: F821
 
 from facegeo.pipeline import max_level_from_summaries  # noqa: E402
 
-choice = max_level_from_summaries(smk.input.summaries, smk.params.max_level,
+choice = max_level_from_summaries(smk.params.summaries, smk.params.max_level,
                                   float(smk.params.coverage))
 write_json(smk.output.json, choice)
 print(f"L = {choice['max_level']} mm: {choice['n_reaching']} of {choice['n_scans']} scans reach it"
