@@ -290,8 +290,9 @@ def _split_pass(V, F, max_len, flags=None, patch_only=False):
 
 def _manifold_twins(F, n):
     """The twin (3m,) of every half-edge ``3 t + k`` (-1 on the boundary), or None when an
-    edge holds more than two triangles or two triangles on an edge disagree in orientation
-    (the cases the incremental split kernel does not handle)."""
+    edge holds more than two triangles, two triangles on an edge disagree in orientation, or
+    a triangle meets itself along an edge (the cases the incremental split kernel does not
+    handle)."""
     E, he2e, count = _edge_table(F, n)
     if len(count) and count.max() > 2:
         return None
@@ -299,7 +300,7 @@ def _manifold_twins(F, n):
     pair = count == 2
     h1, h2 = first[pair], second[pair]
     src = F.reshape(-1)
-    if (src[h1] == src[h2]).any():
+    if (src[h1] == src[h2]).any() or (h1 // 3 == h2 // 3).any():
         return None
     twin = np.full(3 * len(F), -1, dtype=np.int64)
     twin[h1] = h2

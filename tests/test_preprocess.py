@@ -296,3 +296,15 @@ def test_split_kernel_equals_the_round_by_round_splits(patch_only):
     Fn = np.concatenate([F, [[F[0, 0], F[0, 1], len(V)]]])
     Vn = np.concatenate([V, [[5.0, 5.0, 30.0]]])
     assert pp._manifold_twins(Fn, len(Vn)) is None
+    assert pp._manifold_twins(np.concatenate([F, [[0, 1, 0]]]), len(V)) is None
+    # a wrongly wound triangle: the same result by the fallback
+    Fw = F.copy()
+    Fw[3] = Fw[3, ::-1]
+    assert pp._manifold_twins(Fw, len(V)) is None
+    w = pp._split_all(V, Fw, max_len)
+    Vb, Fb = V, Fw
+    for _ in range(60):
+        Vb, Fb, _, k = pp._split_pass(Vb, Fb, max_len)
+        if k == 0:
+            break
+    assert np.array_equal(w[0], Vb) and np.array_equal(w[1], Fb)
