@@ -594,3 +594,68 @@ def collapse_pass(V, F, E, count, min_len, max_len, cos_min):
                 Fo[j, c] = new[remap[F[t, c]]]
             j += 1
     return Vo, Fo, idx.shape[0]
+
+
+@_jit
+def flip_pass(V, F, E, he2e, count, cos_min):
+    """One pass of ``preprocess._flip_pass`` after its edge table (`E`, `he2e`, `count` of
+    `edge_table`): flip an independent set of interior edges (`flip_candidates`; priority
+    by gain, then edge order; the four vertices of selected quads disjoint). Returns the new
+    triangles and the number of flips (`F` itself when none)."""
+    n = V.shape[0]
+    ne = E.shape[0]
+    bvert = np.zeros(n, dtype=np.bool_)
+    val = np.zeros(n, dtype=np.int64)
+    ni = 0
+    for e in range(ne):
+        val[E[e, 0]] += 1
+        val[E[e, 1]] += 1
+        if count[e] == 1:
+            bvert[E[e, 0]] = True
+            bvert[E[e, 1]] = True
+        elif count[e] == 2:
+            ni += 1
+    if ni == 0:
+        return F, 0
+    tgt = np.empty(n, dtype=np.int64)
+    for v in range(n):
+        tgt[v] = 4 if bvert[v] else 6
+    first, second = edge_half_edges(he2e, ne)
+    h1 = np.empty(ni, dtype=np.int64)
+    h2 = np.empty(ni, dtype=np.int64)
+    j = 0
+    for e in range(ne):
+        if count[e] == 2:
+            h1[j], h2[j] = first[e], second[e]
+            j += 1
+    indptr, indices = csr_adjacency(E, n)
+    a, b, c, d, gain, ok = flip_candidates(V, F, h1, h2, val, tgt, indptr, indices, cos_min)
+    idx = np.flatnonzero(ok)
+    k = idx.shape[0]
+    if k == 0:
+        return F, 0
+    # priority: gain descending, ties by candidate order (stable sort of -gain)
+    neg = np.empty(k, dtype=np.int64)
+    for i in range(k):
+        neg[i] = -gain[idx[i]]
+    order = np.argsort(neg, kind="mergesort")
+    prio_e = np.empty(k, dtype=np.int64)
+    for r in range(k):
+        prio_e[order[r]] = r
+    prio = np.full(n, np.iinfo(np.int64).max, dtype=np.int64)
+    for i in range(k):
+        q = idx[i]
+        for v in (a[q], b[q], c[q], d[q]):
+            if prio_e[i] < prio[v]:
+                prio[v] = prio_e[i]
+    Fn = F.copy()
+    nf = 0
+    for i in range(k):
+        q = idx[i]
+        p = prio_e[i]
+        if prio[a[q]] == p and prio[b[q]] == p and prio[c[q]] == p and prio[d[q]] == p:
+            t1, t2 = h1[q] // 3, h2[q] // 3
+            Fn[t1, 0], Fn[t1, 1], Fn[t1, 2] = a[q], d[q], c[q]
+            Fn[t2, 0], Fn[t2, 1], Fn[t2, 2] = d[q], b[q], c[q]
+            nf += 1
+    return Fn, nf

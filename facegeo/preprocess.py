@@ -359,43 +359,20 @@ def _collapse_pass(V, F, min_len, max_len):
 
 def _flip_pass(V, F):
     """Flip an independent set of interior edges that bring valences closer to 6 (4 on the
-    boundary) without folding the surface."""
-    n = len(V)
-    E, he2e, count = _edge_table(F, n)
-    bedge = count == 1
-    bvert = np.zeros(n, dtype=bool)
-    bvert[E[bedge].reshape(-1)] = True
-    val = np.bincount(E.reshape(-1), minlength=n)
-    target = np.where(bvert, 4, 6)
-    inner = np.flatnonzero(count == 2)
-    if len(inner) == 0:
-        return F, 0
-    # the two half-edges of each interior edge
-    first, second = _mk.edge_half_edges(he2e, len(E))
-    h1, h2 = first[inner], second[inner]
-    t1, t2 = h1 // 3, h2 // 3
-    indptr, indices = _mk.csr_adjacency(E, n)
+    boundary) without folding the surface (compiled: `facegeo._mesh_kernels.flip_pass`).
+
+    A flip of edge (a, b) to (c, d) needs a valence gain, both ends keeping valence > 3, no
+    existing edge (c, d), and the new triangles (a, d, c), (d, b, c) keeping the orientation
+    of the old pair within the allowed normal turn. The set: the four vertices of selected
+    quads disjoint, priority by gain, then edge order. Returns `F` itself when nothing
+    flips."""
+    E, he2e, count = _edge_table(F, len(V))
     cos_min = float(np.cos(np.radians(PREPROCESS_FLIP_MAX_NORMAL_TURN)))
-    # the new triangles (a, d, c), (d, b, c) must keep the orientation of the old pair
-    a, b, c, d, gain, ok = _mk.flip_candidates(V, F, h1, h2, val, target, indptr, indices,
-                                               cos_min)
-    idx = np.flatnonzero(ok)
-    if len(idx) == 0:
+    Fn, k = _mk.flip_pass(np.ascontiguousarray(V, dtype=np.float64),
+                          np.ascontiguousarray(F, dtype=np.int64), E, he2e, count, cos_min)
+    if k == 0:
         return F, 0
-    # independent set: the four vertices of selected quads are disjoint
-    prio_e = np.empty(len(idx), dtype=np.int64)
-    prio_e[np.lexsort((idx, -gain[idx]))] = np.arange(len(idx))
-    prio = np.full(n, np.iinfo(np.int64).max, dtype=np.int64)
-    for v in (a, b, c, d):
-        _mk.scatter_min(prio, v[idx], prio_e)
-    sel = np.ones(len(idx), dtype=bool)
-    for v in (a, b, c, d):
-        sel &= prio[v[idx]] == prio_e
-    idx = idx[sel]
-    F = F.copy()
-    F[t1[idx]] = np.stack([a[idx], d[idx], c[idx]], 1)
-    F[t2[idx]] = np.stack([d[idx], b[idx], c[idx]], 1)
-    return F, int(len(idx))
+    return Fn, int(k)
 
 
 #: Closest points on a fixed reference triangle mesh (open3d ray-casting scene).
