@@ -43,6 +43,6 @@ if metric and "fusion" not in summary:
 write_csv(smk.output.cmc, cmc)
 write_csv(smk.output.roc, roc)
 write_csv(smk.output.ranks, ranks)
-write_json(smk.output.summary, with_provenance(summary, smk.config, all_scans))
+write_json(smk.output.summary, with_provenance(summary, dict(smk.params.config), all_scans))
 for method, s in summary.items():
     print(method, s)
