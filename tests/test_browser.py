@@ -11,6 +11,7 @@ import pytest
 from facegeo import browser, figures, view3d
 from facegeo.recognition import evaluate
 from facegeo.report import write_report
+import shapes
 
 ROOT = Path(__file__).resolve().parents[1]
 ARTEFACTS = ROOT / "results" / "browser"
@@ -28,14 +29,8 @@ SLIDE_TO_END = ("Plotly.animate('view1', ['1.00'], {mode: 'immediate', frame: {d
                 "redraw: true}, transition: {duration: 0}})")
 
 
-def face_curves(width=1.0, nose=14.0, k=8, n=40):
-    lam = np.linspace(6.0, 66.0, k)
-    s = np.linspace(0, 2 * np.pi, n, endpoint=False)
-    x = width * 0.8 * lam[:, None] * np.sin(s)
-    y = lam[:, None] * np.cos(s)
-    r2 = x ** 2 + y ** 2
-    z = nose * np.exp(-r2 / 300) - 0.01 * r2 - nose
-    return np.stack([x, y, z], -1), lam
+def face_curves(width=1.0, nose=14.0):
+    return shapes.face_curves(k=8, n=40, width=width, nose=nose, top=66.0, falloff=300.0)
 
 
 def save(name, png):

@@ -9,17 +9,7 @@ import pytest
 from facegeo import view3d
 from facegeo.errors import ReportError
 from facegeo.figures import curve_surface
-
-
-def face_curves(k=6, n=30, width=1.0, nose=12.0):
-    """Level curves of a face-like bump: ellipses on z = nose exp(-r^2 / 400) - 0.01 r^2."""
-    lam = np.linspace(6.0, 60.0, k)
-    s = np.linspace(0, 2 * np.pi, n, endpoint=False)
-    x = width * 0.8 * lam[:, None] * np.sin(s)
-    y = lam[:, None] * np.cos(s)
-    r2 = x ** 2 + y ** 2
-    z = nose * np.exp(-r2 / 400) - 0.01 * r2 - nose
-    return np.stack([x, y, z], -1), lam
+from shapes import face_curves
 
 
 def decode(spec):
