@@ -1,7 +1,7 @@
 """Wall time and peak memory of the default pipeline against the number of scans.
 
 For each size n the default config runs on facegeo's synthetic data set with n scans, up to
-``results/recognition/summary.json`` (preprocess, frame, curves, gather, geodesic distances,
+``results/recognition/summary.json`` (frames: pre-processing and frame, curves, gather, geodesic distances,
 ICP baseline, Karcher means, recognition; not the figures and report), in a fresh temporary
 directory::
 
@@ -53,7 +53,7 @@ TARGET = "results/recognition/summary.json"
 # benchmark TSV (relative to benchmarks/) -> stage: a folder is one rule's jobs
 STAGE_NAMES = {"baseline": "baseline (ICP)", "distances": "distances (geodesic)",
                "means": "means (Karcher)"}
-STAGE_ORDER = ["data", "preprocess", "frame", "max_level", "curves", "gather_faces",
+STAGE_ORDER = ["data", "frames", "max_level", "curves", "accepted", "gather_faces",
                "distances (geodesic)", "distance_gather", "baseline (ICP)", "baseline_gather",
                "means (Karcher)", "karcher_distances", "recognition"]
 
@@ -69,7 +69,8 @@ def read_benchmarks(folder: Path) -> dict[str, dict[str, float]]:
     stages: dict[str, dict[str, float]] = {}
     for tsv in sorted(folder.rglob("*.tsv")):
         rel = tsv.relative_to(folder)
-        key = rel.parts[0] if len(rel.parts) > 1 else tsv.stem
+        parts = rel.parts[1:] if rel.parts[0] == "results" else rel.parts  # benchmarks/{root}/
+        key = parts[0] if len(parts) > 1 else tsv.stem
         key = STAGE_NAMES.get(key, key)
         with open(tsv, newline="") as fh:
             for row in csv.DictReader(fh, delimiter="\t"):
