@@ -1,9 +1,9 @@
 """Wall time and peak memory of the default pipeline against the number of scans.
 
 For each size n the default config runs on facegeo's synthetic data set with n scans, up to
-``results/recognition/summary.json`` (frames: pre-processing and frame, curves, gather, geodesic distances,
-ICP baseline, Karcher means, recognition; not the figures and report), in a fresh temporary
-directory::
+``results/recognition/summary.json`` (frames: pre-processing and frame; curves, gather,
+geodesic distances, ICP baseline, Karcher means, recognition; not the figures and report), in
+a fresh temporary directory::
 
     python -m snakemake results/recognition/summary.json --snakefile <repo>/Snakefile \\
         --directory <tmp> --configfile <tmp>/config.yaml --cores 2 --quiet rules
