@@ -30,32 +30,6 @@ def test_batches_are_balanced_round_robin_and_cover_every_scan_once():
         fb.batches(ids, 0)
 
 
-def test_scan_guard_rejects_stops_and_passes_markers_on(tmp_path):
-    outs = [tmp_path / "a.ply", tmp_path / "a.zarr"]
-    with fb.scan_guard("a", outs, "reject", log=lambda *_: None) as job:
-        job.step = "read"
-        raise OSError("truncated file")
-    assert job.status["status"] == "rejected" and job.status["step"] == "read"
-    for p in outs:
-        marker = read_rejection(p)
-        assert marker["scan_id"] == "a" and marker["step"] == "read"
-        assert "OSError" in marker["reason"] and "truncated" in marker["reason"]
-    # a later stage passes the first failing step on
-    later = tmp_path / "b.json"
-    with fb.scan_guard("a", [later], "reject", log=lambda *_: None) as job:
-        job.upstream(outs[0])
-        raise AssertionError("not reached")
-    assert read_rejection(later)["step"] == "read" and job.status["step"] == "read"
-    with pytest.raises(RuntimeError, match="scan a: frame failed: ValueError"):
-        with fb.scan_guard("a", [tmp_path / "c.json"], "stop", log=lambda *_: None) as job:
-            job.step = "frame"
-            raise ValueError("no nose")
-    assert not (tmp_path / "c.json").exists()
-    with fb.scan_guard("a", [tmp_path / "d.json"], "reject") as job:
-        pass
-    assert job.status == {"scan_id": "a", "status": "ok", "step": "", "reason": ""}
-
-
 def test_frames_and_curves_batches_match_the_one_scan_pipeline(tmp_path):
     """The batch writes what `scan_to_face` computes in memory, scan by scan, and a broken
     scan in the batch is rejected without stopping the others."""

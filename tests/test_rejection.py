@@ -1,11 +1,9 @@
-"""Rejected scans: markers (facegeo.rejection), the workflow's per-scan guard, and the choice
-of one max_level for a data set."""
+"""Rejected scans: markers (facegeo.rejection), the per-scan guard of the batches
+(facegeo.batch.scan_guard), and the choice of one max_level for a data set."""
 
 from __future__ import annotations
 
 import json
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,8 +13,6 @@ from facegeo.pipeline import choose_max_level, default_min_levels, max_level_fro
 from facegeo.rejection import (MARKER_FILE, read_rejection, rejected_table, rejection_reason,
                                write_rejected)
 from facegeo.store import write_face
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_markers_round_trip_for_files_and_folders(tmp_path):
@@ -44,46 +40,40 @@ def test_reasons_name_unexpected_exceptions():
     assert rejection_reason(ValueError("odd\nvalue")) == "unexpected ValueError: odd value"
 
 
-class _Smk:
-    def __init__(self, outputs):
-        self.output = [str(p) for p in outputs]
+def test_scan_guard_rejects_passes_on_and_stops(tmp_path):
+    from facegeo.batch import scan_guard
 
-
-def _helpers():
-    sys.path.insert(0, str(ROOT / "workflow" / "scripts"))
-    try:
-        import _helpers
-    finally:
-        sys.path.pop(0)
-    return _helpers
-
-
-def test_per_scan_guard_rejects_passes_on_and_stops(tmp_path):
-    h = _helpers()
+    quiet = dict(log=lambda *_: None)
     outputs = [tmp_path / "s.ply", tmp_path / "s.json", tmp_path / "s.zarr"]
-    with h.per_scan(_Smk(outputs), "s") as job:
+    with scan_guard("s", outputs, **quiet) as job:
         job.step = "frame"
         outputs[0].write_text("half written")
         raise LandmarkError("s.ply: no nose found")
     for path in outputs:
         assert read_rejection(path)["step"] == "frame"
-    # a later job passes the marker on, whatever its own step
+    assert job.status == {"scan_id": "s", "status": "rejected", "step": "frame",
+                          "reason": "s.ply: no nose found"}
+    # a later stage passes the marker on, whatever its own step
     later = [tmp_path / "t.zarr"]
-    with h.per_scan(_Smk(later), "s") as job:
+    with scan_guard("s", later, **quiet) as job:
         job.upstream(outputs[1])
         raise AssertionError("not reached")
     assert read_rejection(later[0]) == read_rejection(outputs[1])
+    assert job.status["step"] == "frame"
     # a bug (not a FacegeoError) rejects too, its type in the reason
-    with h.per_scan(_Smk([tmp_path / "u.json"]), "u") as job:
+    with scan_guard("u", [tmp_path / "u.json"], **quiet) as job:
         job.step = "curves"
         np.zeros(2)[5]
     assert read_rejection(tmp_path / "u.json")["reason"].startswith("unexpected IndexError")
     # on_scan_error: stop fails the job, writing nothing
     with pytest.raises(RuntimeError, match="scan v: preprocess failed: LandmarkError"):
-        with h.per_scan(_Smk([tmp_path / "v.json"]), "v", "stop") as job:
+        with scan_guard("v", [tmp_path / "v.json"], "stop", **quiet) as job:
             job.step = "preprocess"
             raise LandmarkError("no nose")
     assert not (tmp_path / "v.json").exists()
+    with scan_guard("w", [tmp_path / "w.json"], **quiet) as job:
+        pass
+    assert job.status == {"scan_id": "w", "status": "ok", "step": "", "reason": ""}
 
 
 def test_max_level_auto_is_a_coverage_percentile():
