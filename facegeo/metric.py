@@ -323,6 +323,18 @@ def fit_metric(faces: Sequence[Face], subjects: Sequence[str], expressions: Sequ
     MetricError
         With fewer than 2 subjects, no genuine pairs, or no impostor pairs.
     """
+    from threadpoolctl import threadpool_limits
+
+    # the fit is many small matrix-vector products: one BLAS thread is several times faster
+    # than a pool of them, which only contend (measured: 10 s against 270 s on 2 loaded cores)
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _fit_metric(faces, subjects, expressions, n_arcs=n_arcs, lambdas=lambdas,
+                           n_folds=n_folds, seed=seed, training=training,
+                           impostor_sample=impostor_sample, params=params, name=name, icp=icp)
+
+
+def _fit_metric(faces, subjects, expressions, *, n_arcs, lambdas, n_folds, seed, training,
+                impostor_sample, params, name, icp) -> MetricFit:
     t0 = time.perf_counter()
     faces = list(faces)
     subjects = np.asarray([str(s) for s in subjects])
