@@ -1,7 +1,9 @@
-# A parameter sweep: the pipeline once per combination of the values below, under
-# results/sweep/<param~value/...>/, then results/sweep/table.csv and sweep.png (recognition
-# rates against each parameter). Keys nest as in config.yaml; everything outside `sweep` is
-# the base config of every combination (merged over config/config.yaml, as usual).
+# A parameter sweep: every combination of the values below in one Snakemake DAG, then
+# results/sweep/table.csv and sweep.png (recognition rates against each parameter). Stages a
+# swept key does not touch run once for all combinations (results/sweep/stages/); each
+# combination's own outputs go to results/sweep/<param~value/...>/. Keys nest as in
+# config.yaml; everything outside `sweep` is the base config of every combination (merged over
+# config/config.yaml, as usual).
 #
 #   snakemake --cores all --configfile config/sweep.yaml
 

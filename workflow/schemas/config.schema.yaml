@@ -374,8 +374,10 @@ properties:
   sweep:
     description: >
       A parameter sweep (see config/sweep.yaml): `parameters` nests like the config, with a
-      list of values at each swept key; the pipeline runs once per combination under
-      results/sweep/. Without this key the workflow runs once.
+      list of values at each swept key; every combination runs in one DAG, the stages a
+      swept key does not touch once for all (results/sweep/stages/), each combination's own
+      outputs under results/sweep/<key~value/...>/. dataset.kind and metric.train cannot be
+      swept. Without this key the workflow runs once.
     type: object
     additionalProperties: false
     required: [parameters]
