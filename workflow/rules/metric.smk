@@ -3,8 +3,10 @@
 #   metric_train_faces  every training scan through the per-scan steps (pre-processing, frame,
 #                       curves at the evaluated set's K, N and L) in one job, threads in
 #                       parallel -> results/metric/train/faces.zarr and canonical meshes
-#   metric_train_icp    ICP baseline on a random subsample of training impostor pairs: the
-#                       mean and spread that z-normalise the ICP score for fusion
+#   metric_train_icp    ICP baseline on every training genuine pair and a random subsample of
+#                       the impostor pairs within the cross-validation folds: the mean and
+#                       spread that z-normalise the ICP score, and the pairs the fusion
+#                       weights are fitted on
 #   metric_fit          the weights (facegeo.metric.fit_metric) -> results/metric/fitted.json
 #   distance_block_fitted / distance_gather_fitted
 #                       distances under the fitted metric -> results/distances_fitted.zarr
@@ -78,6 +80,7 @@ if ANY_TRAIN is not None:
             options=stage_param("run", "baseline"),
             pairs=stage_param("run", "metric", "icp_pairs"),
             seed=stage_param("run", "metric", "seed"),
+            folds=stage_param("run", "metric", "folds"),
         threads: 1
         log:
             "logs/{rr}/metric/train_icp.log",
