@@ -27,11 +27,13 @@ from typing import Any
 
 import numpy as np
 
-from facegeo._atomic import atomic_output, write_text
+from facegeo._atomic import atomic_output
 from facegeo.rejection import read_rejection, rejection_reason, write_rejected
+from facegeo.store import save_npz, write_json
 
 __all__ = ["FRAME_OUTPUTS", "CURVE_OUTPUTS", "frame_paths", "curve_path", "batches",
-           "ScanGuard", "scan_guard", "frames_batch", "curves_batch"]
+           "STATUS_COLUMNS", "ScanGuard", "scan_guard", "frames_batch", "curves_batch",
+           "write_mean", "leave_one_out_means"]
 
 #: Per-scan outputs of the frames stage: name -> path below the frames root.
 FRAME_OUTPUTS = {"preprocessed_mesh": "preprocessed/{scan}.ply",
@@ -39,6 +41,8 @@ FRAME_OUTPUTS = {"preprocessed_mesh": "preprocessed/{scan}.ply",
                  "canonical_mesh": "canonical/{scan}.ply",
                  "canonical_arrays": "canonical/{scan}.npz",
                  "canonical_summary": "canonical/{scan}.json"}
+#: Columns of a batch's status table (one row per scan, `ScanGuard.status`).
+STATUS_COLUMNS = ("scan_id", "status", "step", "reason")
 #: Per-scan output of the curves stage, below the curves root.
 CURVE_OUTPUTS = {"store": "curves/{scan}.zarr"}
 
@@ -97,7 +101,7 @@ class ScanGuard:
 
     def __init__(self, scan: str):
         self.scan, self.step = scan, "start"
-        self.status = {"scan_id": scan, "status": "ok", "step": "", "reason": ""}
+        self.status = dict(zip(STATUS_COLUMNS, (scan, "ok", "", "")))
 
     def upstream(self, *paths) -> None:
         """Stop here, passing the marker on, when any of `paths` is a rejection marker."""
@@ -148,17 +152,6 @@ def scan_guard(scan: str, outputs: Sequence[str | os.PathLike],
         log(f"scan {scan}: rejected at step {guard.step!r}: {content['reason']}")
 
 
-def _write_json(path, obj) -> None:
-    from facegeo.store import jsonable
-
-    write_text(path, json.dumps(jsonable(obj), indent=2) + "\n")
-
-
-def _save_npz(path, **arrays) -> None:
-    with atomic_output(path) as tmp, open(tmp, "wb") as fh:
-        np.savez(fh, **arrays)
-
-
 def frames_batch(rows: Sequence[Mapping[str, Any]], root: str | os.PathLike, *,
                  preprocess: Mapping[str, Any], distance: str, safety: float,
                  on_scan_error: str = "reject", log=print) -> list[dict]:
@@ -204,7 +197,7 @@ def frames_batch(rows: Sequence[Mapping[str, Any]], root: str | os.PathLike, *,
             clean, summary = run_preprocess(mesh_mm, options)
             summary = {"scan_id": scan, "source": str(row["path"]), "units": units, **summary}
             write_mesh(paths["preprocessed_mesh"], clean)
-            _write_json(paths["preprocessed_summary"], summary)
+            write_json(paths["preprocessed_summary"], summary)
             log(f"scan {scan}: {mesh.n_vertices} -> {clean.n_vertices} vertices "
                 f"(units {units['unit']}, x{units['factor']:g})")
         frame_outputs = [paths["canonical_mesh"], paths["canonical_arrays"],
@@ -218,9 +211,9 @@ def frames_batch(rows: Sequence[Mapping[str, Any]], root: str | os.PathLike, *,
             canonical = canonicalise(clean, nose_tip=nose_tip, distance=distance)
             crit = canonical.critical
             write_mesh(paths["canonical_mesh"], canonical.mesh)
-            _save_npz(paths["canonical_arrays"], distance=canonical.distance,
+            save_npz(paths["canonical_arrays"], distance=canonical.distance,
                       frame=canonical.frame, nose_tip=canonical.nose_tip)
-            _write_json(paths["canonical_summary"], {
+            write_json(paths["canonical_summary"], {
                 "scan_id": scan, "nose_tip": canonical.nose_tip, "frame": canonical.frame,
                 "landmarks": canonical.landmarks, "distance_method": distance,
                 "critical_level": float(crit.level), "critical_kind": crit.kind,
@@ -329,7 +322,7 @@ def write_mean(folder_or_paths, result, label: str, members: Sequence[str],
     write_face(paths["store"], mean)
     vertices, triangles = face_mesh(mean)
     write_mesh(paths["mesh"], Mesh(vertices, triangles, name=label))
-    _write_json(paths["summary"], {
+    write_json(paths["summary"], {
         "label": label, "members": list(members), "variance": result.variance,
         "gradient_norm": result.gradient_norm,
         "distances": dict(zip(members, result.distances)), "iterations": result.iterations,

@@ -104,6 +104,20 @@ def _open_group(path: Path, what: str):
         raise StoreError(f"{path}: cannot read {what} ({type(exc).__name__}: {exc})") from exc
 
 
+def write_json(path: str | os.PathLike, obj: Any) -> None:
+    """Write `obj` as indented JSON (numpy scalars and arrays converted, `jsonable`),
+    atomically."""
+    from facegeo._atomic import write_text
+
+    write_text(path, json.dumps(jsonable(obj), indent=2) + "\n")
+
+
+def save_npz(path: str | os.PathLike, **arrays) -> None:
+    """``np.savez`` (uncompressed) of `arrays` at `path`, atomically."""
+    with atomic_output(path) as tmp, open(tmp, "wb") as fh:
+        np.savez(fh, **arrays)
+
+
 def write_face(path: str | os.PathLike, face: Face, overwrite: bool = True) -> Path:
     """Write `face` to a Zarr store at `path`, atomically.
 

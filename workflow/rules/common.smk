@@ -312,6 +312,17 @@ def params_distance_cols(wildcards):
     return _slice(accepted_ids(wildcards), wildcards.col, size)
 
 
+def params_distance_options(wildcards):
+    """The options recorded in the paper-metric matrix store."""
+    cfg = run_config(wildcards)
+    return {"weights": cfg["distance"]["weights"], "geodesic": cfg["geodesic"]}
+
+
+def params_fitted_options(wildcards):
+    """The options recorded in the fitted-metric matrix store."""
+    return {"metric": metric_file(wildcards.rr), "geodesic": run_config(wildcards)["geodesic"]}
+
+
 # ICP blocks cover every scan of the data set (a scan rejected later gives no row in the
 # gathered matrix), so that combinations that differ in their curves share them.
 

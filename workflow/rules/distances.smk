@@ -22,11 +22,6 @@ rule distance_block:
         "../scripts/distance_block.py"
 
 
-def params_distance_options(wildcards):
-    cfg = run_config(wildcards)
-    return {"weights": cfg["distance"]["weights"], "geodesic": cfg["geodesic"]}
-
-
 rule distance_gather:
     input:
         blocks=input_distance_blocks,

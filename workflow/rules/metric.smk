@@ -14,10 +14,6 @@
 # All below the combination's folder <rr> (results/ in a plain run).
 
 
-def params_fitted_options(wildcards):
-    return {"metric": metric_file(wildcards.rr), "geodesic": run_config(wildcards)["geodesic"]}
-
-
 if ANY_TRAIN is not None:
 
     if ANY_TRAIN["kind"] == "folder":

@@ -4,17 +4,15 @@ atomic writes of small outputs. All science lives in the facegeo package."""
 from __future__ import annotations
 
 import contextlib
-import json
 import os
 import sys
 import traceback
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
-from facegeo._atomic import atomic_output, write_text
-from facegeo.store import jsonable, read_faces, write_faces  # noqa: F401  (used by scripts)
+from facegeo._atomic import write_text
+from facegeo.store import read_faces, save_npz, write_faces, write_json  # noqa: F401  (used by scripts)
 
 from facegeo.dataset import SCAN_ID_PATTERN as ID_PATTERN  # noqa: E402
 
@@ -41,17 +39,6 @@ def step(name: str, what: str):
 def write_csv(path, frame: pd.DataFrame) -> None:
     """Write a DataFrame as CSV (no index), atomically."""
     write_text(path, frame.to_csv(index=False, lineterminator="\n"))
-
-
-def write_json(path, obj) -> None:
-    """Write JSON (numpy scalars and arrays converted), atomically."""
-    write_text(path, json.dumps(jsonable(obj), indent=2, sort_keys=False) + "\n")
-
-
-def save_npz(path, **arrays) -> None:
-    """np.savez (uncompressed), atomically."""
-    with atomic_output(path) as tmp, open(tmp, "wb") as fh:
-        np.savez(fh, **arrays)
 
 
 def write_scan_table(path, table: pd.DataFrame, source: str) -> None:

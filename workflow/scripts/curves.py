@@ -10,11 +10,10 @@ from _helpers import log_to, write_csv
 log_to(snakemake)  # noqa: F821
 smk = snakemake  # noqa: F821
 
-from facegeo.batch import curves_batch  # noqa: E402
+from facegeo.batch import STATUS_COLUMNS, curves_batch  # noqa: E402
 
 level = json.loads(Path(smk.input.max_level).read_text())["max_level"]
 statuses = curves_batch(list(smk.params.rows), smk.params.frames_root, smk.params.root,
                         max_level=float(level), curves=dict(smk.params.curves),
                         on_scan_error=smk.params.on_scan_error)
-write_csv(smk.output.status, pd.DataFrame(statuses, columns=["scan_id", "status", "step",
-                                                             "reason"]))
+write_csv(smk.output.status, pd.DataFrame(statuses, columns=list(STATUS_COLUMNS)))

@@ -7,10 +7,9 @@ from _helpers import log_to, write_csv
 log_to(snakemake)  # noqa: F821
 smk = snakemake  # noqa: F821
 
-from facegeo.batch import frames_batch  # noqa: E402
+from facegeo.batch import STATUS_COLUMNS, frames_batch  # noqa: E402
 
 statuses = frames_batch(list(smk.params.rows), smk.params.root,
                         preprocess=dict(smk.params.preprocess), distance=smk.params.distance,
                         safety=float(smk.params.safety), on_scan_error=smk.params.on_scan_error)
-write_csv(smk.output.status, pd.DataFrame(statuses, columns=["scan_id", "status", "step",
-                                                             "reason"]))
+write_csv(smk.output.status, pd.DataFrame(statuses, columns=list(STATUS_COLUMNS)))
