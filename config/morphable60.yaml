@@ -1,0 +1,25 @@
+# Morphable-model faces (ICT-FaceKit extract), 60 test subjects x the paper's six expressions:
+# the larger test of issue 8, where rigid ICP's rank-1 is no longer saturated.
+#
+#   snakemake --cores all --configfile config/morphable60.yaml
+#
+# The generator draws each identity from (seed, subject index), so subjects s01-s20 are the 20
+# of config/morphable.yaml and s21-s60 are new. The fitted metric trains on the same 40 other
+# identities (seed 101) as config/morphable.yaml, none of them tested. 360 test scans give
+# 64,620 pairs: ICP on all of them is the largest cost (about 46 CPU minutes); the whole run
+# takes about 45-50 minutes on 2 idle cores (README, "Recognition at 60 subjects").
+
+dataset:
+  kind: morphable
+  model: ../shared/data/ict-facekit/ict_face_region.npz
+  subjects: 60
+  expressions: [neutral, smile, frown, angry, squint, scared]
+  seed: 0
+
+metric:
+  train:
+    kind: morphable
+    model: ../shared/data/ict-facekit/ict_face_region.npz
+    subjects: 40
+    expressions: [neutral, smile, frown, angry, squint, scared]
+    seed: 101
