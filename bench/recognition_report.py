@@ -12,7 +12,10 @@ matrix stores and the fitted metric's fusion rule) and prints markdown tables:
    hit; how far above 0 says how far from saturation a method is): median, 5th percentile,
    minimum, and the missed probes of each method by expression;
 4. which pairs each method gets right that the other does not (fitted against icp):
-   genuine pairs accepted at 0.1% FAR by one only, and probes identified by one only.
+   genuine pairs accepted at 0.1% FAR by one only, and probes identified by one only;
+5. why the geodesic distances miss: the share of each part (start points, curve shapes,
+   lengths) in the squared distance, over impostor pairs, genuine pairs, and the genuine
+   pairs the method rejects at 0.1% FAR, by probe expression.
 
     python bench/recognition_report.py results --json recognition_report.json
 
@@ -37,9 +40,44 @@ MATRICES = {"paper": "distances.zarr", "fitted": "distances_fitted.zarr",
 FAR_TARGETS = (0.001, 0.01)
 
 
-def load_methods(results: Path) -> tuple[dict[str, np.ndarray], pd.DataFrame]:
-    """The run's matrices (paper, fitted, icp, fusion when there is a rule), one scan order."""
-    matrices, scans = {}, None
+PARTS = ("start", "velocity", "length")
+
+
+def part_shares(stores: dict[str, dict[str, np.ndarray]], results: Path
+                ) -> dict[str, np.ndarray]:
+    """Per geodesic method, the share of each part in every pair's squared distance.
+
+    ``total^2 = sum_part (part / scale)^2`` with the fitted metric file's scales (the paper's
+    metric: scale 1); a method whose parts do not add up to its total (other part weights) is
+    left out.
+
+    Returns
+    -------
+    dict
+        method -> (3, n, n) float, shares of start, velocity, length (sum 1 off the diagonal).
+    """
+    out = {}
+    metric = results / "metric" / "fitted.json"
+    for method, m in stores.items():
+        scale = {p: 1.0 for p in PARTS}
+        if method == "fitted":
+            if not metric.exists():
+                continue
+            scale = json.loads(metric.read_text())["scale"]
+        terms = np.stack([(m[p] / float(scale[p])) ** 2 for p in PARTS])
+        total2 = m["total"] ** 2
+        if not np.allclose(terms.sum(axis=0), total2, rtol=1e-8, atol=1e-9):
+            continue
+        with np.errstate(invalid="ignore", divide="ignore"):
+            out[method] = terms / total2
+    return out
+
+
+def load_methods(results: Path) -> tuple[dict[str, np.ndarray], pd.DataFrame,
+                                         dict[str, dict[str, np.ndarray]]]:
+    """The run's matrices (paper, fitted, icp, fusion when there is a rule), one scan order,
+    and the geodesic methods' part matrices."""
+    matrices, scans, stores = {}, None, {}
     for method, name in MATRICES.items():
         path = results / name
         if not path.exists():
@@ -50,13 +88,15 @@ def load_methods(results: Path) -> tuple[dict[str, np.ndarray], pd.DataFrame]:
         elif mscans["scan_id"].tolist() != scans["scan_id"].tolist():
             raise SystemExit(f"{path}: scan order differs from {MATRICES['paper']}")
         matrices[method] = m["total"]
+        if set(PARTS) <= m.keys():
+            stores[method] = m
     metric = results / "metric" / "fitted.json"
     if metric.exists() and {"fitted", "icp"} <= matrices.keys():
         rule = fusion_rule(json.loads(metric.read_text()))
         if rule is not None:
             matrices["fusion"] = fuse([matrices["fitted"], matrices["icp"]], rule["stats"],
                                       rule["weights"])
-    return matrices, scans.reset_index(drop=True)
+    return matrices, scans.reset_index(drop=True), stores
 
 
 def threshold_at_far(distances: np.ndarray, subjects, far: float) -> float:
@@ -111,8 +151,12 @@ def genuine_pair_table(d: np.ndarray, scans: pd.DataFrame, gallery: pd.Series,
     return pd.DataFrame(rows)
 
 
+def fmt(v) -> str:
+    return " / ".join(f"{x:.2f}" for x in v)
+
+
 def report(results: Path, gallery_expression: str = "neutral") -> tuple[str, dict]:
-    matrices, scans = load_methods(results)
+    matrices, scans, stores = load_methods(results)
     gallery = choose_gallery(scans, gallery_expression)
     subjects = scans["subject"].to_numpy()
     expressions = [e for e in dict.fromkeys(scans["expression"]) if e != gallery_expression]
@@ -183,6 +227,34 @@ def report(results: Path, gallery_expression: str = "neutral") -> tuple[str, dic
             lines.append(f"- {a} accepts {len(acc)} genuine pairs at 0.1% FAR that {b} rejects "
                          f"(by probe expression: {by or '-'}); identifies {len(ide)} probes "
                          f"{b} misses ({', '.join(ide) or '-'})")
+    shares = part_shares(stores, results)
+    if shares:
+        lines += ["", "## Part shares of the squared distance (mean start / velocity / length)",
+                  "", "| method | impostor pairs | genuine pairs | genuine pairs rejected at "
+                  "0.1% FAR (count: share) |", "|---|---|---|---|"]
+        i, j = np.triu_indices(len(scans), k=1)
+        genuine = subjects[i] == subjects[j]
+        g_idx = gallery.to_numpy()
+        pos = {sid: k for k, sid in enumerate(scans["scan_id"])}
+        for method, sh in shares.items():
+            imp = sh[:, i[~genuine], j[~genuine]].mean(axis=1)
+            gen = sh[:, i[genuine], j[genuine]].mean(axis=1)
+            rejected = [sid for sid, ok in accepted[method].items() if not ok]
+            own = {scans.at[p, "subject"]: p for p in g_idx}
+            cells, rec = [], {}
+            for e in expressions:
+                ids = [sid for sid in rejected
+                       if scans.at[pos[sid], "expression"] == e]
+                if not ids:
+                    continue
+                v = np.mean([sh[:, pos[sid], own[scans.at[pos[sid], "subject"]]] for sid in ids],
+                            axis=0)
+                cells.append(f"{e} {len(ids)}: {fmt(v)}")
+                rec[e] = {"n": len(ids), "shares": v.tolist()}
+            out["methods"][method]["part_shares"] = {
+                "parts": list(PARTS), "impostor": imp.tolist(), "genuine": gen.tolist(),
+                "rejected_genuine_by_expression": rec}
+            lines.append(f"| {method} | {fmt(imp)} | {fmt(gen)} | {'; '.join(cells) or '-'} |")
     return "\n".join(lines), out
 
 
