@@ -52,7 +52,10 @@ def test_defaults_come_from_the_library_classes_only():
 
 def test_shipped_configs_validate():
     base = _load("config.yaml")
-    for name in ("config.yaml", "smoke.yaml", "morphable.yaml", "sweep.yaml"):
+    names = sorted(p.name for p in (REPO / "config").glob("*.yaml"))
+    assert {"config.yaml", "smoke.yaml", "morphable.yaml", "morphable60.yaml",
+            "sweep.yaml"} <= set(names)
+    for name in names:
         cfg = fc.merge(base, _load(name))
         fc.validate(cfg, name=name)
 
