@@ -765,8 +765,12 @@ def fusion_rule(metric_doc: dict | None) -> dict[str, Any] | None:
                              "its mean and standard deviation over training impostor pairs, "
                              "the weights fitted on training pairs (" + str(fus.get(
                                  "criterion", "see the metric file")) + ")"),
-                "record": {k: fus[k] for k in ("scores", "stats", "weights", "criterion",
-                                               "n_genuine", "n_impostor") if k in fus}}
+                "record": {**{k: fus[k] for k in ("scores", "stats", "weights", "criterion")
+                              if k in fus},
+                           # the training pairs the weights were fitted on, named apart from
+                           # the evaluated pairs' n_genuine / n_impostor
+                           **{f"{k}_training": fus[k] for k in ("n_genuine", "n_impostor")
+                              if k in fus}}}
     fit_stats = metric_doc.get("impostor_stats")
     icp_stats = metric_doc.get("icp_impostor_stats")
     if not (fit_stats and icp_stats):
@@ -841,6 +845,10 @@ def summarise(matrices: dict[str, tuple[np.ndarray, pd.DataFrame, str]], scans: 
 
     def add(method, matrix, extra=None):
         s, cmc, roc, rank = evaluate(matrix, scans, gallery_expression, far_target)
+        clash = sorted(set(extra or {}) & set(s))
+        if clash:
+            raise RecognitionError(f"summarise: the {method} record would overwrite the "
+                                   f"evaluated {clash}")
         s.update(extra or {})
         s.update(rates_with_rejections(s, rank, all_scans, accepted_ids, gallery_expression,
                                        roc, far_target))

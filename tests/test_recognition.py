@@ -381,6 +381,32 @@ def test_summarise_methods_fusion_karcher_and_scan_order(tmp_path):
         summarise({}, scans)
 
 
+def test_summarise_fusion_counts_are_the_evaluated_pairs_not_the_training_pairs():
+    """Regression: the fusion record's training-pair counts once overwrote the evaluated
+    n_genuine / n_impostor, so its rates with rejected scans as misses were scaled by the
+    training counts (EER 0.25 instead of about 0.01 on a 60-subject run with 3 rejections)."""
+    from facegeo.recognition import fuse, rates_with_rejections, summarise
+
+    scans, (a, b) = _two_scores()
+    all_scans = pd.concat([scans, table(["d"], ["squint"]).assign(scan_id="d_squint")],
+                          ignore_index=True)                        # one rejected scan
+    doc = {"fusion": {"scores": ["fitted", "icp"], "stats": [[2.0, 0.5], [3.0, 1.0]],
+                      "weights": [0.5, 1.5], "criterion": "logistic",
+                      "n_genuine": 999, "n_impostor": 7777}}
+    summary, *_ = summarise({"fitted": (a, scans, "f"), "icp": (b, scans, "i")}, scans,
+                            all_scans, metric_doc=doc)
+    fused = fuse([a, b], [(2.0, 0.5), (3.0, 1.0)], [0.5, 1.5])
+    ref, _, roc, ranks = evaluate(fused, scans)
+    ref.update(rates_with_rejections(ref, ranks, all_scans, scans["scan_id"], "neutral", roc))
+    got = summary["fusion"]
+    assert got["n_genuine"] == ref["n_genuine"] == 12 and got["n_impostor"] == 54
+    assert got["n_genuine_training"] == 999 and got["n_impostor_training"] == 7777
+    for key in ("eer_rejected_as_misses", "vr_at_far_0.001_rejected_as_misses",
+                "rank1_rejected_as_misses", "n_genuine_total"):
+        assert got[key] == ref[key], key
+    assert got["n_genuine_total"] == 15                            # d has 4 scans now
+
+
 def test_partial_auc_hand_computed():
     from facegeo.recognition import partial_auc
 
