@@ -162,8 +162,12 @@ def report(results: Path, gallery_expression: str = "neutral") -> tuple[str, dic
     expressions = [e for e in dict.fromkeys(scans["expression"]) if e != gallery_expression]
     out: dict = {"results": str(results), "n_scans": len(scans),
                  "n_subjects": int(scans["subject"].nunique()), "methods": {}}
+    with_gallery = scans["subject"].isin(gallery.index).to_numpy()
+    n_probes = int(with_gallery.sum()) - len(gallery)
+    out["n_probes"] = n_probes
     lines = [f"{len(scans)} scans, {out['n_subjects']} subjects, gallery "
-             f"{gallery_expression} ({len(gallery)}), {len(scans) - len(gallery)} probes", ""]
+             f"{gallery_expression} ({len(gallery)}), {n_probes} probes (scans of a subject "
+             "with a gallery scan)", ""]
 
     head = ("| method | rank-1 | EER | VR at 0.1% FAR | VR at 1% FAR | "
             + " | ".join(expressions) + " |")
