@@ -36,15 +36,6 @@ SCHEMA = fgconfig.load_schema(workflow.source_path("../schemas/config.schema.yam
 
 DATASET = config["dataset"]
 
-# The rules on the run's critical path (frames -> max_level -> curves -> accepted, and the
-# metric's training chain max_level -> training faces -> training ICP -> fit, which the fitted
-# distances and the Karcher means under it wait for) get this priority; the ICP and paper
-# distance blocks, which nothing long waits for, fill the free cores. Without it Snakemake's
-# scheduler, which breaks priority ties by input size, runs every ICP block (whose inputs are a
-# superset of max_level's) before max_level, and the single-threaded training ICP and fit run
-# at the end with a core idle.
-CRITICAL_PATH_PRIORITY = 10
-
 
 def _check_combination(cfg):
     if cfg["curves"]["min_levels"] is not None and \

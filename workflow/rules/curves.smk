@@ -20,7 +20,6 @@ rule max_level:
         summaries=params_frame_summaries,
         max_level=stage_param("curves", "curves", "max_level"),
         coverage=stage_param("curves", "curves", "auto_coverage"),
-    priority: CRITICAL_PATH_PRIORITY
     log:
         "logs/{cr}/max_level.log",
     benchmark:
@@ -40,7 +39,6 @@ rule curves:
         rows=params_curves_rows,
         curves=stage_param("curves", "curves"),
         on_scan_error=stage_param("curves", "on_scan_error"),
-    priority: CRITICAL_PATH_PRIORITY
     log:
         "logs/{cr}/curves/{batch}.log",
     benchmark:
@@ -59,7 +57,6 @@ checkpoint accepted:
         levels="{cr}/levels.csv",
     params:
         stores=params_curve_stores,
-    priority: CRITICAL_PATH_PRIORITY
     log:
         "logs/{cr}/accepted.log",
     benchmark:

@@ -12,7 +12,11 @@
 #                       distances under the fitted metric -> results/distances_fitted.zarr
 # With distance.metric: FILE the training rules do not run; the file is used as it is.
 # All below the combination's folder <rr> (results/ in a plain run).
-# The training rules are on the critical path (CRITICAL_PATH_PRIORITY, common.smk).
+# The training chain is on the run's critical path (the fitted distances and the Karcher means
+# under the fitted metric wait for it) while the test set's ICP and paper distance blocks are
+# not, so its rules get TRAIN_PRIORITY: the scheduler starts each of them as soon as it can.
+
+TRAIN_PRIORITY = 50
 
 
 if ANY_TRAIN is not None:
@@ -24,7 +28,7 @@ if ANY_TRAIN is not None:
                 manifest=input_train_manifest,
             output:
                 scans="{rr}/metric/train/scans.csv",
-            priority: CRITICAL_PATH_PRIORITY
+            priority: TRAIN_PRIORITY
             log:
                 "logs/{rr}/metric/train_data.log",
             benchmark:
@@ -42,7 +46,7 @@ if ANY_TRAIN is not None:
                 generated=directory("{rr}/metric/train/generated"),
             params:
                 dataset=train_config,
-            priority: CRITICAL_PATH_PRIORITY
+            priority: TRAIN_PRIORITY
             log:
                 "logs/{rr}/metric/train_data.log",
             benchmark:
@@ -62,7 +66,7 @@ if ANY_TRAIN is not None:
             preprocess=stage_param("run", "preprocess"),
             curves=stage_param("run", "curves"),
         threads: 8  # scaled down to --cores
-        priority: CRITICAL_PATH_PRIORITY
+        priority: TRAIN_PRIORITY
         log:
             "logs/{rr}/metric/train_faces.log",
         benchmark:
@@ -82,7 +86,7 @@ if ANY_TRAIN is not None:
             seed=stage_param("run", "metric", "seed"),
             folds=stage_param("run", "metric", "folds"),
         threads: 1
-        priority: CRITICAL_PATH_PRIORITY
+        priority: TRAIN_PRIORITY
         log:
             "logs/{rr}/metric/train_icp.log",
         benchmark:
@@ -101,7 +105,7 @@ if ANY_TRAIN is not None:
             metric=stage_param("run", "metric"),
             train=train_config,
             geodesic=stage_param("run", "geodesic"),
-        priority: CRITICAL_PATH_PRIORITY
+        priority: TRAIN_PRIORITY
         log:
             "logs/{rr}/metric/fit.log",
         benchmark:
