@@ -12,11 +12,6 @@
 #                       distances under the fitted metric -> results/distances_fitted.zarr
 # With distance.metric: FILE the training rules do not run; the file is used as it is.
 # All below the combination's folder <rr> (results/ in a plain run).
-# The training chain is on the run's critical path (the fitted distances and the Karcher means
-# under the fitted metric wait for it) while the test set's ICP and paper distance blocks are
-# not, so its rules get TRAIN_PRIORITY: the scheduler starts each of them as soon as it can.
-
-TRAIN_PRIORITY = 50
 
 
 if ANY_TRAIN is not None:
@@ -28,7 +23,6 @@ if ANY_TRAIN is not None:
                 manifest=input_train_manifest,
             output:
                 scans="{rr}/metric/train/scans.csv",
-            priority: TRAIN_PRIORITY
             log:
                 "logs/{rr}/metric/train_data.log",
             benchmark:
@@ -46,7 +40,6 @@ if ANY_TRAIN is not None:
                 generated=directory("{rr}/metric/train/generated"),
             params:
                 dataset=train_config,
-            priority: TRAIN_PRIORITY
             log:
                 "logs/{rr}/metric/train_data.log",
             benchmark:
@@ -66,7 +59,6 @@ if ANY_TRAIN is not None:
             preprocess=stage_param("run", "preprocess"),
             curves=stage_param("run", "curves"),
         threads: 8  # scaled down to --cores
-        priority: TRAIN_PRIORITY
         log:
             "logs/{rr}/metric/train_faces.log",
         benchmark:
@@ -86,7 +78,6 @@ if ANY_TRAIN is not None:
             seed=stage_param("run", "metric", "seed"),
             folds=stage_param("run", "metric", "folds"),
         threads: 1
-        priority: TRAIN_PRIORITY
         log:
             "logs/{rr}/metric/train_icp.log",
         benchmark:
@@ -105,7 +96,6 @@ if ANY_TRAIN is not None:
             metric=stage_param("run", "metric"),
             train=train_config,
             geodesic=stage_param("run", "geodesic"),
-        priority: TRAIN_PRIORITY
         log:
             "logs/{rr}/metric/fit.log",
         benchmark:
