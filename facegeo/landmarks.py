@@ -53,6 +53,7 @@ from facegeo.errors import LandmarkError
 from facegeo.mesh import Mesh
 from facegeo.tolerances import (FRAME_RADIUS, NOSE_AMBIGUITY_MARGIN, NOSE_AMBIGUITY_RATIO,
                                 NOSE_AMBIGUITY_SEPARATION, NOSE_BOUNDARY_MARGIN,
+                                NOSE_BRIDGE_CHECK_RATIO, NOSE_BRIDGE_MIN_CONTRAST,
                                 NOSE_CAP_FRACTION, NOSE_CAP_SCALE, NOSE_CURVATURE_RADIUS,
                                 NOSE_MIN_CAP_HEIGHT, NOSE_REFINE_RADIUS, SYMMETRY_ICP_POINTS,
                                 SYMMETRY_RADIUS,
@@ -78,7 +79,11 @@ class NoseTip:
         `h` at the chosen vertex.
     margin : float
         Curvature score of the nose over that of the best candidate farther than
-        `NOSE_AMBIGUITY_SEPARATION` mm (inf when there is none).
+        `NOSE_AMBIGUITY_SEPARATION` mm (inf when there is none; below 1 when the bridge test
+        chose a candidate that scores lower, see `NOSE_BRIDGE_CHECK_RATIO`).
+    bridge_turning : tuple of float or None
+        Radians: the straighter profile side's turning at the nose and at the runner-up, when
+        the bridge test ran.
     """
 
     point: np.ndarray
@@ -86,6 +91,7 @@ class NoseTip:
     frontal: np.ndarray
     cap_height: float
     margin: float
+    bridge_turning: tuple[float, float] | None = None
 
 
 # --------------------------------------------------------------------------- geometry helpers
@@ -230,10 +236,20 @@ def find_nose_tip(mesh: Mesh, details: bool = False):
     if not score[best] > 0:
         raise LandmarkError(f"{name}: no nose found: no candidate is convex in every direction")
     ratio = float(score[best] / max(score[others].max(), 1e-300)) if len(others) else np.inf
+    bridge = None
+    decided = False
+    if ratio < NOSE_BRIDGE_CHECK_RATIO:
+        # a lip or a chin as prominent as the nose: the nose is the one with a straight bridge
+        k = int(cand[others[np.argmax(score[others])]])
+        bridge = (_bridge_turning(mesh, N, mass, j), _bridge_turning(mesh, N, mass, k))
+        if np.isfinite(bridge[1]) and bridge[1] + NOSE_BRIDGE_MIN_CONTRAST <= bridge[0]:
+            j, k, ratio, bridge = k, j, 1.0 / ratio, bridge[::-1]
+        decided = bool(np.isfinite(bridge[0])
+                       and bridge[0] + NOSE_BRIDGE_MIN_CONTRAST <= bridge[1])
     # the frontal direction near the nose: smallest principal axis of the face around it
     d = _frontal_direction(V, mass, N, V[j], FRAME_RADIUS)
     g = (V - c) @ d
-    if ratio < NOSE_AMBIGUITY_RATIO:
+    if ratio < NOSE_AMBIGUITY_RATIO and not decided:
         k = int(cand[others[np.argmax(score[others])]])
         if abs(g[j] - g[k]) < NOSE_AMBIGUITY_MARGIN:
             raise LandmarkError(
@@ -247,8 +263,26 @@ def find_nose_tip(mesh: Mesh, details: bool = False):
     point = _refine_tip(V, F, j, d)
     vertex = int(_kd_tree(V).query(point)[1])
     if details:
-        return NoseTip(point, vertex, d, float(h[j]), margin)
+        return NoseTip(point, vertex, d, float(h[j]), margin, bridge)
     return point, vertex
+
+
+def _bridge_turning(mesh: Mesh, N: np.ndarray, mass: np.ndarray, vertex: int) -> float:
+    """Turning (radians) of the straighter side of the profile through `vertex`: its section
+    by the symmetry plane fitted there, followed `UP_PROFILE_LENGTH` mm each way; inf when no
+    plane or no two-sided profile is found (then `vertex` cannot be a nose tip)."""
+    V = mesh.vertices
+    tip = V[vertex]
+    try:
+        normal, _ = symmetry_plane(mesh, tip, _frontal_direction(V, mass, N, tip, FRAME_RADIUS),
+                                   N)
+    except LandmarkError:
+        return np.inf
+    branches = _profile_branches(V, mesh.triangles.astype(np.int64), tip, normal,
+                                 UP_PROFILE_LENGTH)
+    if len(branches) < 2:
+        return np.inf
+    return min(_turning(b, UP_PROFILE_STEP) for b in branches)
 
 
 def _profile_branches(V, F, tip, normal, length):

@@ -65,6 +65,18 @@ NOSE_CURVATURE_RADIUS = 12.0
 #: NOSE_AMBIGUITY_MARGIN mm of it.
 NOSE_AMBIGUITY_RATIO = 1.15
 
+#: Nose tip: when the best candidate farther than NOSE_AMBIGUITY_SEPARATION scores within this
+#: factor of the nose, the two are told apart by the nose bridge: the profile through a nose
+#: tip (its section by the symmetry plane) runs nearly straight up the bridge on one side,
+#: while through a lip or a chin it turns sharply on both sides (measured on ICT faces: the
+#: straighter side turns 19-56 degrees over UP_PROFILE_LENGTH at the nose, 138-192 degrees at
+#: an upper lip as prominent as the nose).
+NOSE_BRIDGE_CHECK_RATIO = 1.5
+
+#: Nose tip: the candidate whose straighter profile side turns less by at least this much
+#: (radians) is the nose; below it the bridge test is undecided and the score decides.
+NOSE_BRIDGE_MIN_CONTRAST = 0.8
+
 #: Canonical frame: +z is the smallest principal axis of the surface within this radius (mm)
 #: of the nose tip (measured on ICT faces: pitch -1 to +2 deg on average, sd 2 deg, between
 #: radii 100 and 80 mm).

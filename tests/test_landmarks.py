@@ -12,6 +12,7 @@ from facegeo.mesh import Mesh
 from facegeo.morphable import EXPRESSIONS, load_model, model_face, sample_identity
 from facegeo.preprocess import PreprocessOptions, preprocess
 from facegeo.scanner import ScannerSettings, apply_scanner
+from facegeo.tolerances import NOSE_BRIDGE_MIN_CONTRAST
 
 
 def sheet(n=50, size=120.0, z=None):
@@ -169,6 +170,23 @@ def test_ict_nose_tip_accuracy_and_repeatability(model):
     assert len(err) >= 44
     assert np.mean(err <= 5.0) >= 0.95, np.sort(err)[-5:]
     assert np.mean(spread <= 2.0) >= 0.90, np.sort(spread)[-5:]
+
+
+def test_ict_upper_lip_as_prominent_as_the_nose_is_told_apart_by_the_bridge(model):
+    """Identity 42 of `facegeo morph` seed 0 has an upper lip 2.7 mm more anterior than its
+    nose tip. Through pre-processing, the cap score alone called the neutral scan ambiguous
+    and took the lip, 29 mm from the landmark, for the angry one; the nose bridge (the
+    profile runs straight up it, and turns on both sides of a lip) finds the nose."""
+    from facegeo.morphable import morph_scan
+
+    for expression in ("neutral", "angry"):
+        scan, _ = morph_scan(model, 0, 42, expression)
+        mesh, _ = preprocess(scan.mesh, PreprocessOptions())
+        tip = find_nose_tip(mesh, details=True)
+        assert np.linalg.norm(tip.point - scan.nose_tip) <= 5.0, expression
+        assert tip.bridge_turning is not None, expression       # the test ran ...
+        nose, lip = tip.bridge_turning
+        assert nose + NOSE_BRIDGE_MIN_CONTRAST <= lip, expression  # ... and decided
 
 
 def test_ict_canonical_frame_is_pose_invariant(model):
