@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from facegeo.face_space import PARTS
 from facegeo.recognition import (choose_gallery, evaluate, fuse, fusion_rule, pair_labels,
                                  roc_curve, vr_at_far)
 from facegeo.store import read_matrices
@@ -40,10 +41,7 @@ MATRICES = {"paper": "distances.zarr", "fitted": "distances_fitted.zarr",
 FAR_TARGETS = (0.001, 0.01)
 
 
-PARTS = ("start", "velocity", "length")
-
-
-def part_shares(stores: dict[str, dict[str, np.ndarray]], results: Path
+def part_shares(stores: dict[str, dict[str, np.ndarray]], metric_doc: dict | None
                 ) -> dict[str, np.ndarray]:
     """Per geodesic method, the share of each part in every pair's squared distance.
 
@@ -57,13 +55,12 @@ def part_shares(stores: dict[str, dict[str, np.ndarray]], results: Path
         method -> (3, n, n) float, shares of start, velocity, length (sum 1 off the diagonal).
     """
     out = {}
-    metric = results / "metric" / "fitted.json"
     for method, m in stores.items():
         scale = {p: 1.0 for p in PARTS}
         if method == "fitted":
-            if not metric.exists():
+            if metric_doc is None:
                 continue
-            scale = json.loads(metric.read_text())["scale"]
+            scale = metric_doc["scale"]
         terms = np.stack([(m[p] / float(scale[p])) ** 2 for p in PARTS])
         total2 = m["total"] ** 2
         if not np.allclose(terms.sum(axis=0), total2, rtol=1e-8, atol=1e-9):
@@ -74,9 +71,9 @@ def part_shares(stores: dict[str, dict[str, np.ndarray]], results: Path
 
 
 def load_methods(results: Path) -> tuple[dict[str, np.ndarray], pd.DataFrame,
-                                         dict[str, dict[str, np.ndarray]]]:
+                                         dict[str, dict[str, np.ndarray]], dict | None]:
     """The run's matrices (paper, fitted, icp, fusion when there is a rule), one scan order,
-    and the geodesic methods' part matrices."""
+    the geodesic methods' part matrices, and the fitted metric file (None without one)."""
     matrices, scans, stores = {}, None, {}
     for method, name in MATRICES.items():
         path = results / name
@@ -91,12 +88,12 @@ def load_methods(results: Path) -> tuple[dict[str, np.ndarray], pd.DataFrame,
         if set(PARTS) <= m.keys():
             stores[method] = m
     metric = results / "metric" / "fitted.json"
-    if metric.exists() and {"fitted", "icp"} <= matrices.keys():
-        rule = fusion_rule(json.loads(metric.read_text()))
-        if rule is not None:
-            matrices["fusion"] = fuse([matrices["fitted"], matrices["icp"]], rule["stats"],
-                                      rule["weights"])
-    return matrices, scans.reset_index(drop=True), stores
+    metric_doc = json.loads(metric.read_text()) if metric.exists() else None
+    rule = fusion_rule(metric_doc)
+    if rule is not None and {"fitted", "icp"} <= matrices.keys():
+        matrices["fusion"] = fuse([matrices["fitted"], matrices["icp"]], rule["stats"],
+                                  rule["weights"])
+    return matrices, scans.reset_index(drop=True), stores, metric_doc
 
 
 def threshold_at_far(distances: np.ndarray, subjects, far: float) -> float:
@@ -156,7 +153,7 @@ def fmt(v) -> str:
 
 
 def report(results: Path, gallery_expression: str = "neutral") -> tuple[str, dict]:
-    matrices, scans, stores = load_methods(results)
+    matrices, scans, stores, metric_doc = load_methods(results)
     gallery = choose_gallery(scans, gallery_expression)
     subjects = scans["subject"].to_numpy()
     expressions = [e for e in dict.fromkeys(scans["expression"]) if e != gallery_expression]
@@ -231,7 +228,7 @@ def report(results: Path, gallery_expression: str = "neutral") -> tuple[str, dic
             lines.append(f"- {a} accepts {len(acc)} genuine pairs at 0.1% FAR that {b} rejects "
                          f"(by probe expression: {by or '-'}); identifies {len(ide)} probes "
                          f"{b} misses ({', '.join(ide) or '-'})")
-    shares = part_shares(stores, results)
+    shares = part_shares(stores, metric_doc)
     if shares:
         lines += ["", "## Part shares of the squared distance (mean start / velocity / length)",
                   "", "| method | impostor pairs | genuine pairs | genuine pairs rejected at "

@@ -236,11 +236,12 @@ def find_nose_tip(mesh: Mesh, details: bool = False):
     if not score[best] > 0:
         raise LandmarkError(f"{name}: no nose found: no candidate is convex in every direction")
     ratio = float(score[best] / max(score[others].max(), 1e-300)) if len(others) else np.inf
+    # the runner-up: the best candidate well away from the nose candidate
+    k = int(cand[others[np.argmax(score[others])]]) if len(others) else -1
     bridge = None
     decided = False
     if ratio < NOSE_BRIDGE_CHECK_RATIO:
         # a lip or a chin as prominent as the nose: the nose is the one with a straight bridge
-        k = int(cand[others[np.argmax(score[others])]])
         bridge = (_bridge_turning(mesh, N, mass, j), _bridge_turning(mesh, N, mass, k))
         if np.isfinite(bridge[1]) and bridge[1] + NOSE_BRIDGE_MIN_CONTRAST <= bridge[0]:
             j, k, ratio, bridge = k, j, 1.0 / ratio, bridge[::-1]
@@ -250,7 +251,6 @@ def find_nose_tip(mesh: Mesh, details: bool = False):
     d = _frontal_direction(V, mass, N, V[j], FRAME_RADIUS)
     g = (V - c) @ d
     if ratio < NOSE_AMBIGUITY_RATIO and not decided:
-        k = int(cand[others[np.argmax(score[others])]])
         if abs(g[j] - g[k]) < NOSE_AMBIGUITY_MARGIN:
             raise LandmarkError(
                 f"{name}: nose tip is ambiguous: two cap-shaped candidates "

@@ -68,9 +68,10 @@ NOSE_AMBIGUITY_RATIO = 1.15
 #: Nose tip: when the best candidate farther than NOSE_AMBIGUITY_SEPARATION scores within this
 #: factor of the nose, the two are told apart by the nose bridge: the profile through a nose
 #: tip (its section by the symmetry plane) runs nearly straight up the bridge on one side,
-#: while through a lip or a chin it turns sharply on both sides (measured on ICT faces: the
+#: while through a lip or a chin it turns sharply on both sides (read off the test scans of
+#: config/morphable60.yaml, where an upper lip as prominent as the nose was found: the
 #: straighter side turns 19-56 degrees over UP_PROFILE_LENGTH at the nose, 138-192 degrees at
-#: an upper lip as prominent as the nose).
+#: the lip; the 240 training scans of seed 101 never come within this factor).
 NOSE_BRIDGE_CHECK_RATIO = 1.5
 
 #: Nose tip: the candidate whose straighter profile side turns less by at least this much
