@@ -7,7 +7,8 @@
 # of config/morphable.yaml (byte-identical scans) and s21-s60 are new. The fitted metric trains
 # on the same 40 other identities (seed 101) as config/morphable.yaml, none of them tested.
 # 360 test scans give 64,620 pairs: ICP on all of them is the largest cost (its blocks ran
-# for 47 of the run's minutes); the whole run took 1 h 19 min on 2 idle cores (9,200 s of CPU, 747 jobs).
+# for 47 of the run's minutes); the whole run took 1 h 19 min on 2 idle cores (9,200 s of
+# CPU, 747 jobs).
 
 dataset:
   kind: morphable
