@@ -166,9 +166,12 @@ def test_interrupted_run_resumes_without_redoing_finished_jobs(tmp_path):
     assert done, "nothing finished before the kill"
     assert not (tmp_path / "results" / "report.html").exists()
     # a SIGKILL leaves Snakemake's lock behind; --unlock removes it, then the run resumes
+    # (--rerun-incomplete: a job running at the kill left its outputs marked incomplete, and
+    # Snakemake stops on them without the flag; README, "After a crash")
     r = subprocess.run(cmd + ["--unlock"], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
-    r = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+    r = subprocess.run(cmd + ["--rerun-incomplete"], capture_output=True, text=True,
+                       timeout=900)
     assert r.returncode == 0, r.stdout + r.stderr
     for path, mtime in done.items():
         assert path.stat().st_mtime_ns == mtime, f"{path.name} was redone"
