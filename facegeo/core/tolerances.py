@@ -12,9 +12,10 @@ UNIT_NORM_TOL = 1e-12
 
 #: Largest mesh file `facegeo.io.meshes.read_mesh` reads (its ``max_bytes``), bytes of content
 #: after decompression: a gzip file of a few MB can hold a GB, which would take the machine (a
-#: cluster node, the whole batch job) before any check ran. 256 MiB is 16 times a 16 MiB scan,
-#: more than face scanners write (an FRGC .abs range image of 640 x 480 pixels is 1.2 million
-#: numbers, about 10 MB of text). Reading holds at most about 6 times this (`facegeo.io._parse`).
+#: cluster node, the whole batch job) before any check ran. 256 MiB is 16 times 16 MiB, a
+#: generous size for one face scan (an FRGC .abs range image of 640 x 480 pixels is 1.2
+#: million numbers, about 10 MB of text). Reading holds at most about 4 times a file's content (6.5
+#: for the densest text), decompression never more than this (docs/refusals.md).
 MAX_MESH_BYTES = 256 * 2 ** 20
 
 #: Relative edge-length factor above which a range-image triangle is skipped
