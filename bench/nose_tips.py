@@ -23,6 +23,7 @@ import numpy as np
 import pandas as pd
 
 from facegeo.core.errors import FacegeoError, LandmarkError
+from facegeo.data.manifest import read_truth
 from facegeo.io.meshes import read_mesh
 from facegeo.mesh.landmarks import find_nose_tip
 from facegeo.mesh.preprocess import PreprocessOptions, preprocess
@@ -38,7 +39,7 @@ def main(argv=None) -> None:
     ap.add_argument("--csv", type=Path, help="write every scan's error here")
     args = ap.parse_args(argv)
     generated = args.results / ("generated" if args.raw else "data/generated")
-    truth = pd.read_csv(generated / "truth.csv").set_index("scan_id")
+    truth = read_truth(generated / "truth.csv")
     rows = []
     for scan_id in truth.index:
         try:

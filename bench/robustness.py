@@ -64,6 +64,8 @@ def _holes_merged_into_the_rim(paths) -> int:
 def main(argv=None) -> int:
     import pandas as pd
 
+    from facegeo.io.tables import read_table
+
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--subjects", type=int, default=6)
     ap.add_argument("--rim-touching", type=float, default=0.5)
@@ -98,8 +100,8 @@ def main(argv=None) -> int:
         print(f"run STOPPED (exit {r.returncode}); folder {work}")
         return 1
     res = work / "results"
-    rejected = pd.read_csv(res / "rejected.csv", keep_default_na=False)
-    levels = pd.read_csv(res / "levels.csv", keep_default_na=False)
+    rejected = read_table(res / "rejected.csv")
+    levels = read_table(res / "levels.csv")
     pre = [json.loads(p.read_text()) for p in sorted((res / "preprocessed").glob("*.json"))]
     pre = [p for p in pre if "facegeo_rejected" not in p]
     pinched = sum(1 for p in pre if p.get("pinched_vertices", 0) > 0)

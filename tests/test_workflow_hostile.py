@@ -111,3 +111,17 @@ def test_a_run_over_hostile_labels_writes_only_below_the_run_folders(tmp_path):
     assert not (tmp_path / "escaped").exists()
     table = (work / "results" / "sweep" / "table.csv").read_text()
     assert "../../../../escaped" in table and "a/b\\c" in table  # the readable values
+
+
+@pytest.mark.parametrize("override, key", [
+    ("recognition: {far_target: .nan}", "recognition.far_target"),
+    ("distance: {weights: {velocity: .inf}}", "distance.weights.velocity"),
+    ("curves: {levels: 1000000000}", "curves.levels"),
+])
+def test_values_no_bound_stopped_stop_the_run_before_anything_runs(tmp_path, override, key):
+    cfg = tmp_path / "bad.yaml"
+    cfg.write_text(override + "\n")
+    r = _snakemake(tmp_path, "-n", "--configfile", str(cfg))
+    assert r.returncode != 0
+    assert key in r.stdout + r.stderr
+    assert not (tmp_path / "results").exists()

@@ -4,8 +4,9 @@ Every problem raises `MeshReadError` with the file name first.
 
 Memory. `_read_bytes` refuses a file whose content (after decompression) passes
 ``max_bytes`` before holding more than that, and decompresses in steps. `_numbers` parses
-text in steps of `_CHUNK` bytes into one growing float64 array, so parsing holds the text,
-8 bytes per number and 4 per line, plus a few times `_CHUNK`.
+text in steps of `_CHUNK` bytes into one array grown in place (float64, or int32/int64 for
+integer elements), one element at a time, so parsing holds the text, 8 bytes per number (4
+for int32) and 4 per line, plus a few times `_CHUNK`. Measured bounds: docs/refusals.md.
 """
 
 from __future__ import annotations
@@ -353,13 +354,6 @@ def _count(token: str | bytes) -> int:
     if not re.fullmatch(r"[+-]?[0-9]+", text):
         raise ValueError(f"not an integer: {text!r}")
     return int(text)
-
-
-def _to_float(name: str, tokens, what: str) -> np.ndarray:
-    try:
-        return np.array(tokens, dtype=np.float64)
-    except ValueError as exc:
-        raise _err(name, f"malformed number in {what} ({exc})") from None
 
 
 def _to_index(name: str, values: np.ndarray, what: str) -> np.ndarray:

@@ -30,7 +30,8 @@ from facegeo.mesh.base import Mesh
 
 #: Numbers a ``v`` line may hold: x y z, x y z w, x y z r g b, x y z w r g b.
 _V_WIDTHS = (3, 4, 6, 7)
-_KEYWORDS = {"v": b"v", "vn": b"vn", "f": b"f"}
+#: The line keywords read; every other line is skipped.
+_KEYWORDS = ("v", "vn", "f")
 
 
 class _Lines:
