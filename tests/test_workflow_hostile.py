@@ -123,5 +123,7 @@ def test_values_no_bound_stopped_stop_the_run_before_anything_runs(tmp_path, ove
     cfg.write_text(override + "\n")
     r = _snakemake(tmp_path, "-n", "--configfile", str(cfg))
     assert r.returncode != 0
-    assert key in r.stdout + r.stderr
+    out = r.stdout + r.stderr
+    # named by facegeo's check (section.key) or by Snakemake's schema validation
+    assert key in out or "".join(f"['{k}']" for k in key.split(".")) in out, out[-2000:]
     assert not (tmp_path / "results").exists()
