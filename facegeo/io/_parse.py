@@ -92,16 +92,23 @@ def _read_bytes(path: Path, max_bytes: int = MAX_MESH_BYTES) -> bytes | bytearra
     return data
 
 
+_ZEROS = re.compile(rb"\0*")
+
+
 def _gunzip(name: str, data: bytes, limit: int) -> bytearray:
     """Decompress every gzip member of `data` (zlib checks each member's CRC-32 and length),
-    in steps, refusing output past `limit` bytes before it is held."""
+    feeding and taking `_CHUNK` bytes at a time, refusing output past `limit` bytes before it
+    is held."""
     out = bytearray()
     view = memoryview(data)
     pos = 0
     while True:
         stream = zlib.decompressobj(wbits=16 + zlib.MAX_WBITS)
-        pending = view[pos:]
+        pending = b""
         while not stream.eof:
+            if not pending and pos < len(data):
+                pending = view[pos: pos + _CHUNK]
+                pos += len(pending)
             try:
                 chunk = stream.decompress(pending, _CHUNK)
             except zlib.error as exc:
@@ -112,15 +119,15 @@ def _gunzip(name: str, data: bytes, limit: int) -> bytearray:
                            f"file may hold (read_mesh's max_bytes); the compressed file is "
                            f"{_mib(len(data))}")
             pending = stream.unconsumed_tail
-            if not chunk and not pending and not stream.eof:
+            if not chunk and not pending and pos >= len(data) and not stream.eof:
                 raise _err(name, "truncated gzip file (the compressed data ends early)")
-        rest = stream.unused_data.lstrip(b"\0")  # gzip allows zeros after a member
-        if not rest:
+        pos -= len(stream.unused_data)             # the next member starts here
+        pos = _ZEROS.match(data, pos).end()         # gzip allows zeros after a member
+        if pos >= len(data):
             return out
-        if not rest.startswith(b"\x1f\x8b"):
-            raise _err(name, f"not a valid gzip file ({len(rest)} bytes of other data after "
-                       "the compressed data)")
-        pos = len(data) - len(rest)
+        if data[pos: pos + 2] != b"\x1f\x8b":
+            raise _err(name, f"not a valid gzip file ({len(data) - pos} bytes of other data "
+                       "after the compressed data)")
 
 
 def _line_chunks(data: bytes | bytearray, start: int, end: int):
