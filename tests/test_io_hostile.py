@@ -264,3 +264,22 @@ def test_ascii_parsing_holds_a_few_times_the_text(tmp_path):
     peak = _peak_mib(lambda: read_mesh(path))
     numbers = (3 * n + 4 * (n // 2)) * 8 / 2 ** 20
     assert peak < size + 1.5 * numbers + 8, (peak, size, numbers)
+
+
+@pytest.mark.skipif(not __import__("os").environ.get("FACEGEO_SLOW"),
+                    reason="slow: set FACEGEO_SLOW=1")
+@pytest.mark.parametrize("content", ["zeros", "ascii_ply"])
+def test_gigabyte_gzip_bombs_are_refused_at_the_default_limit(tmp_path, content):
+    """The sizes of the report: a ~1 MB gzip of 1 GiB, at the default max_bytes (256 MiB),
+    under an address-space limit of 600 MiB above what the process holds."""
+    from test_io_properties import memory_limit
+
+    path = tmp_path / "bomb.ply.gz"
+    head = b"" if content == "zeros" else PLY_HEAD.replace(
+        "element vertex 3", f"element vertex {2 ** 30 // 6}").encode()
+    _gzip_stream(path, head, b"\0" * 1024 if content == "zeros" else b"0 0 0\n", 2 ** 30,
+                 level=9)
+    assert path.stat().st_size < 5 * 2 ** 20
+    with memory_limit(extra=600 * 2 ** 20):
+        with pytest.raises(MeshReadError, match=r"decompresses to more than 256\.0 MiB"):
+            read_mesh(path)

@@ -128,3 +128,10 @@ def test_reader_returns_the_written_mesh_or_refuses(fmt, tmp_path):
     with memory_limit():
         check()
     assert seen.get("refused", 0) > 0.2 * sum(seen.values()), seen  # the corruptions bite
+
+
+def test_the_memory_limit_bites():
+    with memory_limit(extra=2 ** 28):
+        with pytest.raises(MemoryError):
+            np.ones(2 ** 30, np.uint8)
+    np.ones(2 ** 28, np.uint8)  # and is lifted after
