@@ -155,7 +155,7 @@ def test_train_dataset_fills_defaults_and_refuses_the_evaluated_identities():
         fc.train_dataset(fc.merge(cfg, {"metric": {"train": {"kind": "folder"}}}))
 
 
-HOSTILE_VALUES = ["../../../../../../tmp/x", "/etc", "..", ".", "a/b", "x\0y", "", " ",
+HOSTILE_VALUES = ["../../../../../../outside/x", "/etc", "..", ".", "a/b", "x\0y", "", " ",
                   "C:\\temp", "con", "~", ".hidden", "-rf", "a" * 90, "Neutral", "neutral",
                   "10.", "ok-value_1.5"]
 

@@ -15,7 +15,7 @@ SLOW = pytest.mark.skipif(not os.environ.get("FACEGEO_SLOW"),
                           reason="slow: set FACEGEO_SLOW=1")
 
 #: Values that would climb out of results/ (or name odd folders) if put in a path as they are.
-HOSTILE = ["../../../../escaped", "../../../../../../../../tmp/escaped-too", "/etc/abs", "..",
+HOSTILE = ["../../../../escaped", "../../../../../../../../escaped-too", "/etc/abs", "..",
            ".", "a/b\\c", "N\x00L", "Neutral", "neutral", ".hidden", "-rf", "x" * 90]
 #: Where the run's files may go (besides Snakemake's own .snakemake/).
 RUN_FOLDERS = ("results", "logs", "benchmarks")
