@@ -25,6 +25,7 @@ import pandas as pd
 
 from _markdown import provenance, table as md_table
 from facegeo.core.errors import FacegeoError, LandmarkError
+from facegeo.data.manifest import read_truth
 from facegeo.io.meshes import read_mesh
 from facegeo.mesh.landmarks import find_nose_tip
 from facegeo.mesh.preprocess import PreprocessOptions, preprocess
@@ -43,7 +44,7 @@ def main(argv=None) -> None:
                     "core count")
     args = ap.parse_args(argv)
     generated = args.results / ("generated" if args.raw else "data/generated")
-    truth = pd.read_csv(generated / "truth.csv").set_index("scan_id")
+    truth = read_truth(generated / "truth.csv")
     rows = []
     for scan_id in truth.index:
         try:

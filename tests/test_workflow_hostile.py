@@ -15,7 +15,7 @@ SLOW = pytest.mark.skipif(not os.environ.get("FACEGEO_SLOW"),
                           reason="slow: set FACEGEO_SLOW=1")
 
 #: Values that would climb out of results/ (or name odd folders) if put in a path as they are.
-HOSTILE = ["../../../../escaped", "../../../../../../../../tmp/escaped-too", "/etc/abs", "..",
+HOSTILE = ["../../../../escaped", "../../../../../../../../escaped-too", "/etc/abs", "..",
            ".", "a/b\\c", "N\x00L", "Neutral", "neutral", ".hidden", "-rf", "x" * 90]
 #: Where the run's files may go (besides Snakemake's own .snakemake/).
 RUN_FOLDERS = ("results", "logs", "benchmarks")
@@ -111,3 +111,19 @@ def test_a_run_over_hostile_labels_writes_only_below_the_run_folders(tmp_path):
     assert not (tmp_path / "escaped").exists()
     table = (work / "results" / "sweep" / "table.csv").read_text()
     assert "../../../../escaped" in table and "a/b\\c" in table  # the readable values
+
+
+@pytest.mark.parametrize("override, key", [
+    ("recognition: {far_target: .nan}", "recognition.far_target"),
+    ("distance: {weights: {velocity: .inf}}", "distance.weights.velocity"),
+    ("curves: {levels: 1000000000}", "curves.levels"),
+])
+def test_values_no_bound_stopped_stop_the_run_before_anything_runs(tmp_path, override, key):
+    cfg = tmp_path / "bad.yaml"
+    cfg.write_text(override + "\n")
+    r = _snakemake(tmp_path, "-n", "--configfile", str(cfg))
+    assert r.returncode != 0
+    out = r.stdout + r.stderr
+    # named by facegeo's check (section.key) or by Snakemake's schema validation
+    assert key in out or "".join(f"['{k}']" for k in key.split(".")) in out, out[-2000:]
+    assert not (tmp_path / "results").exists()
