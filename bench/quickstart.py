@@ -414,19 +414,23 @@ def run_config(clone: Path, venv: Path, name: str, cores: str, env: dict, logdir
         producer, inputs = read_summary(dag.stdout)
         for key in ("wall", "cpu"):
             result[f"critical_path_{key}"] = critical_path(jobs, producer, inputs, key)
-    result["digests"] = digests(clone / "results")
+    result["digests"] = digests(clone / "results", clone)
     return result
 
 
-def digests(folder: Path) -> dict[str, str]:
-    """SHA-256 of every file below `folder` (to compare the revisions' results)."""
+def digests(folder: Path, clone: Path) -> dict[str, str]:
+    """SHA-256 of every file below `folder`, with the clone's path replaced by ``<clone>``
+    (the scan tables and stores record absolute paths), to compare the revisions' results.
+    What still differs between revisions of the same results: the commit in the provenance
+    (``recognition/summary.json``, ``report.html``) and timings (``metric/fitted.json``)."""
     import hashlib
 
-    out = {}
+    out, root = {}, str(clone).encode()
     if folder.exists():
         for f in sorted(folder.rglob("*")):
             if f.is_file() and f.name != ".snakemake_timestamp":
-                out[f.relative_to(folder).as_posix()] = hashlib.sha256(f.read_bytes()).hexdigest()
+                data = f.read_bytes().replace(root, b"<clone>")
+                out[f.relative_to(folder).as_posix()] = hashlib.sha256(data).hexdigest()
     return out
 
 
@@ -591,7 +595,7 @@ def markdown(out: dict) -> str:
                                                 for x in runs])
         if len(revs) > 1:
             row(f"{name} result files differing from the first",
-                ["-"] + [str(len(x.get("differs_from_first", []))) for x in runs[1:]])
+                ["-"] + [", ".join(x.get("differs_from_first", [])) or "none" for x in runs[1:]])
     lines.append("")
     for name in revs[0]["runs"]:
         lines += [f"Per rule, {name} (jobs; benchmark wall / cpu_time; exact CPU of the jobs):", ""]
