@@ -1,6 +1,7 @@
 """facegeo.workflow.jobs: the workflow's per-scan stages done a batch of scans at a time."""
 
 import dataclasses
+import os
 
 import numpy as np
 import pytest
@@ -91,3 +92,22 @@ def test_frames_and_curves_batches_match_the_one_scan_pipeline(tmp_path):
         np.testing.assert_allclose(face.points, direct.points, atol=1e-3)
         assert np.array_equal(face.valid, direct.valid)
         assert face.attrs["scan_id"] == r.scan_id
+
+
+def test_frames_batch_rejects_a_file_past_max_bytes_at_the_read_step(tmp_path):
+    """``dataset.max_file_mib`` reaches the reader: a scan file over the limit is rejected at
+    ``read`` with its size, and the same file is read (then fails later) under a larger one."""
+    from facegeo.data.synthetic import generate_synth
+
+    generate_synth(tmp_path / "data", 1, ["neutral"], seed=3, n_vertices=2000,
+                   show_progress=False)
+    row = next(read_manifest(tmp_path / "data" / "manifest.csv").itertuples())
+    size = os.path.getsize(row.path)
+    rows = [{"scan_id": row.scan_id, "path": row.path, "units": "mm", "nose_tip": None}]
+    kwargs = dict(preprocess=dataclasses.asdict(PreprocessOptions()), distance="heat",
+                  safety=0.95, log=lambda *_: None)
+    status = fb.frames_batch(rows, tmp_path / "small", max_bytes=size // 2, **kwargs)
+    assert status[0]["status"] == "rejected" and status[0]["step"] == "read"
+    assert "MiB" in status[0]["reason"] and os.path.basename(row.path) in status[0]["reason"]
+    status = fb.frames_batch(rows, tmp_path / "large", max_bytes=2 * size, **kwargs)
+    assert status[0]["status"] == "ok"

@@ -91,6 +91,17 @@ properties:
         type: string
         enum: [mm, cm, m, auto]
         default: mm
+      max_file_mib:
+        description: >
+          Largest scan file read, in MiB of content (a .gz counts what it decompresses to,
+          stopped at the limit): a larger one is rejected with its size. The default, 256,
+          is about 16 times the largest scan a range scanner makes (a 640 x 480 grid as ASCII
+          PLY is about 15 MiB); a read holds at most about 4 times the content in memory
+          (docs/refusals.md).
+        type: integer
+        minimum: 1
+        maximum: 65536
+        default: 256
     allOf:
       - if: {properties: {kind: {const: morphable}}}
         then: {required: [model]}
@@ -261,6 +272,7 @@ properties:
           n_modes: {type: [integer, "null"], minimum: 1, maximum: 10000}
           model: {type: string}
           manifest: {type: string}
+          max_file_mib: {type: integer, minimum: 1, maximum: 65536}
       arcs:
         description: Arcs of the curve parameter s with a weight of their own per level.
         type: integer

@@ -30,6 +30,7 @@ import numpy as np
 
 from facegeo.core.atomic import atomic_output
 from facegeo.core.errors import LevelCurveError
+from facegeo.core.tolerances import MAX_MESH_BYTES
 from facegeo.workflow.rejection import read_rejection, rejection_reason, write_rejected
 from facegeo.io.store import save_npz, write_json
 
@@ -189,7 +190,8 @@ def scan_guard(scan: str, outputs: Sequence[str | os.PathLike],
 
 def frames_batch(rows: Sequence[Mapping[str, Any]], root: str | os.PathLike, *,
                  preprocess: Mapping[str, Any], distance: str, safety: float,
-                 on_scan_error: str = "reject", log=print) -> list[dict]:
+                 on_scan_error: str = "reject", max_bytes: int = MAX_MESH_BYTES,
+                 log=print) -> list[dict]:
     """Pre-process each scan, then find its canonical frame and surface distance.
 
     Parameters
@@ -206,6 +208,9 @@ def frames_batch(rows: Sequence[Mapping[str, Any]], root: str | os.PathLike, *,
     safety : float
         The largest valid level is ``safety`` x the critical level.
     on_scan_error : {"reject", "stop"}
+    max_bytes : int
+        Largest scan file read, bytes of content (config ``dataset.max_file_mib``); a larger
+        one is rejected at the ``read`` step.
 
     Returns
     -------
@@ -225,7 +230,7 @@ def frames_batch(rows: Sequence[Mapping[str, Any]], root: str | os.PathLike, *,
         pre_outputs = [paths["preprocessed_mesh"], paths["preprocessed_summary"]]
         with scan_guard(scan, pre_outputs, on_scan_error, log) as job:
             job.step = "read"
-            mesh = read_mesh(row["path"])
+            mesh = read_mesh(row["path"], max_bytes=max_bytes)
             job.step = "units"
             mesh_mm, units = resolve_units(mesh, row["units"])
             job.step = "preprocess"

@@ -611,6 +611,10 @@ def train_config(wildcards):
     return TRAIN[wildcards.rr]
 
 
+def params_train_max_file_mib(wildcards):
+    return TRAIN[wildcards.rr]["max_file_mib"]
+
+
 def input_train_model(wildcards):
     train = TRAIN[wildcards.rr]
     return (

@@ -61,5 +61,6 @@ rule frames:
         distance=stage_param("frames", "curves", "distance"),
         safety=stage_param("frames", "curves", "safety"),
         on_scan_error=stage_param("frames", "on_scan_error"),
+        max_file_mib=stage_param("frames", "dataset", "max_file_mib"),
     script:
         "../scripts/frames.py"

@@ -64,6 +64,7 @@ if ANY_TRAIN is not None:
         params:
             preprocess=stage_param("run", "preprocess"),
             curves=stage_param("run", "curves"),
+            max_file_mib=params_train_max_file_mib,
         script:
             "../scripts/metric_train_faces.py"
 

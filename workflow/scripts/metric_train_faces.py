@@ -30,6 +30,7 @@ options = CurveOptions(n_levels=int(cfg["levels"]), n_samples=int(cfg["points"])
                        max_level=level, distance=cfg["distance"], extraction=cfg["extraction"],
                        min_levels=int(min_levels))
 pre = PreprocessOptions(**smk.params.preprocess)
+max_bytes = int(smk.params.max_file_mib) * 2 ** 20
 
 
 def nose_tip(row):
@@ -41,7 +42,7 @@ def nose_tip(row):
 
 def one(row):
     try:
-        result = scan_to_face(read_mesh(row["path"]), preprocess_options=pre,
+        result = scan_to_face(read_mesh(row["path"], max_bytes=max_bytes), preprocess_options=pre,
                               curve_options=options, nose_tip=nose_tip(row))
     except FacegeoError as exc:
         return row["scan_id"], None, None, f"{type(exc).__name__}: {exc}"
