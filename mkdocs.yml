@@ -47,6 +47,7 @@ nav:
   - The fitted metric: fitted-metric.md
   - Workflow and config: workflow.md
   - Outputs: outputs.md
+  - What facegeo refuses: refusals.md
   - Tests: testing.md
   - Benchmarks: benchmarks.md
   - Results: results.md
