@@ -36,6 +36,29 @@ STOP_MAX_ITER = 2      # iteration cap reached
 STOP_PROJECTION = 3    # an interior curve could not be projected onto C (should not happen)
 
 
+# Copies written as loops: numba compiles an array-to-slice assignment (``a[:, :] = b``) with
+# an error path that formats both shapes as strings, which costs about 15 s of compile time
+# per array rank; these loops compile in well under a second and copy the same values.
+@_jit
+def _copy1(dst, src):
+    for i in range(dst.shape[0]):
+        dst[i] = src[i]
+
+
+@_jit
+def _copy2(dst, src):
+    for i in range(dst.shape[0]):
+        for j in range(dst.shape[1]):
+            dst[i, j] = src[i, j]
+
+
+@_jit
+def _copy3(dst, src):
+    for i in range(dst.shape[0]):
+        _copy2(dst[i], src[i])
+
+
+
 @_jit
 def gram_inverse(v, wi, out):
     """out (3, 3) = ((1/N) sum_i wi_i (I - v_i v_i^T))^-1 for a curve v (N, 3): the inverse
@@ -261,7 +284,7 @@ def project_curve_inplace(v, wi, tol, max_iter, ginv, u, cand):
             alpha *= 0.5
         if not accepted:
             return -1
-        v[:, :] = cand
+        _copy2(v, cand)
         err = e_new
     if err <= tol:
         return max_iter
@@ -401,8 +424,8 @@ def great_circle_init(v0, v1, wi, path, ptol, piter, ginv, u, cand):
             dirs[i, 0] = e0 / r
             dirs[i, 1] = e1 / r
             dirs[i, 2] = e2 / r
-    path[0, :, :] = v0
-    path[t_steps, :, :] = v1
+    _copy2(path[0], v0)
+    _copy2(path[t_steps], v1)
     for i in range(n):
         # cos(tau a), sin(tau a) by the rotation recurrence (error ~ tau * 1e-16)
         a = theta[i] / t_steps
@@ -492,7 +515,7 @@ def straighten(path, wt, wi, step, momentum, tol, max_iter, max_halvings, ptol, 
         # (integrating the projected velocities themselves stalls short of it).
         for tau in range(1, t_steps):
             g = ut[tau]
-            g[:, :] = vel[tau + 1]
+            _copy2(g, vel[tau + 1])
             sphere_transport_inplace(path[tau + 1], path[tau], g)
             for i in range(n):
                 g[i, 0] = vel[tau, i, 0] - g[i, 0]
@@ -509,16 +532,16 @@ def straighten(path, wt, wi, step, momentum, tol, max_iter, max_halvings, ptol, 
                     vv[i, 1] -= ut[tau - 1, i, 1]
                     vv[i, 2] -= ut[tau - 1, i, 2]
                 transport_inplace(path[tau - 1], path[tau], wt, wi, ginvs[tau], vv)
-            u[tau, :, :] = u[tau - 1]
+            _copy2(u[tau], u[tau - 1])
             transport_inplace(path[tau - 1], path[tau], wt, wi, ginvs[tau], u[tau])
             for i in range(n):
                 u[tau, i, 0] += vv[i, 0] * inv_t
                 u[tau, i, 1] += vv[i, 1] * inv_t
                 u[tau, i, 2] += vv[i, 2] * inv_t
         # 3: backward transport of u_T
-        ut[t_steps, :, :] = u[t_steps]
+        _copy2(ut[t_steps], u[t_steps])
         for tau in range(t_steps, 0, -1):
-            ut[tau - 1, :, :] = ut[tau]
+            _copy2(ut[tau - 1], ut[tau])
             transport_inplace(path[tau], path[tau - 1], wt, wi, ginvs[tau - 1], ut[tau - 1])
         # 4: gradient w = u - (tau / T) ut, stored in u (interior only)
         gsum = 0.0
@@ -560,8 +583,8 @@ def straighten(path, wt, wi, step, momentum, tol, max_iter, max_halvings, ptol, 
                     d[tau, i, 0] = -eps * u[tau, i, 0] + beta * mom[tau, i, 0]
                     d[tau, i, 1] = -eps * u[tau, i, 1] + beta * mom[tau, i, 1]
                     d[tau, i, 2] = -eps * u[tau, i, 2] + beta * mom[tau, i, 2]
-            cand[0, :, :] = path[0]
-            cand[t_steps, :, :] = path[t_steps]
+            _copy2(cand[0], path[0])
+            _copy2(cand[t_steps], path[t_steps])
             ok = True
             for tau in range(1, t_steps):
                 sphere_exp_into(path[tau], d[tau], 1.0, cand[tau])
@@ -611,9 +634,9 @@ def straighten(path, wt, wi, step, momentum, tol, max_iter, max_halvings, ptol, 
             has_mom = True
             k_mom += 1
         for tau in range(1, t_steps):
-            path[tau, :, :] = cand[tau]
-        vel[:, :, :] = vel_c
-        sq[:] = sq_c
+            _copy2(path[tau], cand[tau])
+        _copy3(vel, vel_c)
+        _copy1(sq, sq_c)
         energy = e_new
         it += 1
         energy_out[it] = energy
@@ -656,7 +679,7 @@ def geodesic_batch(v0, v1, weights, t_steps, step, momentum, tol, max_iter, max_
         if not init_path and identical(v0[b], v1[b]):
             # d(v, v) = 0 exactly: the constant path
             for tau in range(t_steps + 1):
-                path[tau, :, :] = v0[b]
+                _copy2(path[tau], v0[b])
             energies[b, :] = np.nan
             grads[b, :] = np.nan
             energies[b, 0] = 0.0

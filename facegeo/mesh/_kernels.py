@@ -14,6 +14,22 @@ _jit = nb.njit(cache=True, nogil=True)
 wait_for_compile(__file__)
 
 
+# Copies written as loops (of the first rows of `dst`): numba compiles an array-to-slice
+# assignment (``a[:n] = b``) with an error path that formats both shapes as strings, about
+# 15 s of compile time per array rank.
+@_jit
+def _copy1(dst, src):
+    for i in range(src.shape[0]):
+        dst[i] = src[i]
+
+
+@_jit
+def _copy2(dst, src):
+    for i in range(src.shape[0]):
+        for j in range(src.shape[1]):
+            dst[i, j] = src[i, j]
+
+
 @_jit
 def csr_adjacency(E, n):
     """Symmetric adjacency of unique sorted edges `E` (e, 2), ``E[:, 0] < E[:, 1]``:
@@ -396,9 +412,9 @@ def split_rounds(V, F, twin, flags, use_flags, max_len, max_rounds):
         order = np.argsort(keys)
         mid = np.full(m, -1, dtype=np.int64)      # new vertex on the split edge of t
         Vn = np.empty((n + nsel, 3))
-        Vn[:n] = V
+        _copy2(Vn, V)
         fn = np.empty(n + nsel, dtype=np.bool_)
-        fn[:n] = flags
+        _copy1(fn, flags)
         for r in range(nsel):
             h = cand[order[r]]
             u, v = lo[h], hi[h]
