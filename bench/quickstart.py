@@ -467,6 +467,14 @@ def prepare_revision(rev: str, args, root: Path) -> dict:
     return rec
 
 
+def _file_list(names: list[str], shown: int = 8) -> str:
+    """The first `shown` file names, then how many more (the JSON has them all)."""
+    if not names:
+        return "none"
+    more = len(names) - shown
+    return ", ".join(names[:shown]) + (f" and {more} more" if more > 0 else "")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -595,7 +603,7 @@ def markdown(out: dict) -> str:
                                                 for x in runs])
         if len(revs) > 1:
             row(f"{name} result files differing from the first",
-                ["-"] + [", ".join(x.get("differs_from_first", [])) or "none" for x in runs[1:]])
+                ["-"] + [_file_list(x.get("differs_from_first", [])) for x in runs[1:]])
     lines.append("")
     for name in revs[0]["runs"]:
         lines += [f"Per rule, {name} (jobs; benchmark wall / cpu_time; exact CPU of the jobs):", ""]
