@@ -8,6 +8,7 @@ dataset:
   subjects: 6
   expressions: [neutral, smile, frown, angry, squint, scared]
   seed: 0
+  n_vertices: 10000   # per clean face (the schema default is 20,000)
 
 curves:
   levels: 20

@@ -17,12 +17,12 @@ geodesic:
   max_iter: 40
 
 distance:
-  block_size: 4
+  block_size: 5   # 2 blocks of rows: 3 block jobs, gathered
 
 baseline:
   max_points: 1000
   n_starts: 2
-  block_size: 4
+  block_size: 5
 
 figures:
   path_steps: 3
