@@ -6,9 +6,10 @@ same invocation so that old and new see the same machine):
 
 1. ``git clone`` of this repository into a temporary folder, ``git checkout REV``;
 2. ``python3 -m venv .venv`` and the README's install command ``.venv/bin/pip install -e .``
-   (``--lock``: ``pip install -r requirements.lock`` then ``pip install --no-deps -e .``),
-   timed; ``--venv PATH`` skips both and runs every revision in that venv instead, with the
-   clone first on ``PYTHONPATH``;
+   (``--lock``: ``pip install -r requirements.lock`` then ``pip install --no-deps -e .``;
+   ``--installer uv``: ``pip install uv`` then the same with ``uv pip``, from an empty uv
+   cache), timed; ``--venv PATH`` skips both and runs every revision in that venv instead,
+   with the clone first on ``PYTHONPATH``;
 3. per config (``--configs default smoke``; ``default`` is the Snakefile's own config, any
    other name is ``config/<name>.yaml``), from a clean folder (no ``results/``, ``logs/``,
    ``benchmarks/``, ``.snakemake/``): ``snakemake --cores all [--configfile ...]``, timed. The
@@ -145,21 +146,35 @@ def load() -> list[float]:
 # ---------------------------------------------------------------------------- install
 
 
-def install(clone: Path, python: str, lock: bool, no_cache: bool, logdir: Path) -> dict:
-    """A fresh ``.venv`` in the clone and the README's install command, timed."""
+def install(clone: Path, python: str, lock: bool, no_cache: bool, logdir: Path,
+            installer: str = "pip") -> dict:
+    """A fresh ``.venv`` in the clone and the README's install command, timed.
+
+    ``installer="uv"``: ``pip install uv`` into the venv, then ``uv pip install`` (the same
+    arguments), with an empty uv cache of its own (a new machine's first install).
+    """
     env = dict(os.environ)
     env.pop("PYTHONPATH", None)
     env.pop("VIRTUAL_ENV", None)
     if no_cache:
         env["PIP_NO_CACHE_DIR"] = "1"
-    pip = str(clone / ".venv/bin/pip")
+    pip = [str(clone / ".venv/bin/pip")]
     steps = [[python, "-m", "venv", ".venv"]]
+    prefix = ""
+    if installer == "uv":
+        steps += [pip + ["install", "uv"]]
+        pip = [str(clone / ".venv/bin/uv"), "pip"]
+        env["UV_CACHE_DIR"] = str(logdir / "uv-cache")
+        prefix = "pip install uv && uv "
     if lock and (clone / "requirements.lock").exists():
-        steps += [[pip, "install", "-r", "requirements.lock"], [pip, "install", "--no-deps", "-e", "."]]
-        how = "pip install -r requirements.lock && pip install --no-deps -e ."
+        steps += [pip + ["install", "-r", "requirements.lock"],
+                  pip + ["install", "--no-deps", "-e", "."]]
+        how = f"{prefix}pip install -r requirements.lock && {prefix.split('&& ')[-1]}pip " \
+              "install --no-deps -e ."
     else:
-        steps += [[pip, "install", "-e", "."]]
-        how = "pip install -e ." + (" (no requirements.lock at this revision)" if lock else "")
+        steps += [pip + ["install", "-e", "."]]
+        how = f"{prefix}pip install -e ." + (" (no requirements.lock at this revision)"
+                                              if lock else "")
     result = {"command": how, "wall_s": 0.0, "cpu_s": 0.0, "rc": 0, "pip_cache": not no_cache}
     for k, cmd in enumerate(steps):
         r = timed(cmd, clone, env, logdir / f"install_{k}.log")
@@ -456,9 +471,10 @@ def prepare_revision(rev: str, args, root: Path) -> dict:
         env["PYTHONPATH"] = str(clone)
         rec["install"] = None
     else:
-        log(f"{label}: install ({'lock' if args.lock else 'pip install -e .'})")
+        log(f"{label}: install ({args.installer}{', lock' if args.lock else ''})")
         venv = clone / ".venv"
-        rec["install"] = install(clone, args.python, args.lock, args.no_cache, logdir)
+        rec["install"] = install(clone, args.python, args.lock, args.no_cache, logdir,
+                                 args.installer)
         log(f"{label}: installed in {rec['install']['wall_s']} s")
     env["PATH"] = f"{venv / 'bin'}{os.pathsep}{env.get('PATH', '')}"
     rec["venv"] = str(venv)
@@ -486,6 +502,9 @@ def main(argv=None) -> int:
                          "none: the install only")
     ap.add_argument("--lock", action="store_true",
                     help="install from requirements.lock (then the project with --no-deps)")
+    ap.add_argument("--installer", choices=("pip", "uv"), default="pip",
+                    help="pip (default), or uv: pip install uv, then uv pip install, with an "
+                         "empty uv cache")
     ap.add_argument("--venv", help="run in this existing venv (no install), clone on PYTHONPATH")
     ap.add_argument("--cores", default="all", help="snakemake --cores (default all)")
     ap.add_argument("--python", default="python3", help="interpreter for the venv")
