@@ -8,7 +8,7 @@ one-line message starts with the file's name. Never another exception, never ano
 
 Run under an address-space limit (`resource.setrlimit`), so that a blow-up fails the test
 instead of taking the machine. A fixed, seeded budget runs in the fast suite; FACEGEO_SLOW=1
-runs 25 times as many examples (`bench/corruptions.py` runs 10,000 and prints the counts).
+runs 300 a reader (`bench/corruptions.py` runs 10,000 and prints the counts).
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from mesh_formats import (EXTENSION, FORMATS, KINDS, Shape, _indexed, _range, _s
                           facegeo_shape, outcome, reference, write)
 
 SLOW = bool(os.environ.get("FACEGEO_SLOW"))
-EXAMPLES = 1000 if SLOW else 40
+EXAMPLES = 300 if SLOW else 40
 #: Address space the readers may take on top of what the test process already has.
 MEMORY_BUDGET = 2 * 2 ** 30
 

@@ -66,13 +66,22 @@ def test_folder_dataset_dryrun(tmp_path):
     assert r.returncode != 0 and "missing.csv" in r.stdout + r.stderr
 
 
-@SLOW
-def test_smoke_workflow(tmp_path):
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory):
+    """The smoke config run once by .ci/smoke (its checks included): the folder it ran in.
+    Shared by the tests that need a finished smoke run."""
+    out = tmp_path_factory.mktemp("smoke")
     env = dict(os.environ, PYTHON=sys.executable)
-    r = subprocess.run(["bash", str(ROOT / ".ci" / "smoke"), str(tmp_path)], capture_output=True,
+    r = subprocess.run(["bash", str(ROOT / ".ci" / "smoke"), str(out)], capture_output=True,
                        text=True, timeout=900, env=env)
     assert r.returncode == 0, r.stdout + r.stderr
     assert "smoke: OK" in r.stdout
+    return out
+
+
+@SLOW
+def test_smoke_workflow(smoke_run):
+    tmp_path = smoke_run
     # the run's report, as a reader opens it: in headless Chromium (skipped without one)
     from facegeo.viz import browser
 
@@ -196,17 +205,17 @@ def test_sweep_dryrun_and_invalid_combination(tmp_path):
 
 
 @SLOW
-def test_same_config_twice_gives_identical_distances(tmp_path):
+def test_same_config_twice_gives_identical_distances(smoke_run, tmp_path):
+    """A second run of the smoke config, in another folder, up to its distance and baseline
+    stores: the same matrices as the full smoke run's."""
     from facegeo.io.store import read_matrices
 
-    stores = []
-    for run in ("a", "b"):
-        r = snakemake(tmp_path / run, "results/distances.zarr", "results/baseline.zarr",
-                      "--cores", "2", "--configfile", str(ROOT / "config" / "smoke.yaml"),
-                      timeout=900)
-        assert r.returncode == 0, r.stdout + r.stderr
-        stores.append({name: read_matrices(tmp_path / run / "results" / name)[0]
-                       for name in ("distances.zarr", "baseline.zarr")})
+    r = snakemake(tmp_path, "results/distances.zarr", "results/baseline.zarr",
+                  "--cores", "2", "--configfile", str(ROOT / "config" / "smoke.yaml"),
+                  timeout=900)
+    assert r.returncode == 0, r.stdout + r.stderr
+    stores = [{name: read_matrices(run / "results" / name)[0]
+               for name in ("distances.zarr", "baseline.zarr")} for run in (smoke_run, tmp_path)]
     for name in stores[0]:
         for key, value in stores[0][name].items():
             assert np.array_equal(value, stores[1][name][key]), f"{name}/{key} differs"

@@ -12,4 +12,6 @@ jobs: 2
 local-cores: 1
 latency-wait: 10
 max-status-checks-per-second: 5
+# a local "cluster" answers at once: poll every second, not Snakemake's default 10 s
+seconds-between-status-checks: 1
 rerun-incomplete: true
