@@ -86,6 +86,11 @@ class BaselineError(FacegeoError):
     """The rigid-alignment baseline distance cannot be computed (empty mesh, bad parameters)."""
 
 
+class RegistrationError(BaselineError):
+    """A scan cannot be registered to the baseline's reference surface (too little of the
+    reference's face region covered after registration, or too few vertices)."""
+
+
 class ReportError(FacegeoError):
     """A figure or report cannot be written from the given inputs."""
 

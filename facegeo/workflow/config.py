@@ -233,6 +233,19 @@ STAGE_KEYS = {
 STAGE_KEYS["curves"] = STAGE_KEYS["frames"] + (("curves", None),)
 STAGE_KEYS["icp"] = STAGE_KEYS["frames"] + (("baseline", None),)
 
+#: Keys of the ``baseline`` section that only the registered mode reads.
+REGISTERED_KEYS = ("mode", "registered")
+
+
+def baseline_options(config: dict) -> dict:
+    """The ``baseline`` section as the chosen mode reads it: in mode ``pairwise`` without
+    `REGISTERED_KEYS` (so a pairwise run records, and a sweep's ICP folder depends on,
+    exactly the pairwise keys), in mode ``registered`` the whole section."""
+    section = _copy(config.get("baseline") or {})
+    if section.get("mode", "pairwise") == "pairwise":
+        return {k: v for k, v in section.items() if k not in REGISTERED_KEYS}
+    return section
+
 #: Where the stages of a plain run (no sweep) write: the one layout of the README.
 PLAIN_ROOT = "results"
 #: Where a sweep's shared stages write: ``<SWEEP_STAGES>/<stage>-<hash>``.
@@ -242,12 +255,15 @@ UNSWEPT = ("dataset__kind", "metric__train")
 
 
 def stage_values(config: dict, stage: str) -> dict:
-    """The config values the stage depends on (`STAGE_KEYS`), nested like the config."""
+    """The config values the stage depends on (`STAGE_KEYS`), nested like the config; of
+    ``baseline``, the keys its mode reads (`baseline_options`)."""
     out: dict = {}
     for section, key in STAGE_KEYS[stage]:
         if section not in config:
             continue
-        if key is None:
+        if section == "baseline" and key is None:
+            out[section] = baseline_options(config)
+        elif key is None:
             out[section] = _copy(config[section])
         elif isinstance(config[section], dict) and key in config[section]:
             out.setdefault(section, {})[key] = _copy(config[section][key])

@@ -315,11 +315,26 @@ properties:
       exp_steps: {type: integer, minimum: 1, maximum: 10000, default: 20}
 
   baseline:
-    description: Rigid ICP + symmetric closest-point distance (facegeo.eval.icp.BaselineParams).
+    description: >
+      The rigid baseline (the `icp` method): rigid ICP + symmetric closest-point distance of
+      every pair (facegeo.eval.icp.BaselineParams), or every scan registered once to a
+      reference surface and compared by depth grids (facegeo.eval.registered).
     type: object
     additionalProperties: false
     default: {}
     properties:
+      mode:
+        description: >
+          pairwise: ICP of every pair of scans, then their symmetric mean closest-point
+          distance (n (n - 1) / 2 registrations, in blocks of block_size). registered: every
+          scan registered once by ICP to one reference surface (see registered), sampled as a
+          depth grid in the canonical frame, and every pair compared by the RMS depth
+          difference over the cells valid in both, as matrix products (n registrations, one
+          job per scans_per_job scans, and one job for all pairs). The ICP keys below apply
+          to both; block_size to pairwise only.
+        type: string
+        enum: [pairwise, registered]
+        default: pairwise
       init:
         description: >
           Coarse initialisation. canonical: align the scans in their canonical frames
@@ -362,6 +377,71 @@ properties:
         minimum: 1
         maximum: 100000
         default: 20
+      registered:
+        description: >
+          The reference and the depth grid of mode registered
+          (facegeo.eval.registered.RegisteredParams); unused in mode pairwise.
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          reference:
+            description: >
+              The reference surface, in the canonical frame. null: the mean shape of the data
+              set (the mean depth grid of up to reference_scans scans, refined by iterations
+              rounds of registering them to the mean); a scan id: that scan's depth grid (it
+              must have a canonical frame).
+            type: [string, "null"]
+            minLength: 1
+            maxLength: 100
+            default: null
+          reference_scans:
+            description: At most this many scans (evenly spaced by scan id) make the mean shape.
+            type: integer
+            minimum: 1
+            maximum: 100000
+            default: 200
+          iterations:
+            description: Rounds of registering the reference scans to the mean and averaging again.
+            type: integer
+            minimum: 0
+            maximum: 20
+            default: 2
+          spacing:
+            description: Depth-grid spacing, mm.
+            type: number
+            exclusiveMinimum: 0
+            maximum: 50
+            default: 2.0
+          radius:
+            description: The grid covers the disk of this radius around the nose tip, mm.
+            type: number
+            exclusiveMinimum: 0
+            maximum: 500
+            default: 90.0
+          support:
+            description: >
+              A cell is in the mean's face region when at least this fraction of the
+              reference scans have surface there.
+            type: number
+            exclusiveMinimum: 0
+            maximum: 1
+            default: 0.5
+          min_coverage:
+            description: >
+              A registered scan must have surface on more than this fraction of the face
+              region, else the run stops naming it (above 0.5, so that every two scans share
+              cells).
+            type: number
+            exclusiveMinimum: 0.5
+            maximum: 1
+            default: 0.6
+          margin:
+            description: ICP aligns the scan's vertices within radius + margin of the nose tip's axis, mm.
+            type: number
+            minimum: 0
+            maximum: 500
+            default: 10.0
 
   recognition:
     description: Recognition protocols (facegeo.eval.recognition).

@@ -5,6 +5,11 @@
 # and ICP starts from the identity; with pca they read the pre-processed meshes in their own
 # poses. In a sweep the blocks are shared by every combination with the same frames and
 # baseline keys.
+#
+# With baseline.mode registered (facegeo.eval.registered) the gather reads one block of all
+# pairs instead: baseline_reference builds the reference surface from every canonical mesh,
+# baseline_register registers each frames batch's scans to it once (depth grids), and
+# baseline_pairs compares every pair of depth grids by matrix products.
 
 
 rule baseline_block:
@@ -21,7 +26,7 @@ rule baseline_block:
         rows=params_icp_rows,
         cols=params_icp_cols,
         meshes=params_icp_meshes,
-        options=stage_param("icp", "baseline"),
+        options=params_baseline_options,
     script:
         "../scripts/baseline_block.py"
 
@@ -39,6 +44,57 @@ rule baseline_gather:
     benchmark:
         "benchmarks/{rr}/baseline_gather.tsv"
     params:
-        options=stage_param("run", "baseline"),
+        options=params_run_baseline_options,
     script:
         "../scripts/gather_matrix.py"
+
+
+rule baseline_reference:
+    input:
+        batches=input_frame_batches,
+        scans=scans_path,
+    output:
+        reference="{ir}/baseline/registered/reference.npz",
+    log:
+        "logs/{ir}/baseline/reference.log",
+    benchmark:
+        "benchmarks/{ir}/baseline/reference.tsv"
+    threads: 1
+    params:
+        meshes=params_reference_meshes,
+        options=params_baseline_options,
+    script:
+        "../scripts/baseline_reference.py"
+
+
+rule baseline_register:
+    input:
+        frames=input_register_batch,
+        reference="{ir}/baseline/registered/reference.npz",
+    output:
+        batch="{ir}/baseline/registered/batches/{batch}.npz",
+    log:
+        "logs/{ir}/baseline/register/{batch}.log",
+    benchmark:
+        "benchmarks/{ir}/baseline/register/{batch}.tsv"
+    threads: 1
+    params:
+        meshes=params_register_meshes,
+        options=params_baseline_options,
+    script:
+        "../scripts/baseline_register.py"
+
+
+rule baseline_pairs:
+    input:
+        batches=input_register_batches,
+        reference="{ir}/baseline/registered/reference.npz",
+    output:
+        block="{ir}/baseline/registered/pairs.npz",
+    log:
+        "logs/{ir}/baseline/pairs.log",
+    benchmark:
+        "benchmarks/{ir}/baseline/pairs.tsv"
+    threads: 1
+    script:
+        "../scripts/baseline_pairs.py"

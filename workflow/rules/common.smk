@@ -361,12 +361,67 @@ def params_icp_meshes(wildcards):
 
 
 def input_icp_blocks(wildcards):
+    """The blocks the baseline matrix is gathered from: the ICP blocks (mode pairwise), or
+    the one block of all registered pairs (mode registered)."""
     root = icp_root(wildcards)
+    if ICP[root]["baseline"]["mode"] == "registered":
+        return [f"{root}/baseline/registered/pairs.npz"]
     size = ICP[root]["baseline"]["block_size"]
     return [
         f"{root}/baseline/blocks/{r}_{c}.npz"
         for r, c in fgbatch.blocks(len(scans(wildcards)), size)
     ]
+
+
+def params_baseline_options(wildcards):
+    """The baseline section as its mode reads it (facegeo.workflow.config.baseline_options)."""
+    return fgconfig.baseline_options(ICP[wildcards.ir])
+
+
+def params_run_baseline_options(wildcards):
+    return fgconfig.baseline_options(run_config(wildcards))
+
+
+# Mode registered: one reference from every scan's canonical mesh, a registration job per
+# frames batch, one job for all pairs.
+
+
+def params_reference_meshes(wildcards):
+    """Every scan's canonical mesh (the reference is built in the canonical frame)."""
+    root = frames_root(wildcards)
+    return {
+        s: fgbatch.frame_paths(root, s)["canonical_mesh"] for s in scan_ids(wildcards)
+    }
+
+
+def input_register_batch(wildcards):
+    return f"{frames_root(wildcards)}/batches/frames/{wildcards.batch}.csv"
+
+
+def params_register_meshes(wildcards):
+    """The batch's meshes: canonical (baseline.init canonical) or pre-processed."""
+    key = (
+        "canonical_mesh"
+        if ICP[wildcards.ir]["baseline"]["init"] == "canonical"
+        else "preprocessed_mesh"
+    )
+    root = frames_root(wildcards)
+    return {s: fgbatch.frame_paths(root, s)[key] for s in batch_ids(wildcards)}
+
+
+def input_register_batches(wildcards):
+    return [
+        f"{wildcards.ir}/baseline/registered/batches/{b}.npz"
+        for b in range(len(scan_batches(wildcards)))
+    ]
+
+
+def input_train_reference(wildcards):
+    """The registered baseline's reference, for the training pairs (mode registered)."""
+    root = icp_root(wildcards)
+    if ICP[root]["baseline"]["mode"] == "registered":
+        return {"reference": f"{root}/baseline/registered/reference.npz"}
+    return {}
 
 
 # ---------------------------------------------------------------------------- inputs

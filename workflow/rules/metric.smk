@@ -6,7 +6,9 @@
 #   metric_train_icp    ICP baseline on every training genuine pair and a random subsample of
 #                       the impostor pairs within the cross-validation folds: the mean and
 #                       spread that z-normalise the ICP score, and the pairs the fusion
-#                       weights are fitted on
+#                       weights are fitted on (baseline.mode registered: the training scans
+#                       registered to the evaluated set's reference, their depth grids
+#                       compared)
 #   metric_fit          the weights (facegeo.eval.metric_learning.fit_metric) -> results/metric/fitted.json
 #   distance_block_fitted / distance_gather_fitted
 #                       distances under the fitted metric -> results/distances_fitted.zarr
@@ -69,6 +71,7 @@ if ANY_TRAIN is not None:
 
     rule metric_train_icp:
         input:
+            unpack(input_train_reference),
             meshes="{rr}/metric/train/canonical",
             summary="{rr}/metric/train/summary.json",
         output:
@@ -80,7 +83,7 @@ if ANY_TRAIN is not None:
         priority: PRIORITY["metric_train_icp"]
         threads: 1
         params:
-            options=stage_param("run", "baseline"),
+            options=params_run_baseline_options,
             pairs=stage_param("run", "metric", "icp_pairs"),
             seed=stage_param("run", "metric", "seed"),
             folds=stage_param("run", "metric", "folds"),
