@@ -1,5 +1,6 @@
-"""Test helpers shared by the test modules (one home): meshes (`grid_mesh`, `sphere_cap`)
-and their analytic distances (`sphere_distance`), curve stacks and faces (`face_curves`,
+"""Test helpers shared by the test modules (one home): meshes (`grid_mesh`, `sphere_cap`,
+the face-sized height field `face_like` and its rigid motions `moved`) and their analytic
+distances (`sphere_distance`), curve stacks and faces (`face_curves`,
 `synthetic_face`), scan tables (`scan_table`), scans back in the generator frame (`unposed`,
 `symmetric_distance`), and files written independently of the readers under test
 (`write_vtk`, range images: `hemisphere_grid`, `write_abs`, `write_bnt`)."""
@@ -68,6 +69,32 @@ def grid_mesh(xs, ys, z=None, hole=None, jitter: float = 0.0, seed: int = 0
     c, d = idx[1:, 1:][cells], idx[:-1, 1:][cells]
     F = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)]).astype(np.int64)
     return V, F
+
+
+def face_like(nose=25.0, cheek=8.0, nx=36, ny=44, seed=0, jitter=0.0):
+    """A face-sized height field (mm): an off-centre nose ridge, brow, chin, asymmetric bump."""
+    v, t = grid_mesh(np.linspace(-70, 70, nx), np.linspace(-90, 90, ny))
+    rng = np.random.default_rng(seed)
+    x = v[:, 0] + jitter * rng.uniform(-1, 1, len(v))
+    y = v[:, 1] + jitter * rng.uniform(-1, 1, len(v))
+    z = (nose * np.exp(-(x ** 2 / 150 + (y + 5) ** 2 / 900))
+         + 10 * np.exp(-((y - 45) ** 2) / 200)                       # brow
+         + cheek * np.exp(-((x - 35) ** 2 + (y + 20) ** 2) / 400)    # one cheek only
+         - 0.004 * x ** 2 - 0.002 * (y + 10) ** 2)
+    return Mesh(np.stack([x, y, z], axis=1), t, name="face_like")
+
+
+def moved(mesh, seed, angle_deg=30.0, shift=40.0):
+    """`mesh` moved by a random rigid motion (seeded): rotations up to `angle_deg` about
+    each axis, a shift up to `shift` mm along each."""
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(seed)
+    rot = Rotation.from_euler("xyz", rng.uniform(-angle_deg, angle_deg, 3), degrees=True)
+    m = np.eye(4)
+    m[:3, :3] = rot.as_matrix()
+    m[:3, 3] = rng.uniform(-shift, shift, 3)
+    return mesh.transformed(m)
 
 
 #: Radius of `sphere_cap`'s sphere, mm.

@@ -3,35 +3,12 @@ perturbations of a canonical pose), sensitivity to shape, exact symmetry, block 
 
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
 
 from facegeo.eval.icp import (BaselineParams, block_distances, pair_distance, prepare,
                               symmetric_closest_point_distance)
 from facegeo.core.errors import BaselineError
 from facegeo.mesh.base import Mesh
-from helpers import grid_mesh
-
-
-def face_like(nose=25.0, cheek=8.0, nx=36, ny=44, seed=0, jitter=0.0):
-    """A face-sized height field (mm): an off-centre nose ridge, brow, chin, asymmetric bump."""
-    v, t = grid_mesh(np.linspace(-70, 70, nx), np.linspace(-90, 90, ny))
-    rng = np.random.default_rng(seed)
-    x = v[:, 0] + jitter * rng.uniform(-1, 1, len(v))
-    y = v[:, 1] + jitter * rng.uniform(-1, 1, len(v))
-    z = (nose * np.exp(-(x ** 2 / 150 + (y + 5) ** 2 / 900))
-         + 10 * np.exp(-((y - 45) ** 2) / 200)                       # brow
-         + cheek * np.exp(-((x - 35) ** 2 + (y + 20) ** 2) / 400)    # one cheek only
-         - 0.004 * x ** 2 - 0.002 * (y + 10) ** 2)
-    return Mesh(np.stack([x, y, z], axis=1), t, name="face_like")
-
-
-def moved(mesh, seed, angle_deg=30.0, shift=40.0):
-    rng = np.random.default_rng(seed)
-    rot = Rotation.from_euler("xyz", rng.uniform(-angle_deg, angle_deg, 3), degrees=True)
-    m = np.eye(4)
-    m[:3, :3] = rot.as_matrix()
-    m[:3, 3] = rng.uniform(-shift, shift, 3)
-    return mesh.transformed(m)
+from helpers import face_like, moved
 
 
 PARAMS = BaselineParams(init="pca", max_points=1500)

@@ -138,6 +138,25 @@ def test_stage_hash_depends_on_the_stage_keys_only():
     assert fc.stage_hash(cfg, "curves") == fc.stage_hash(icp, "curves")
 
 
+def test_baseline_options_are_those_of_the_mode():
+    cfg = fc.validate(_load("config.yaml"))
+    section = cfg["baseline"]
+    assert section["mode"] == "pairwise" and section["registered"]["reference"] is None
+    pairwise = fc.baseline_options(cfg)
+    assert pairwise == {k: v for k, v in section.items() if k not in ("mode", "registered")}
+    assert "init" in pairwise and "block_size" in pairwise
+    # a pairwise run's ICP folder (and records) do not depend on the registered mode's keys
+    unused = fc.validate(fc.merge(cfg, {"baseline": {"registered": {"radius": 70.0}}}))
+    assert fc.stage_hash(unused, "icp") == fc.stage_hash(cfg, "icp")
+    registered = fc.validate(fc.merge(cfg, {"baseline": {"mode": "registered"}}))
+    assert fc.baseline_options(registered) == registered["baseline"]
+    assert fc.stage_hash(registered, "icp") != fc.stage_hash(cfg, "icp")
+    radius = fc.validate(fc.merge(registered, {"baseline": {"registered": {"radius": 70.0}}}))
+    assert fc.stage_hash(radius, "icp") != fc.stage_hash(registered, "icp")
+    with pytest.raises(ConfigError, match="min_coverage"):
+        fc.validate(fc.merge(cfg, {"baseline": {"registered": {"min_coverage": 0.5}}}))
+
+
 def test_keys_that_choose_the_rules_cannot_be_swept():
     cfg = fc.validate(_load("config.yaml"))
     bad = fc.merge(cfg, {"sweep": {"parameters": {"dataset": {"kind": ["synthetic", "morphable"]}}}})
