@@ -212,6 +212,40 @@ def test_same_config_twice_gives_identical_distances(tmp_path):
             assert np.array_equal(value, stores[1][name][key]), f"{name}/{key} differs"
 
 
+@SLOW
+def test_registered_baseline_mode_runs_as_per_scan_jobs_and_one_pairs_job(tmp_path):
+    import json
+
+    from facegeo.io.store import read_matrices
+    from facegeo.io.tables import read_table
+
+    cfg = tmp_path / "registered.yaml"
+    cfg.write_text((ROOT / "config" / "smoke.yaml").read_text()
+                   + "scans_per_job: 4\n")
+    r = snakemake(tmp_path, "results/recognition/summary.json", "--cores", "2",
+                  "--configfile", str(cfg), "--config", "baseline={'mode': 'registered'}",
+                  timeout=900)
+    assert r.returncode == 0, r.stdout + r.stderr
+    bench = tmp_path / "benchmarks" / "results" / "baseline"
+    # 9 scans at 4 a job: 3 registration jobs, one reference, one job for every pair, no ICP
+    # blocks
+    assert sorted(p.name for p in (bench / "register").iterdir()) == ["0.tsv", "1.tsv", "2.tsv"]
+    assert (bench / "reference.tsv").exists() and (bench / "pairs.tsv").exists()
+    assert not (tmp_path / "results" / "baseline" / "blocks").exists()
+    matrices, scans, attrs = read_matrices(tmp_path / "results" / "baseline.zarr")
+    d = matrices["total"]
+    assert d.shape == (9, 9) and np.array_equal(d, d.T) and (np.diag(d) == 0).all()
+    assert (d[~np.eye(9, dtype=bool)] > 0).all()
+    assert attrs["parameters"]["mode"] == "registered"
+    table = read_table(tmp_path / "results" / "baseline.csv")
+    assert len(table) == 36
+    summary = json.loads((tmp_path / "results" / "recognition" / "summary.json").read_text())
+    assert {"icp", "fusion"} <= set(summary)
+    train = json.loads((tmp_path / "results" / "metric" / "train" /
+                        "icp_impostors.json").read_text())
+    assert train["baseline"]["mode"] == "registered" and train["std"] > 0
+
+
 def mixed_folder_dataset(root):
     """Good scans of two subjects and the one scan of a third, whose id sorts first (the
     figures must pick their scans from a subject with pairs), then one of each kind of
