@@ -10,11 +10,8 @@ mm over the disk of `RegisteredParams.radius` mm around the nose tip, with a val
 registered scans are compared by the RMS difference of their depths over the cells valid in
 both,
 
-.. math::
-
-    d(a, b) = \\sqrt{\\frac{\\sum_c m_a m_b (z_a - z_b)^2}{\\sum_c m_a m_b}}
-            = \\sqrt{\\frac{|a|^2 \\cdot m_b + m_a \\cdot |b|^2 - 2\\,(a m_a) \\cdot (b m_b)}
-                          {m_a \\cdot m_b}},
+``d(a, b) = sqrt(sum_c m_a m_b (z_a - z_b)^2 / sum_c m_a m_b)``
+``= sqrt((|a|^2 . m_b + m_a . |b|^2 - 2 (a m_a) . (b m_b)) / (m_a . m_b))``
 
 (``|a|^2`` the squared depths, masked), so all pairs are three matrix products and a fourth
 for the counts, computed in blocks: O(n) registrations and O(n^2) vector work.
