@@ -220,11 +220,10 @@ def test_registered_baseline_mode_runs_as_per_scan_jobs_and_one_pairs_job(tmp_pa
     from facegeo.io.tables import read_table
 
     cfg = tmp_path / "registered.yaml"
-    cfg.write_text((ROOT / "config" / "smoke.yaml").read_text()
-                   + "scans_per_job: 4\n")
+    cfg.write_text((ROOT / "config" / "smoke.yaml").read_text().replace(
+        "baseline:\n", "baseline:\n  mode: registered\n  registered: {scans_per_job: 4}\n"))
     r = snakemake(tmp_path, "results/recognition/summary.json", "--cores", "2",
-                  "--configfile", str(cfg), "--config", "baseline={'mode': 'registered'}",
-                  timeout=900)
+                  "--configfile", str(cfg), timeout=900)
     assert r.returncode == 0, r.stdout + r.stderr
     bench = tmp_path / "benchmarks" / "results" / "baseline"
     # 9 scans at 4 a job: 3 registration jobs, one reference, one job for every pair, no ICP

@@ -140,10 +140,12 @@ def params_from_options(options: dict) -> tuple[BaselineParams, RegisteredParams
     ----------
     options : dict
         The section: the ICP keys of `BaselineParams`, and ``mode``, ``block_size`` (ignored
-        here) and ``registered`` (the keys of `RegisteredParams`).
+        here) and ``registered`` (the keys of `RegisteredParams`, and ``scans_per_job``,
+        ignored here).
     """
     options = dict(options)
     registered = dict(options.pop("registered", None) or {})
+    registered.pop("scans_per_job", None)  # how the workflow batches the registrations
     for key in ("mode", "block_size"):
         options.pop(key, None)
     return BaselineParams(**options), RegisteredParams(**registered)

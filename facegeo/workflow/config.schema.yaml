@@ -330,7 +330,7 @@ properties:
           scan registered once by ICP to one reference surface (see registered), sampled as a
           depth grid in the canonical frame, and every pair compared by the RMS depth
           difference over the cells valid in both, as matrix products (n registrations, one
-          job per scans_per_job scans, and one job for all pairs). The ICP keys below apply
+          job per registered.scans_per_job scans, and one job for all pairs). The ICP keys below apply
           to both; block_size to pairwise only.
         type: string
         enum: [pairwise, registered]
@@ -436,6 +436,14 @@ properties:
             exclusiveMinimum: 0.5
             maximum: 1
             default: 0.6
+          scans_per_job:
+            description: >
+              Scans per registration job (a registration costs about a tenth of a second of
+              CPU, a job's start-up seconds).
+            type: integer
+            minimum: 1
+            maximum: 100000
+            default: 50
           margin:
             description: ICP aligns the scan's vertices within radius + margin of the nose tip's axis, mm.
             type: number

@@ -7,9 +7,9 @@
 # baseline keys.
 #
 # With baseline.mode registered (facegeo.eval.registered) the gather reads one block of all
-# pairs instead: baseline_reference builds the reference surface from every canonical mesh,
-# baseline_register registers each frames batch's scans to it once (depth grids), and
-# baseline_pairs compares every pair of depth grids by matrix products.
+# pairs instead: baseline_reference builds the reference surface from the canonical meshes,
+# baseline_register registers baseline.registered.scans_per_job scans a job to it once (depth
+# grids), and baseline_pairs compares every pair of depth grids by matrix products.
 
 
 rule baseline_block:
@@ -69,7 +69,7 @@ rule baseline_reference:
 
 rule baseline_register:
     input:
-        frames=input_register_batch,
+        batches=input_frame_batches,
         reference="{ir}/baseline/registered/reference.npz",
     output:
         batch="{ir}/baseline/registered/batches/{batch}.npz",

@@ -382,8 +382,8 @@ def params_run_baseline_options(wildcards):
     return fgconfig.baseline_options(run_config(wildcards))
 
 
-# Mode registered: one reference from every scan's canonical mesh, a registration job per
-# frames batch, one job for all pairs.
+# Mode registered: one reference from the scans' canonical meshes, a registration job per
+# baseline.registered.scans_per_job scans, one job for all pairs.
 
 
 def params_reference_meshes(wildcards):
@@ -394,8 +394,10 @@ def params_reference_meshes(wildcards):
     }
 
 
-def input_register_batch(wildcards):
-    return f"{frames_root(wildcards)}/batches/frames/{wildcards.batch}.csv"
+def register_batches(wildcards):
+    """The registration jobs' scans: baseline.registered.scans_per_job a job."""
+    size = ICP[wildcards.ir]["baseline"]["registered"]["scans_per_job"]
+    return fgbatch.batches(scan_ids(wildcards), size)
 
 
 def params_register_meshes(wildcards):
@@ -406,13 +408,14 @@ def params_register_meshes(wildcards):
         else "preprocessed_mesh"
     )
     root = frames_root(wildcards)
-    return {s: fgbatch.frame_paths(root, s)[key] for s in batch_ids(wildcards)}
+    ids = register_batches(wildcards)[int(wildcards.batch)]
+    return {s: fgbatch.frame_paths(root, s)[key] for s in ids}
 
 
 def input_register_batches(wildcards):
     return [
         f"{wildcards.ir}/baseline/registered/batches/{b}.npz"
-        for b in range(len(scan_batches(wildcards)))
+        for b in range(len(register_batches(wildcards)))
     ]
 
 

@@ -10,7 +10,8 @@ log_to(snakemake)  # noqa: F821
 smk = snakemake  # noqa: F821
 
 from facegeo.core.errors import ConfigError  # noqa: E402
-from facegeo.eval.registered import build_reference, params_from_options  # noqa: E402
+from facegeo.eval.registered import (build_reference, params_from_options,  # noqa: E402
+                                     reference_scans)
 from facegeo.io.meshes import read_mesh  # noqa: E402
 from facegeo.workflow.rejection import read_rejection  # noqa: E402
 
@@ -26,7 +27,9 @@ if params.reference is not None:
                           f"{read_rejection(paths[params.reference])}")
     chosen = [params.reference]
 else:
-    chosen = sorted(s for s, p in paths.items() if read_rejection(p) is None)
+    # the mean is made of at most reference_scans scans: only those are read
+    chosen = reference_scans(sorted(s for s, p in paths.items() if read_rejection(p) is None),
+                             params.reference_scans)
 meshes = {}
 for scan in chosen:
     with step("baseline reference (read mesh)", f"scan {scan}"):

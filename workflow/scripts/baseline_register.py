@@ -1,4 +1,4 @@
-"""baseline_register: one batch of scans registered to the baseline's reference surface, and
+"""baseline_register: one batch (baseline.registered.scans_per_job) of scans registered to the baseline's reference surface, and
 their depth grids (facegeo.eval.registered.register).
 
 The meshes are in their canonical frames or pre-processed poses, as baseline.init asks. A scan
@@ -36,6 +36,6 @@ for k, scan in enumerate(ids):
 save_npz(smk.output.batch, ids=np.array(ids, dtype=str), z=depth, valid=valid,
          transform=transforms, rejected=rejected)
 cov = valid[~rejected].mean(axis=1) if (~rejected).any() else np.zeros(0)
-print(f"batch {smk.wildcards.batch}: {len(ids)} scans ({int(rejected.sum())} rejected) registered "
+print(f"registration batch {smk.wildcards.batch}: {len(ids)} scans ({int(rejected.sum())} rejected) registered "
       f"to the {reference.source} reference, init {icp_params.init}; coverage of its "
       f"{g} cells, min {cov.min() if len(cov) else float('nan'):.3f}")
