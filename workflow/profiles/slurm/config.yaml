@@ -35,5 +35,8 @@ set-resources:
   karcher_distances: {runtime: 120, mem_mb: 4000}
   baseline_block: {runtime: 240, mem_mb: 3000}
   baseline_gather: {runtime: 20, mem_mb: 4000}
+  baseline_reference: {runtime: 60, mem_mb: 4000}  # baseline.mode registered
+  baseline_register: {runtime: 30, mem_mb: 3000}   # baseline.registered.scans_per_job scans
+  baseline_pairs: {runtime: 60, mem_mb: 8000}      # every pair: (n, n) matrices
   recognition: {runtime: 20, mem_mb: 4000}
   report: {runtime: 10, mem_mb: 2000}
