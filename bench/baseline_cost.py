@@ -1,9 +1,11 @@
 """The rigid baseline of one finished workflow run: its mode, its rates and what its jobs cost.
 
 Reads the run's folder (where Snakemake ran: ``results/`` and ``benchmarks/``): the baseline
-options recorded in ``results/baseline.zarr`` (the mode), the ``icp`` and ``fusion`` rates of
-``results/recognition/summary.json`` (rank-1, EER, VR at 0.1% FAR), and the benchmark files
-of the baseline's jobs (Snakemake ``benchmark:`` TSVs: wall seconds and CPU seconds, summed
+store ``results/baseline.zarr`` (its options, so the mode, and its matrix), from which the
+``icp`` method's rates are computed as the recognition rule does (`facegeo.eval.recognition`:
+rank-1 with one neutral gallery scan per subject, EER and VR at 0.1% FAR over all pairs), the
+``fusion`` rates of ``results/recognition/summary.json`` when the run got that far, and the
+benchmark files of the baseline's jobs (Snakemake ``benchmark:`` TSVs: wall seconds and CPU seconds, summed
 per rule):
 
 - mode ``pairwise``: ``baseline_block`` (the ICP blocks);
@@ -14,6 +16,8 @@ per rule):
 Snakemake samples a job's processes every few seconds, so a job of a few seconds is
 undercounted; the sums are of whole jobs, start-up (imports, reading the meshes) included.
 Run it after each run, before the next one in the same folder replaces what they share.
+
+It takes a run up to ``results/baseline.zarr`` (``snakemake results/baseline.zarr ...``).
 
     python bench/baseline_cost.py RUN [--markdown]
 """
@@ -26,6 +30,7 @@ import sys
 from pathlib import Path
 
 from _markdown import provenance, table
+from facegeo.eval.recognition import identification, verification
 from facegeo.io.store import read_matrices
 from facegeo.viz.report import read_benchmarks
 
@@ -50,9 +55,10 @@ def main(argv=None) -> int:
                     "core count")
     args = ap.parse_args(argv)
     results = args.run / "results"
-    _, scans, attrs = read_matrices(results / "baseline.zarr")
+    matrices, scans, attrs = read_matrices(results / "baseline.zarr")
     mode = attrs["parameters"].get("mode", "pairwise")
-    summary = json.loads((results / "recognition" / "summary.json").read_text())
+    summary_path = results / "recognition" / "summary.json"
+    summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
     bench = read_benchmarks(args.run / "benchmarks", PATTERNS, root=args.run)
     if bench is None:
         raise SystemExit(f"{args.run / 'benchmarks'}: no benchmark files")
@@ -60,11 +66,14 @@ def main(argv=None) -> int:
         print(provenance() + "\n")
     n = len(scans)
     print(f"Baseline mode {mode}: {n} accepted scans, {n * (n - 1) // 2:,} pairs\n")
-    rows = []
+    ident = identification(matrices["total"], scans)
+    ver = verification(matrices["total"], scans, 0.001)
+    rows = [["icp (from baseline.zarr)", f"{ident['rank1']:.3f}", f"{ver['eer']:.4f}",
+             f"{ver['vr_at_far']:.3f}"]]
     for method in ("icp", "fusion"):
         if method in summary:
             r = summary[method]
-            rows.append([method, f"{r['rank1']:.3f}", f"{r['eer']:.4f}",
+            rows.append([f"{method} (summary.json)", f"{r['rank1']:.3f}", f"{r['eer']:.4f}",
                          f"{r['vr_at_far_0.001']:.3f}"])
     print(table(["method", "rank-1", "EER", "VR at 0.1% FAR"], rows))
     print()
