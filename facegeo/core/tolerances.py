@@ -139,3 +139,8 @@ ELASTIC_KARCHER_TOL = 1e-6
 #: A curve whose length is below this times its largest absolute coordinate (or 1) is
 #: degenerate: its SRVF cannot be scaled to unit norm.
 ELASTIC_MIN_LENGTH_REL = 1e-12
+
+#: Lower bounds of d_H (facegeo.geometry.bounds) are scaled by 1 - BOUND_RTOL, so that rounding
+#: (theirs, and that of the exact distance) cannot lift a bound above the distance the code
+#: computes where the two are equal in exact arithmetic (the shifted circle).
+BOUND_RTOL = 1e-10

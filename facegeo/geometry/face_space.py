@@ -52,6 +52,7 @@ __all__ = [
     "FaceMetric",
     "FaceDistance",
     "FaceGeodesic",
+    "PairDistances",
     "PairwiseDistances",
     "check_compatible",
     "deformation_field",
@@ -60,6 +61,7 @@ __all__ = [
     "face_mesh",
     "geodesic",
     "level_step",
+    "pair_distances",
     "pairwise_distances",
     "resolve_metric",
     "surfaces_along",
@@ -391,6 +393,140 @@ def distance(a: Face, b: Face, weights=DEFAULT_WEIGHTS, *, params=None, T=None, 
                         int(mask.sum()))
 
 
+def _pair_values(faces: Sequence[Face], pa: np.ndarray, pb: np.ndarray, metric: FaceMetric,
+                 p: GeodesicParams, chunk: int, workers: int, show_progress: bool | None):
+    """``d_H`` and its parts of the face pairs ``(pa[q], pb[q])`` (P,) each, and the levels
+    valid in both (P, K) bool: every curve pair goes to the batched curve geodesic, in chunks
+    of `chunk` curve pairs (threads with ``workers > 1``). Pairs stop individually, so a
+    pair's numbers do not depend on which other pairs share its call."""
+    vel = np.stack([f.velocity for f in faces])           # (F, K, N, 3)
+    start = np.stack([f.start for f in faces])            # (F, K, 3)
+    length = np.stack([f.length for f in faces])          # (F, K)
+    valid = np.stack([np.asarray(f.valid, dtype=bool) for f in faces])   # (F, K)
+    k_levels = vel.shape[1]
+    common = valid[pa] & valid[pb]                                   # (P, K)
+    if len(pa) and not common.any(axis=1).all():
+        q = int(np.flatnonzero(~common.any(axis=1))[0])
+        raise GeometryError(f"{_face_name(faces[pa[q]], int(pa[q]))} and "
+                            f"{_face_name(faces[pb[q]], int(pb[q]))} have no level valid in both")
+    need = common & (metric.level[1] > 0)[None, :]                   # d_C used
+    pair_i, flat_k = np.nonzero(need)
+    flat_a = pa[pair_i]
+    flat_b = pb[pair_i]
+    total_pairs = len(flat_a)
+    bounds = [(s, min(s + int(chunk), total_pairs)) for s in range(0, total_pairs, int(chunk))]
+    arc = metric.arc
+
+    def run(bound):
+        s, e = bound
+        return cs.distance(vel[flat_a[s:e], flat_k[s:e]], vel[flat_b[s:e], flat_k[s:e]],
+                           params=p, w=None if arc is None else arc[flat_k[s:e]])
+
+    out = np.empty(total_pairs)
+    if workers == 1 or len(bounds) <= 1:
+        for bound in progress(bounds, desc="curve geodesics", enabled=show_progress):
+            out[bound[0]:bound[1]] = run(bound)
+    else:
+        with ThreadPoolExecutor(max_workers=int(workers)) as pool:
+            for bound, res in zip(bounds, progress(pool.map(run, bounds), desc="curve geodesics",
+                                                   total=len(bounds), enabled=show_progress)):
+                out[bound[0]:bound[1]] = res
+    dc = np.full((len(pa), k_levels), np.nan)
+    dc[pair_i, flat_k] = out
+
+    dl = level_step(faces[0])
+    tot_u, s_u, v_u, l_u = _combine(
+        dl, np.sum((start[pa] - start[pb]) ** 2, axis=-1), dc ** 2,
+        (length[pa] - length[pb]) ** 2, metric, common)
+    return tot_u, s_u, v_u, l_u, common
+
+
+def _check_faces(faces: Sequence[Face], where: str) -> list[Face]:
+    faces = list(faces)
+    if not faces:
+        raise GeometryError(f"{where}: no faces")
+    for i, f in enumerate(faces[1:], start=1):
+        check_compatible(faces[0], f, _face_name(faces[0], 0), _face_name(f, i))
+    return faces
+
+
+@dataclass(frozen=True)
+class PairDistances:
+    """``d_H`` of a list of face pairs: entry ``q`` is ``d_H(faces[pairs[q, 0]],
+    faces[pairs[q, 1]])``; the three parts as in `FaceDistance`.
+
+    Attributes
+    ----------
+    pairs : (P, 2) int
+        Indices into the list of faces.
+    total, start, velocity, length : (P,) float
+    levels_used : (P,) int
+        Levels valid in both faces of each pair.
+    metric : FaceMetric
+    params : GeodesicParams
+    """
+
+    pairs: np.ndarray
+    total: np.ndarray
+    start: np.ndarray
+    velocity: np.ndarray
+    length: np.ndarray
+    levels_used: np.ndarray
+    metric: FaceMetric
+    params: GeodesicParams
+
+
+def pair_distances(faces: Sequence[Face], pairs, weights=DEFAULT_WEIGHTS, *, params=None,
+                   T=None, tol=None, max_iter=None, chunk: int = 4096, workers: int = 1,
+                   show_progress: bool | None = None) -> PairDistances:
+    """Distances in H between the listed pairs of `faces`.
+
+    The same computation as `pairwise_distances` (one batched curve geodesic per curve pair,
+    each pair stopping on its own), so a pair's numbers are the very ones `pairwise_distances`
+    gives it, bit for bit, whatever other pairs are listed with it. A pair ``(i, i)`` is 0.
+
+    Parameters
+    ----------
+    faces : sequence of Face
+        All with the same levels, ``K`` and ``N``.
+    pairs : (P, 2) int
+        Index pairs into `faces`.
+    weights, params, T, tol, max_iter, chunk, workers, show_progress
+        As in `pairwise_distances`.
+
+    Returns
+    -------
+    PairDistances
+    """
+    faces = _check_faces(faces, "pair_distances")
+    metric = resolve_metric(weights, faces[0].n_levels, faces[0].n_samples)
+    pairs = np.asarray(pairs, dtype=np.int64)
+    if pairs.size == 0:
+        pairs = pairs.reshape(0, 2)
+    if pairs.ndim != 2 or pairs.shape[1] != 2:
+        raise GeometryError(f"pair_distances: pairs must have shape (P, 2), got {pairs.shape}")
+    n_faces = len(faces)
+    if pairs.size and (pairs.min() < 0 or pairs.max() >= n_faces):
+        raise GeometryError(f"pair_distances: pairs must index the {n_faces} faces")
+    p = resolve_params(params, GeodesicParams().tol, T=T, tol=tol, max_iter=max_iter)
+    if int(chunk) < 1 or int(workers) < 1:
+        raise GeometryError("pair_distances: chunk and workers must be >= 1")
+    lo = np.minimum(pairs[:, 0], pairs[:, 1])
+    hi = np.maximum(pairs[:, 0], pairs[:, 1])
+    off = lo != hi
+    keys, inverse = np.unique(lo[off] * n_faces + hi[off], return_inverse=True)
+    pa, pb = keys // n_faces, keys % n_faces
+    vals = _pair_values(faces, pa, pb, metric, p, chunk, workers, show_progress)
+    out = []
+    for v in vals[:4]:
+        full = np.zeros(len(pairs))
+        full[off] = v[inverse.ravel()]
+        out.append(full)
+    valid = np.stack([np.asarray(f.valid, dtype=bool) for f in faces])
+    used = (valid[pairs[:, 0]] & valid[pairs[:, 1]]).sum(axis=-1).astype(np.int64)
+    return PairDistances(pairs, *out, used, metric, p)
+
+
 @dataclass(frozen=True)
 class PairwiseDistances:
     """A block of the distance matrix: entry ``[r, c]`` is ``d_H(faces[rows[r]],
@@ -454,11 +590,7 @@ def pairwise_distances(faces: Sequence[Face], rows=None, cols=None, weights=DEFA
     -------
     PairwiseDistances
     """
-    faces = list(faces)
-    if not faces:
-        raise GeometryError("pairwise_distances: no faces")
-    for i, f in enumerate(faces[1:], start=1):
-        check_compatible(faces[0], f, _face_name(faces[0], 0), _face_name(f, i))
+    faces = _check_faces(faces, "pairwise_distances")
     metric = resolve_metric(weights, faces[0].n_levels, faces[0].n_samples)
     w = metric.weights
     n_faces = len(faces)
@@ -479,45 +611,9 @@ def pairwise_distances(faces: Sequence[Face], rows=None, cols=None, weights=DEFA
     keys = np.unique(lo[off] * n_faces + hi[off])
     pa, pb = keys // n_faces, keys % n_faces
 
-    vel = np.stack([f.velocity for f in faces])           # (F, K, N, 3)
-    start = np.stack([f.start for f in faces])            # (F, K, 3)
-    length = np.stack([f.length for f in faces])          # (F, K)
+    tot_u, s_u, v_u, l_u, _ = _pair_values(faces, pa, pb, metric, p, chunk, workers,
+                                           show_progress)
     valid = np.stack([np.asarray(f.valid, dtype=bool) for f in faces])   # (F, K)
-    k_levels = vel.shape[1]
-    common = valid[pa] & valid[pb]                                   # (P, K)
-    if len(keys) and not common.any(axis=1).all():
-        q = int(np.flatnonzero(~common.any(axis=1))[0])
-        raise GeometryError(f"{_face_name(faces[pa[q]], int(pa[q]))} and "
-                            f"{_face_name(faces[pb[q]], int(pb[q]))} have no level valid in both")
-    need = common & (metric.level[1] > 0)[None, :]                   # d_C used
-    pair_i, flat_k = np.nonzero(need)
-    flat_a = pa[pair_i]
-    flat_b = pb[pair_i]
-    total_pairs = len(flat_a)
-    bounds = [(s, min(s + int(chunk), total_pairs)) for s in range(0, total_pairs, int(chunk))]
-    arc = metric.arc
-
-    def run(bound):
-        s, e = bound
-        return cs.distance(vel[flat_a[s:e], flat_k[s:e]], vel[flat_b[s:e], flat_k[s:e]],
-                           params=p, w=None if arc is None else arc[flat_k[s:e]])
-
-    out = np.empty(total_pairs)
-    if workers == 1 or len(bounds) <= 1:
-        for bound in progress(bounds, desc="curve geodesics", enabled=show_progress):
-            out[bound[0]:bound[1]] = run(bound)
-    else:
-        with ThreadPoolExecutor(max_workers=int(workers)) as pool:
-            for bound, res in zip(bounds, progress(pool.map(run, bounds), desc="curve geodesics",
-                                                   total=len(bounds), enabled=show_progress)):
-                out[bound[0]:bound[1]] = res
-    dc = np.full((len(keys), k_levels), np.nan)
-    dc[pair_i, flat_k] = out
-
-    dl = level_step(faces[0])
-    tot_u, s_u, v_u, l_u = _combine(
-        dl, np.sum((start[pa] - start[pb]) ** 2, axis=-1), dc ** 2,
-        (length[pa] - length[pb]) ** 2, metric, common)
     result = {name: np.zeros((len(rows), len(cols))) for name in ("total", "start", "velocity",
                                                                   "length")}
     if len(keys):
