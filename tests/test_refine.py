@@ -1,0 +1,170 @@
+"""Tests of facegeo.eval.refine: refining a matrix of lower bounds where recognition decides."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from facegeo.core.errors import RecognitionError
+from facegeo.eval import recognition as rec
+from facegeo.eval.refine import operating_brackets, refine_distances
+from helpers import scan_table
+
+EXPRESSIONS = ["neutral", "smile", "frown", "angry", "squint"]
+
+
+def grid(subjects, expressions):
+    """A scan table with every subject in every expression."""
+    return scan_table([s for s in subjects for _ in expressions],
+                      [e for _ in subjects for e in expressions])
+
+
+def synthetic_matrix(n_subjects=14, seed=0, spread=0.35):
+    """Exact distances with overlapping genuine and impostor distributions (EER ~ 10-20%)."""
+    rng = np.random.default_rng(seed)
+    scans = grid([f"s{i:02d}" for i in range(n_subjects)], EXPRESSIONS)
+    n = len(scans)
+    sub = scans["subject"].to_numpy()
+    same = sub[:, None] == sub[None, :]
+    e = np.where(same, 1.0, 1.6) * np.exp(spread * rng.normal(size=(n, n)))
+    e = np.triu(e, 1)
+    e = e + e.T
+    return e, scans
+
+
+def lookup(e, calls=None):
+    def exact(pairs):
+        if calls is not None:
+            calls.append(len(pairs))
+        return e[pairs[:, 0], pairs[:, 1]]
+    return exact
+
+
+def loosen(e, low, high, seed=1):
+    """bound = exact / ratio, ratio uniform in [low, high], symmetric."""
+    rng = np.random.default_rng(seed)
+    r = rng.uniform(low, high, size=e.shape)
+    r = np.triu(r, 1)
+    r = r + r.T + np.eye(len(e))
+    return e / r
+
+
+def same_report(a, b, scans, far_target, all_scans=None):
+    """Every number recognition reports from a distance matrix, for two matrices."""
+    out = []
+    for d in (a, b):
+        summary, cmc, roc, ranks = rec.evaluate(d, scans, "neutral", far_target)
+        extra = rec.rates_with_rejections(summary, ranks, all_scans if all_scans is not None
+                                          else scans, scans["scan_id"], "neutral", roc,
+                                          far_target)
+        out.append((summary, cmc, ranks, extra))
+    (s1, c1, r1, x1), (s2, c2, r2, x2) = out
+    assert s1 == s2
+    pd.testing.assert_frame_equal(c1, c2)
+    pd.testing.assert_frame_equal(r1, r2)
+    assert x1 == x2
+    return s1
+
+
+@pytest.mark.parametrize("far_target", [0.001, 0.02])
+def test_refined_matrix_reports_what_the_exact_matrix_reports(far_target):
+    e, scans = synthetic_matrix()
+    bound = loosen(e, 1.0, 1.003)
+    calls = []
+    res = refine_distances(bound, lookup(e, calls), scans, far_target=far_target)
+    summary = same_report(e, res.distances, scans, far_target)
+    assert 0.05 < summary["eer"] < 0.4 and summary["rank1"] < 1.0     # not a trivial case
+    counts = res.counts()
+    assert counts["refined"] == sum(calls) < 0.5 * counts["pairs"]
+    assert counts["identification"] > 0 and counts["verification"] > 0
+    # exact where refined, the bound elsewhere
+    np.testing.assert_array_equal(res.distances[res.refined], e[res.refined])
+    off = ~res.refined & ~np.eye(len(e), dtype=bool)
+    np.testing.assert_array_equal(res.distances[off], bound[off])
+    assert (res.distances[off] != e[off]).all()
+    assert 1.0 < res.ratio <= 1.003 and res.band_ratio == pytest.approx(res.ratio * 1.01)
+    np.testing.assert_array_equal(res.pairs()[:, 0] < res.pairs()[:, 1], True)
+
+
+def test_the_bound_matrix_alone_reports_something_else():
+    # what the refinement is needed for: the same bounds, unrefined, move the reported rates
+    e, scans = synthetic_matrix()
+    bound = loosen(e, 1.0, 1.003)
+    with pytest.raises(AssertionError):
+        same_report(e, bound, scans, 0.001)
+
+
+def test_rates_with_rejected_scans_are_kept():
+    e, scans = synthetic_matrix(seed=4)
+    extra = grid(["s00", "s01", "zz"], ["sad", "scared"])
+    all_scans = pd.concat([scans, extra], ignore_index=True)
+    sizes = all_scans["subject"].value_counts().to_numpy()
+    g_all = int((sizes * (sizes - 1) // 2).sum())
+    i_all = len(all_scans) * (len(all_scans) - 1) // 2 - g_all
+    bound = loosen(e, 1.0, 1.003, seed=5)
+    res = refine_distances(bound, lookup(e), scans, far_target=0.01, totals=(g_all, i_all))
+    same_report(e, res.distances, scans, 0.01, all_scans)
+    names = [name for name, *_ in res.brackets]
+    assert "eer_rejected_as_misses" in names and "vr_at_far_rejected_as_misses" in names
+
+
+def test_identification_is_exact_with_any_lower_bound():
+    # identification uses only bound <= exact: bounds up to 3 times too small still give the
+    # exact ranks (and CMC), with no verification refinement
+    e, scans = synthetic_matrix(seed=2)
+    bound = loosen(e, 1.0, 3.0, seed=3)
+    res = refine_distances(bound, lookup(e), scans, verify=False)
+    a = rec.identification(e, scans)
+    b = rec.identification(res.distances, scans)
+    pd.testing.assert_frame_equal(a["ranks"], b["ranks"])
+    pd.testing.assert_frame_equal(a["cmc"], b["cmc"])
+    assert res.counts()["verification"] == 0
+    assert res.counts()["refined"] < res.counts()["pairs"]
+
+
+def test_nearest_neighbour_by_branch_and_bound():
+    e, scans = synthetic_matrix(seed=6)
+    bound = loosen(e, 1.0, 1.5, seed=7)
+    full = refine_distances(bound, lookup(e), scans, verify=False)
+    for rank in (1, 3):
+        res = refine_distances(bound, lookup(e), scans, verify=False, cmc_rank=rank)
+        a = rec.identification(e, scans)
+        b = rec.identification(res.distances, scans)
+        ra, rb = a["ranks"]["rank"].to_numpy(), b["ranks"]["rank"].to_numpy()
+        np.testing.assert_array_equal(np.minimum(ra, rank + 1), np.minimum(rb, rank + 1))
+        np.testing.assert_array_equal(a["cmc"]["rate"][:rank], b["cmc"]["rate"][:rank])
+        assert res.counts()["refined"] <= full.counts()["refined"]
+        # the nearest gallery entry of every probe is the exact one
+        gal = rec.choose_gallery(scans).to_numpy()
+        probes = [k for k in range(len(e)) if k not in set(gal)]
+        np.testing.assert_array_equal(np.argmin(e[np.ix_(probes, gal)], axis=1),
+                                      np.argmin(res.distances[np.ix_(probes, gal)], axis=1))
+
+
+def test_brackets_follow_the_rates():
+    e, scans = synthetic_matrix(seed=8)
+    sub = scans["subject"].to_numpy()
+    roc = rec.verification(e, scans, 0.01)["roc"]
+    (name, lo, hi), (name2, lo2, hi2) = operating_brackets(e, sub, 0.01)
+    assert (name, name2) == ("eer", "vr_at_far")
+    thr = roc["threshold"].to_numpy()
+    k = int(np.flatnonzero(thr == hi)[0])
+    assert thr[k - 1] == lo
+    # the EER lies between the two points' FARs, and changes when a pair inside moves out
+    far = roc["far"].to_numpy()
+    assert far[k - 1] <= rec.equal_error_rate(roc) <= far[k]
+    k2 = int(np.flatnonzero(thr == hi2)[0])
+    assert far[k2 - 1] <= 0.01 < far[k2] and thr[k2 - 1] == lo2
+
+
+def test_refusals():
+    e, scans = synthetic_matrix(n_subjects=4)
+    with pytest.raises(RecognitionError, match="not a lower bound"):
+        refine_distances(e * 1.01, lookup(e), scans)
+    with pytest.raises(RecognitionError, match="safety"):
+        refine_distances(e, lookup(e), scans, safety=0.5)
+    with pytest.raises(RecognitionError, match="symmetric"):
+        refine_distances(np.triu(e), lookup(e), scans)
+    with pytest.raises(RecognitionError, match="returned"):
+        refine_distances(e, lambda p: np.ones(len(p) + 1), scans)
