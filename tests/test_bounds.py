@@ -214,3 +214,17 @@ def test_refusals(faces):
         bd.bound_inputs(np.zeros((2, k, 3)), np.stack([faces[0].velocity] * 2),
                         np.ones((2, k)), np.ones((2, k), bool), 1.0,
                         fs.FaceMetric.paper(k + 1))
+
+
+@pytest.mark.parametrize("missing", [False, True])
+def test_parts_of_the_angle_bound(faces, missing):
+    use = with_missing(faces) if missing else faces
+    metric = fitted_metric(use[0].n_levels, use[0].n_samples)
+    exact = fs.pairwise_distances(use, weights=metric, params=PARAMS)
+    parts = bd.angle_bound_parts(bd._faces_inputs(use, metric, PARAMS))
+    np.testing.assert_allclose(parts["start"], exact.start, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(parts["length"], exact.length, rtol=1e-12, atol=1e-12)
+    assert (parts["velocity"] <= exact.velocity).all()
+    assert (parts["velocity"][~np.eye(len(use), dtype=bool)] > 0).all()
+    np.testing.assert_array_equal(parts["total"], bd.lower_bounds(use, weights=metric,
+                                                                  params=PARAMS))

@@ -168,3 +168,81 @@ def test_refusals():
         refine_distances(np.triu(e), lookup(e), scans)
     with pytest.raises(RecognitionError, match="returned"):
         refine_distances(e, lambda p: np.ones(len(p) + 1), scans)
+
+
+# --------------------------------------------------------------------------- real faces
+
+
+def pipeline_faces(seed, subjects, expressions, n_vertices, levels, points):
+    """Simulated scans through the whole pipeline, as the workflow makes its faces."""
+    from facegeo.curves.pipeline import CurveOptions, default_min_levels, scan_to_face
+    from facegeo.data.synthetic import subject_ids, synth_scan
+
+    options = CurveOptions(n_levels=levels, n_samples=points, max_level=80.0,
+                           min_levels=default_min_levels(levels))
+    faces, rows = [], []
+    for k, sid in enumerate(subject_ids(subjects), start=1):
+        for expr in expressions:
+            scan, _ = synth_scan(seed, k, expr, n_vertices=n_vertices)
+            faces.append(scan_to_face(scan.mesh, curve_options=options).face)
+            rows.append((f"{sid}_{expr}", sid, expr))
+    return faces, pd.DataFrame(rows, columns=["scan_id", "subject", "expression"])
+
+
+def weighted_metric(k, n, seed=11):
+    from facegeo.geometry.face_space import FaceMetric
+
+    rng = np.random.default_rng(seed)
+    level = rng.uniform(0.2, 2.0, size=(3, k))
+    level[1, 0] = 0.0
+    return FaceMetric(weights=(1.0, 1.0, 1.0), level=level, arc=rng.uniform(0.3, 3.0, (k, n)),
+                      scale=(3.0, 0.4, 5.0), name="fitted")
+
+
+def check_faces(faces, scans, params, metric):
+    from facegeo.geometry import face_space as fs
+    from facegeo.geometry.bounds import lower_bounds
+
+    exact = fs.pairwise_distances(faces, weights=metric, params=params).total
+    bound = lower_bounds(faces, weights=metric, params=params)
+    calls = []
+
+    def compute(pairs):
+        calls.append(len(pairs))
+        return fs.pair_distances(faces, pairs, weights=metric, params=params).total
+
+    res = refine_distances(bound, compute, scans, far_target=0.001)
+    np.testing.assert_array_equal(res.distances[res.refined], exact[res.refined])
+    same_report(exact, res.distances, scans, 0.001)
+    assert sum(calls) == res.counts()["refined"] < res.counts()["pairs"]
+    return res
+
+
+@pytest.fixture(scope="module")
+def smoke_faces():
+    # config/smoke.yaml: 3 subjects x (neutral, smile, frown), seed 1, 5000 vertices, K = 6,
+    # N = 40, max_level 80 mm (config.yaml), T = 8, max_iter = 40
+    return pipeline_faces(1, 3, ["neutral", "smile", "frown"], 5000, 6, 40)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("metric", ["paper", "weighted"])
+def test_smoke_faces_report_the_same_refined(smoke_faces, metric):
+    from facegeo.geometry.curve_space import GeodesicParams
+
+    faces, scans = smoke_faces
+    m = (weighted_metric(faces[0].n_levels, faces[0].n_samples) if metric == "weighted"
+         else (1.0, 1.0, 1.0))
+    check_faces(faces, scans, GeodesicParams(T=8, max_iter=40), m)
+
+
+@pytest.mark.slow
+def test_default_faces_report_the_same_refined():
+    # config/config.yaml's faces at a reduced size: 3 of its 6 subjects (seed 0, the six
+    # expressions, 20000 vertices), K = 20, N = 100, the default geodesic parameters
+    from facegeo.geometry.curve_space import GeodesicParams
+
+    faces, scans = pipeline_faces(0, 3, ["neutral", "smile", "frown", "angry", "squint",
+                                         "scared"], 20000, 20, 100)
+    for m in ((1.0, 1.0, 1.0), weighted_metric(20, 100)):
+        check_faces(faces, scans, GeodesicParams(), m)

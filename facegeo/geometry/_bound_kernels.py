@@ -19,13 +19,14 @@ wait_for_compile(__file__)
 
 
 @_jit
-def angle_bound_block(vel, start, length, valid, rows, cols, level, coef, full, ws, dl, out):
-    """Squared pointwise-angle bound of every pair ``(rows[r], cols[c])`` into ``out[r, c]``.
+def angle_bound_block(vel, start, length, valid, rows, cols, level, full, ws, out):
+    """The three parts' level sums of the pointwise-angle bound of every pair ``(rows[r],
+    cols[c])`` into ``out[r, c, :]``.
 
     vel (F, K, N, 3) unit samples, start (F, K, 3), length (F, K), valid (F, K) uint8,
-    rows (R,), cols (C,) int64, level (3, K) the metric's level weights, coef (3,)
-    ``W_part / sigma_part^2``, full (3,) each part's total level weight, ws (K, N) the
-    per-sample weights times ``2 pi / N``, dl the level step. For each part the sum over the
+    rows (R,), cols (C,) int64, level (3, K) the metric's level weights, full (3,) each
+    part's total level weight, ws (K, N) the per-sample weights times ``2 pi / N``, out
+    (R, C, 3). For each part the sum over the
     levels valid in both faces of ``level * term`` is rescaled by ``full / valid`` when a
     level is missing, as `facegeo.geometry.face_space._combine` does; the velocity term is
     ``sum_s ws theta_s^2`` with ``theta = 2 asin(|a - b| / 2)``.
@@ -37,7 +38,9 @@ def angle_bound_block(vel, start, length, valid, rows, cols, level, coef, full, 
         for c in range(cols.shape[0]):
             j = cols[c]
             if i == j:
-                out[r, c] = 0.0
+                out[r, c, 0] = 0.0
+                out[r, c, 1] = 0.0
+                out[r, c, 2] = 0.0
                 continue
             s0 = 0.0
             s1 = 0.0
@@ -77,4 +80,6 @@ def angle_bound_block(vel, start, length, valid, rows, cols, level, coef, full, 
                 s0 = s0 * (full[0] / v0) if v0 > 0 else 0.0
                 s1 = s1 * (full[1] / v1) if v1 > 0 else 0.0
                 s2 = s2 * (full[2] / v2) if v2 > 0 else 0.0
-            out[r, c] = dl * (coef[0] * s0 + coef[1] * s1 + coef[2] * s2)
+            out[r, c, 0] = s0
+            out[r, c, 1] = s1
+            out[r, c, 2] = s2

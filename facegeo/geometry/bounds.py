@@ -50,7 +50,7 @@ from facegeo.geometry.face import Face
 from facegeo.geometry.face_space import (DEFAULT_WEIGHTS, FaceMetric, _check_faces, level_step,
                                          resolve_metric)
 
-__all__ = ["BoundInputs", "KINDS", "angle_bounds", "bound_inputs", "chord_bounds",
+__all__ = ["BoundInputs", "KINDS", "angle_bound_parts", "angle_bounds", "bound_inputs", "chord_bounds",
            "lower_bounds"]
 
 #: The two bounds, weakest first.
@@ -250,9 +250,10 @@ def chord_bounds(inputs: BoundInputs, rows=None, cols=None, block: int = 1024) -
     return out
 
 
-def angle_bounds(inputs: BoundInputs, rows=None, cols=None, workers: int = 1,
-                 chunk: int = 64) -> np.ndarray:
-    """Pointwise-angle lower bound of ``d_H`` for a block of face pairs (compiled loop).
+def angle_bound_parts(inputs: BoundInputs, rows=None, cols=None, workers: int = 1,
+                      chunk: int = 64) -> dict[str, np.ndarray]:
+    """Pointwise-angle lower bound of ``d_H`` for a block of face pairs (compiled loop), with
+    its three parts.
 
     Parameters
     ----------
@@ -266,8 +267,11 @@ def angle_bounds(inputs: BoundInputs, rows=None, cols=None, workers: int = 1,
 
     Returns
     -------
-    (R, C) float
-        The bound, in the units of ``d_H``; 0 where ``rows[r] == cols[c]``.
+    dict of (R, C) float
+        ``total`` (the bound of ``d_H``), ``start`` and ``length`` (those parts of ``d_H``,
+        exact up to rounding: they need no geodesic), ``velocity`` (a lower bound of the
+        velocity part), as in `facegeo.geometry.face_space.FaceDistance`; 0 where
+        ``rows[r] == cols[c]``.
     """
     from facegeo.geometry import _bound_kernels as kern
 
@@ -279,7 +283,7 @@ def angle_bounds(inputs: BoundInputs, rows=None, cols=None, workers: int = 1,
     _check_common(inputs, rows, cols)
     metric = inputs.metric
     k_levels, n = inputs.velocity.shape[1:3]
-    coef = np.ascontiguousarray(np.asarray(metric.weights) / np.asarray(metric.scale) ** 2)
+    coef = np.asarray(metric.weights) / np.asarray(metric.scale) ** 2
     level = np.array(metric.level, dtype=np.float64, order="C")
     full = level.sum(axis=1)
     ws = (np.full((k_levels, n), cs.TWO_PI / n) if metric.arc is None
@@ -287,15 +291,15 @@ def angle_bounds(inputs: BoundInputs, rows=None, cols=None, workers: int = 1,
     valid = np.ascontiguousarray(inputs.valid.astype(np.uint8))
     start = np.ascontiguousarray(inputs.start)
     length = np.ascontiguousarray(inputs.length)
-    out = np.empty((len(rows), len(cols)))
+    sums = np.empty((len(rows), len(cols), 3))
     spans = [(s, min(s + int(chunk), len(rows))) for s in range(0, len(rows), int(chunk))]
     cols_c = np.ascontiguousarray(cols)
 
     def run(span):
         s, e = span
         kern.angle_bound_block(inputs.velocity, start, length, valid,
-                               np.ascontiguousarray(rows[s:e]), cols_c, level, coef, full, ws,
-                               inputs.level_step, out[s:e])
+                               np.ascontiguousarray(rows[s:e]), cols_c, level, full, ws,
+                               sums[s:e])
 
     if int(workers) == 1 or len(spans) <= 1:
         for span in spans:
@@ -303,9 +307,19 @@ def angle_bounds(inputs: BoundInputs, rows=None, cols=None, workers: int = 1,
     else:
         with ThreadPoolExecutor(max_workers=int(workers)) as pool:
             list(pool.map(run, spans))
-    np.sqrt(np.maximum(out, 0.0), out=out)
-    out *= 1.0 - BOUND_RTOL
-    return out
+    dl = inputs.level_step
+    total = np.sqrt(dl * (coef[0] * sums[..., 0] + coef[1] * sums[..., 1]
+                          + coef[2] * sums[..., 2])) * (1.0 - BOUND_RTOL)
+    return {"total": total, "start": np.sqrt(dl * sums[..., 0]),
+            "velocity": np.sqrt(dl * sums[..., 1]) * (1.0 - BOUND_RTOL),
+            "length": np.sqrt(dl * sums[..., 2])}
+
+
+def angle_bounds(inputs: BoundInputs, rows=None, cols=None, workers: int = 1,
+                 chunk: int = 64) -> np.ndarray:
+    """Pointwise-angle lower bound of ``d_H`` for a block of face pairs: the ``total`` of
+    `angle_bound_parts` (same parameters), (R, C) float."""
+    return angle_bound_parts(inputs, rows, cols, workers, chunk)["total"]
 
 
 def lower_bounds(faces: Sequence[Face], rows=None, cols=None, weights=DEFAULT_WEIGHTS, *,
