@@ -246,3 +246,49 @@ def test_default_faces_report_the_same_refined():
                                          "scared"], 20000, 20, 100)
     for m in ((1.0, 1.0, 1.0), weighted_metric(20, 100)):
         check_faces(faces, scans, GeodesicParams(), m)
+
+
+# --------------------------------------------------------------------------- the workflow's jobs
+
+
+def test_refine_jobs_plan_chunks_and_gather():
+    from facegeo.geometry import face_space as fs
+    from facegeo.geometry.curve_space import GeodesicParams
+    from facegeo.workflow import refinement as rf
+    from helpers import synthetic_face
+
+    expressions = ["neutral", "smile", "frown"]
+    faces, rows = [], []
+    for s in range(5):
+        for e, amp in zip(expressions, (0.15, 0.2, 0.25)):
+            faces.append(synthetic_face(s, k_levels=4, n=24, amplitude=amp))
+            rows.append((f"s{s}_{e}", f"s{s}", e))
+    scans = pd.DataFrame(rows, columns=["scan_id", "subject", "expression"])
+    all_scans = pd.concat([scans, grid(["s0", "x"], ["angry"])], ignore_index=True)
+    params = GeodesicParams(T=8, max_iter=40)
+    exact = fs.pairwise_distances(faces, params=params)
+    bounds = rf.bound_matrices(faces, (1.0, 1.0, 1.0), params)
+    np.testing.assert_array_equal(bounds["levels_used"], exact.levels_used)
+    plan = rf.plan_pairs(bounds["total"], scans, all_scans, gallery_expression="neutral",
+                         far_target=0.001)
+    assert 0 < len(plan) < len(faces) * (len(faces) - 1) // 2
+    compute = rf.exact_parts(faces, (1.0, 1.0, 1.0), params)
+    for drop in (0, len(plan) // 2):
+        use = plan[drop:]
+        half = len(use) // 2
+        chunks = [compute(use[:half]), compute(use[half:])]
+        computed = {"pairs": use, **{p: np.concatenate([c[p] for c in chunks])
+                                     for p in rf.PARTS}}
+        mats, table, record = rf.gather(bounds, scans, all_scans, computed, compute,
+                                        gallery_expression="neutral", far_target=0.001)
+        refined = np.zeros(exact.total.shape, dtype=bool)
+        pos = {s: k for k, s in enumerate(scans["scan_id"])}
+        ia = table["scan_a"].map(pos).to_numpy()
+        ib = table["scan_b"].map(pos).to_numpy()
+        refined[ia, ib] = refined[ib, ia] = True
+        for p in rf.PARTS:
+            np.testing.assert_array_equal(mats[p][refined], getattr(exact, p)[refined])
+        same_report(exact.total, mats["total"], scans, 0.001, all_scans)
+        assert record["refined"] == len(table) == int(np.triu(refined).sum())
+        assert (record["computed_in_gather"] > 0) == (drop > 0)
+        assert record["identification"] > 0 and record["verification"] > 0

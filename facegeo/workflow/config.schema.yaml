@@ -219,6 +219,24 @@ properties:
         minimum: 1
         maximum: 100000
         default: 20
+      mode:
+        description: >
+          exact: every pair's geodesic distance, in blocks of block_size scans. refine: a
+          lower bound of d_H for every pair (pointwise great-circle angles in place of the
+          curve geodesics, facegeo.geometry.bounds), then exact distances only for the pairs
+          whose recognition decision could change (facegeo.eval.refine: each probe's rank,
+          and bands round the ROC points the reported EER and VR are read between); the
+          matrices hold the bound at the other pairs, and the refined pairs are listed beside
+          them (<matrix>/refine/refined.csv, record.json).
+        type: string
+        enum: [exact, refine]
+        default: exact
+      refine_pairs:
+        description: Most pairs per job of exact distances in mode refine.
+        type: integer
+        minimum: 1
+        maximum: 100000000
+        default: 2000
       metric:
         description: >
           A fitted metric file (facegeo fit-metric, or results/metric/fitted.json of an

@@ -23,6 +23,7 @@
 import os
 import re
 
+import numpy as np
 import pandas as pd
 from snakemake.utils import validate
 
@@ -291,19 +292,44 @@ def params_accepted_stores(wildcards):
 # ---------------------------------------------------------------------------- blocks
 
 
-def input_distance_blocks(wildcards):
+def refine_mode(wildcards):
+    """True when the combination's distances are refined bounds (distance.mode refine)."""
+    return run_config(wildcards)["distance"]["mode"] == "refine"
+
+
+def _distance_blocks(wildcards, matrix):
+    if refine_mode(wildcards):
+        return [f"{wildcards.rr}/{matrix}/refine/matrix.npz"]
     size = run_config(wildcards)["distance"]["block_size"]
     return [
-        f"{wildcards.rr}/distances/blocks/{r}_{c}.npz"
+        f"{wildcards.rr}/{matrix}/blocks/{r}_{c}.npz"
         for r, c in fgbatch.blocks(len(accepted(wildcards)), size)
     ]
 
 
+def input_distance_blocks(wildcards):
+    return _distance_blocks(wildcards, "distances")
+
+
 def input_fitted_distance_blocks(wildcards):
-    size = run_config(wildcards)["distance"]["block_size"]
+    return _distance_blocks(wildcards, "distances_fitted")
+
+
+def input_refine_common(wildcards):
+    """faces, tables and (for the fitted matrix) the metric file of a refine-mode job."""
+    out = input_run_common(wildcards)
+    if wildcards.matrix == "distances_fitted":
+        out["metric"] = metric_file(wildcards.rr)
+    return out
+
+
+def input_refine_chunks(wildcards):
+    """The chunks of exact distances the plan (a checkpoint) asked for."""
+    plan = checkpoints.distance_refine_plan.get(rr=wildcards.rr, matrix=wildcards.matrix)
+    with np.load(plan.output.plan) as z:
+        count = int(z["chunks"])
     return [
-        f"{wildcards.rr}/distances_fitted/blocks/{r}_{c}.npz"
-        for r, c in fgbatch.blocks(len(accepted(wildcards)), size)
+        f"{wildcards.rr}/{wildcards.matrix}/refine/chunks/{k}.npz" for k in range(count)
     ]
 
 
@@ -317,10 +343,19 @@ def params_distance_cols(wildcards):
     return fgbatch.block_ids(accepted_ids(wildcards), wildcards.col, size)
 
 
+def _mode_option(wildcards):
+    """distance.mode, recorded in the stores in mode refine only (exact stores unchanged)."""
+    return {"mode": "refine"} if refine_mode(wildcards) else {}
+
+
 def params_distance_options(wildcards):
     """The options recorded in the paper-metric matrix store."""
     cfg = run_config(wildcards)
-    return {"weights": cfg["distance"]["weights"], "geodesic": cfg["geodesic"]}
+    return {
+        "weights": cfg["distance"]["weights"],
+        "geodesic": cfg["geodesic"],
+        **_mode_option(wildcards),
+    }
 
 
 def params_fitted_options(wildcards):
@@ -328,6 +363,7 @@ def params_fitted_options(wildcards):
     return {
         "metric": metric_file(wildcards.rr),
         "geodesic": run_config(wildcards)["geodesic"],
+        **_mode_option(wildcards),
     }
 
 

@@ -73,3 +73,92 @@ rule figure_geodesics:
         geodesic=stage_param("run", "geodesic"),
     script:
         "../scripts/figure_geodesics.py"
+
+
+# distance.mode refine (facegeo.workflow.refinement), for {matrix} = distances (the paper's
+# weights) and distances_fitted (the fitted metric): the bounds of every pair in one job, a
+# plan of the pairs to refine (a checkpoint: its chunks of at most distance.refine_pairs
+# pairs), one job per chunk, then the refinement, whose block over all scans the gather above
+# turns into the store and CSV; refined.csv and record.json list and count the refined pairs.
+
+
+wildcard_constraints:
+    matrix="distances|distances_fitted",
+    chunk="[0-9]+",
+
+
+rule distance_bounds:
+    input:
+        unpack(input_refine_common),
+    output:
+        bounds="{rr}/{matrix}/refine/bounds.npz",
+    log:
+        "logs/{rr}/{matrix}/refine/bounds.log",
+    benchmark:
+        "benchmarks/{rr}/{matrix}/refine/bounds.tsv"
+    threads: 1
+    params:
+        weights=stage_param("run", "distance", "weights"),
+        geodesic=stage_param("run", "geodesic"),
+    script:
+        "../scripts/distance_bounds.py"
+
+
+checkpoint distance_refine_plan:
+    input:
+        bounds="{rr}/{matrix}/refine/bounds.npz",
+        scans=accepted_path,
+        table=scans_path,
+    output:
+        plan="{rr}/{matrix}/refine/plan.npz",
+    log:
+        "logs/{rr}/{matrix}/refine/plan.log",
+    benchmark:
+        "benchmarks/{rr}/{matrix}/refine/plan.tsv"
+    params:
+        gallery_expression=stage_param("run", "recognition", "gallery_expression"),
+        far_target=stage_param("run", "recognition", "far_target"),
+        chunk=stage_param("run", "distance", "refine_pairs"),
+    script:
+        "../scripts/distance_refine_plan.py"
+
+
+rule distance_refine_chunk:
+    input:
+        unpack(input_refine_common),
+        plan="{rr}/{matrix}/refine/plan.npz",
+    output:
+        chunk="{rr}/{matrix}/refine/chunks/{chunk}.npz",
+    log:
+        "logs/{rr}/{matrix}/refine/chunks/{chunk}.log",
+    benchmark:
+        "benchmarks/{rr}/{matrix}/refine/chunks/{chunk}.tsv"
+    threads: 1
+    params:
+        chunk=stage_param("run", "distance", "refine_pairs"),
+        weights=stage_param("run", "distance", "weights"),
+        geodesic=stage_param("run", "geodesic"),
+    script:
+        "../scripts/distance_refine_chunk.py"
+
+
+rule distance_refine_gather:
+    input:
+        unpack(input_refine_common),
+        bounds="{rr}/{matrix}/refine/bounds.npz",
+        chunks=input_refine_chunks,
+    output:
+        block="{rr}/{matrix}/refine/matrix.npz",
+        pairs="{rr}/{matrix}/refine/refined.csv",
+        record="{rr}/{matrix}/refine/record.json",
+    log:
+        "logs/{rr}/{matrix}/refine/gather.log",
+    benchmark:
+        "benchmarks/{rr}/{matrix}/refine/gather.tsv"
+    params:
+        gallery_expression=stage_param("run", "recognition", "gallery_expression"),
+        far_target=stage_param("run", "recognition", "far_target"),
+        weights=stage_param("run", "distance", "weights"),
+        geodesic=stage_param("run", "geodesic"),
+    script:
+        "../scripts/distance_refine_gather.py"
