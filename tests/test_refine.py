@@ -292,3 +292,27 @@ def test_refine_jobs_plan_chunks_and_gather():
         assert record["refined"] == len(table) == int(np.triu(refined).sum())
         assert (record["computed_in_gather"] > 0) == (drop > 0)
         assert record["identification"] > 0 and record["verification"] > 0
+
+
+def test_a_fused_score_is_kept_too():
+    # fusion (recognition.fuse): a non-decreasing entrywise function of the distance; its
+    # ranks and rates come out exact as well when it is passed as a transform
+    e, scans = synthetic_matrix(seed=12)
+    rng = np.random.default_rng(10)
+    icp = np.triu(e * np.exp(0.5 * rng.normal(size=e.shape)), 1)
+    icp = icp + icp.T
+    stats, weights = [(1.5, 0.4), (1.4, 0.6)], [0.7, 1.3]
+
+    def fused(m):
+        return rec.fuse([m, icp], stats, weights)
+
+    bound = loosen(e, 1.0, 1.003, seed=11)
+    plain = refine_distances(bound, lookup(e), scans, far_target=0.01)
+    with pytest.raises(AssertionError):
+        same_report(fused(e), fused(plain.distances), scans, 0.01)
+    res = refine_distances(bound, lookup(e), scans, far_target=0.01,
+                           transforms={"fusion": fused})
+    same_report(e, res.distances, scans, 0.01)
+    same_report(fused(e), fused(res.distances), scans, 0.01)
+    assert any(name.startswith("fusion:") for name, *_ in res.brackets)
+    assert res.counts()["refined"] > plain.counts()["refined"]

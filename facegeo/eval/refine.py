@@ -33,7 +33,7 @@ Pure numpy and pandas: the exact distance comes in as a function.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -152,6 +152,7 @@ def refine_distances(bound: np.ndarray, exact: Callable[[np.ndarray], np.ndarray
                      far_target: float = 0.001, totals: tuple[int, int] | None = None,
                      cmc_rank: int | None = None, safety: float = DEFAULT_SAFETY,
                      identify: bool = True, verify: bool = True,
+                     transforms: Mapping[str, Callable[[np.ndarray], np.ndarray]] | None = None,
                      max_rounds: int = 1000) -> RefinedDistances:
     """Refine a matrix of lower bounds where a recognition decision could change.
 
@@ -177,6 +178,11 @@ def refine_distances(bound: np.ndarray, exact: Callable[[np.ndarray], np.ndarray
         Factor (>= 1) on the largest ``exact / bound`` seen, for the verification bands.
     identify, verify : bool
         Keep the identification, the verification rates.
+    transforms : dict, optional
+        Scores recognition reads besides the distance itself, each a function of the (n, n)
+        matrix that is entrywise and non-decreasing in each entry (a fusion such as
+        ``w (d - mean) / std + other``, `facegeo.eval.recognition.fuse`): the decisions of
+        each are kept too, with ``f(bound)`` and ``f(r bound)`` bounding ``f(exact)``.
     max_rounds : int
         Most calls of `exact` (a guard; each call adds pairs, so the loop ends by itself).
 
@@ -241,6 +247,13 @@ def refine_distances(bound: np.ndarray, exact: Callable[[np.ndarray], np.ndarray
         refined[hi, lo] = True
         return len(lo)
 
+    scores: dict[str, Callable[[np.ndarray], np.ndarray]] = {"distance": lambda m: m}
+    for name, fn in (transforms or {}).items():
+        if name in scores or not callable(fn):
+            raise RecognitionError(f"refine: transform {name!r} must be a new name and callable")
+        scores[name] = fn
+    low = {name: np.asarray(fn(b), dtype=np.float64) for name, fn in scores.items()}
+
     if identify:
         gallery = choose_gallery(scans, gallery_expression)
         gpos = gallery.to_numpy()
@@ -254,29 +267,38 @@ def refine_distances(bound: np.ndarray, exact: Callable[[np.ndarray], np.ndarray
         rank_cap = n_gal if cmc_rank is None else min(int(cmc_rank), n_gal)
         run(probes, gpos[genuine], REASONS["identification"])
         while len(probes):
-            rows = d[np.ix_(probes, gpos)]
-            tau = rows[np.arange(len(probes)), genuine]
-            if rank_cap < n_gal:
-                done = refined[np.ix_(probes, gpos)]
-                vals = np.where(done, rows, np.inf)
-                kth = np.partition(vals, rank_cap - 1, axis=1)[:, rank_cap - 1]
-                tau = np.minimum(tau, kth)
-            cand = ~refined[np.ix_(probes, gpos)] & (b[np.ix_(probes, gpos)] <= tau[:, None])
-            pr, gc = np.nonzero(cand)
-            if run(probes[pr], gpos[gc], REASONS["identification"]) == 0:
+            added = 0
+            for name, fn in scores.items():
+                rows = np.asarray(fn(d), dtype=np.float64)[np.ix_(probes, gpos)]
+                tau = rows[np.arange(len(probes)), genuine]
+                if rank_cap < n_gal:
+                    vals = np.where(refined[np.ix_(probes, gpos)], rows, np.inf)
+                    kth = np.partition(vals, rank_cap - 1, axis=1)[:, rank_cap - 1]
+                    tau = np.minimum(tau, kth)
+                cand = (~refined[np.ix_(probes, gpos)]
+                        & (low[name][np.ix_(probes, gpos)] <= tau[:, None]))
+                pr, gc = np.nonzero(cand)
+                added += run(probes[pr], gpos[gc], REASONS["identification"])
+            if added == 0:
                 break
 
     brackets: list = []
     if verify:
         subjects = scans["subject"].to_numpy()
         iu, ju = np.triu_indices(n, k=1)
-        bu = b[iu, ju]
         while True:
-            brackets = operating_brackets(d, subjects, far_target, totals)
             r = max(state["ratio"], 1.0) * float(safety)
-            sel = np.zeros(len(bu), dtype=bool)
-            for _, lo_t, hi_t in brackets:
-                sel |= (bu >= lo_t / r) & (bu <= hi_t)
+            sel = np.zeros(len(iu), dtype=bool)
+            brackets = []
+            for name, fn in scores.items():
+                found = operating_brackets(np.asarray(fn(d), dtype=np.float64), subjects,
+                                           far_target, totals)
+                lo_s = low[name][iu, ju]
+                hi_s = np.asarray(fn(b * r), dtype=np.float64)[iu, ju]
+                for rate, lo_t, hi_t in found:
+                    sel |= (lo_s <= hi_t) & (hi_s >= lo_t)
+                    brackets.append((rate if name == "distance" else f"{name}:{rate}",
+                                     lo_t, hi_t))
             sel &= ~refined[iu, ju]
             if run(iu[sel], ju[sel], REASONS["verification"]) == 0:
                 break
