@@ -23,13 +23,15 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from facegeo.core.errors import RecognitionError
+from facegeo.eval.recognition import fuse, fusion_rule
 from facegeo.eval.refine import DEFAULT_SAFETY, REASONS, refine_distances
 from facegeo.geometry import bounds as bd
 from facegeo.geometry import face_space as fs
 from facegeo.geometry.face import Face
 
-__all__ = ["MODES", "PARTS", "bound_matrices", "chunk_pairs", "exact_parts", "gather",
-           "plan_pairs",
+__all__ = ["MODES", "PARTS", "bound_matrices", "chunk_pairs", "exact_parts",
+           "fusion_transforms", "gather", "plan_pairs",
            "verification_totals"]
 
 #: ``distance.mode`` values.
@@ -61,7 +63,7 @@ def verification_totals(all_scans: pd.DataFrame) -> tuple[int, int]:
 
 def plan_pairs(bound: np.ndarray, scans: pd.DataFrame, all_scans: pd.DataFrame, *,
                gallery_expression: str, far_target: float,
-               safety: float = DEFAULT_SAFETY) -> np.ndarray:
+               safety: float = DEFAULT_SAFETY, transforms=None) -> np.ndarray:
     """The pairs ``i < j`` (P, 2) the refinement of `bound` will most likely refine: it run
     with every exact distance guessed as ``bound * safety``."""
     b = np.asarray(bound, dtype=np.float64)
@@ -71,7 +73,7 @@ def plan_pairs(bound: np.ndarray, scans: pd.DataFrame, all_scans: pd.DataFrame, 
 
     res = refine_distances(b, guess, scans, gallery_expression=gallery_expression,
                            far_target=far_target, totals=verification_totals(all_scans),
-                           safety=safety * safety)
+                           safety=safety * safety, transforms=transforms)
     return res.pairs()
 
 
@@ -82,8 +84,8 @@ def chunk_pairs(n_pairs: int, size: int) -> int:
 
 def gather(bounds: dict[str, np.ndarray], scans: pd.DataFrame, all_scans: pd.DataFrame,
            computed: dict[str, np.ndarray], compute: Callable[[np.ndarray], dict], *,
-           gallery_expression: str, far_target: float, safety: float = DEFAULT_SAFETY
-           ) -> tuple[dict[str, np.ndarray], pd.DataFrame, dict[str, Any]]:
+           gallery_expression: str, far_target: float, safety: float = DEFAULT_SAFETY,
+           transforms=None) -> tuple[dict[str, np.ndarray], pd.DataFrame, dict[str, Any]]:
     """Refine the bound matrices with the exact distances of the planned pairs.
 
     Parameters
@@ -96,8 +98,8 @@ def gather(bounds: dict[str, np.ndarray], scans: pd.DataFrame, all_scans: pd.Dat
         ``pairs`` (P, 2) and one (P,) array per name of `PARTS`: the chunks' exact distances.
     compute : callable
         ``compute(pairs)`` -> dict of `PARTS` arrays: exact distances of pairs the plan missed.
-    gallery_expression, far_target, safety
-        As in `facegeo.eval.refine.refine_distances`.
+    gallery_expression, far_target, safety, transforms
+        As in `facegeo.eval.refine.refine_distances` (`fusion_transforms`).
 
     Returns
     -------
@@ -127,7 +129,7 @@ def gather(bounds: dict[str, np.ndarray], scans: pd.DataFrame, all_scans: pd.Dat
 
     res = refine_distances(bounds["total"], exact, scans, gallery_expression=gallery_expression,
                            far_target=far_target, totals=verification_totals(all_scans),
-                           safety=safety)
+                           safety=safety, transforms=transforms)
     out = {p: np.array(bounds[p], dtype=np.float64, copy=True) for p in PARTS}
     out["levels_used"] = np.asarray(bounds["levels_used"], dtype=np.float64).copy()
     done = res.pairs()
@@ -146,9 +148,25 @@ def gather(bounds: dict[str, np.ndarray], scans: pd.DataFrame, all_scans: pd.Dat
               "planned_unused": int(len(planned - set((done[:, 0] * n + done[:, 1]).tolist()))),
               "computed_in_gather": int(len(extra)), "ratio": res.ratio,
               "band_ratio": res.band_ratio, "safety": float(safety), "rounds": res.rounds,
+              "scores": ["distance", *sorted(transforms or {})],
               "brackets": [{"rate": name, "lower": _finite(lo), "upper": _finite(hi)}
                            for name, lo, hi in res.brackets]}
     return out, table, record
+
+
+def fusion_transforms(metric_doc: dict | None, icp: np.ndarray | None, icp_ids, ids
+                      ) -> dict[str, Callable[[np.ndarray], np.ndarray]]:
+    """``{"fusion": f}`` where the recognition stage reports the fusion of this (fitted)
+    matrix with ICP (`facegeo.eval.recognition.fuse` under the metric file's
+    `fusion_rule`), so that the refinement keeps its decisions too; else ``{}``."""
+    rule = fusion_rule(metric_doc)
+    if rule is None or icp is None:
+        return {}
+    if [str(s) for s in icp_ids] != [str(s) for s in ids]:
+        raise RecognitionError("refine: the ICP matrix lists other scans than the accepted "
+                               "scans, in another order")
+    icp = np.asarray(icp, dtype=np.float64)
+    return {"fusion": lambda m: fuse([m, icp], rule["stats"], rule["weights"])}
 
 
 def _finite(x: float) -> float | None:

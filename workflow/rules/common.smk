@@ -323,6 +323,15 @@ def input_refine_common(wildcards):
     return out
 
 
+def input_refine_decisions(wildcards):
+    """What the refinement keeps exact besides the matrix's own decisions: for the fitted
+    matrix, its fusion with ICP (the ICP matrix; the fusion rule is in the metric file)."""
+    out = input_refine_common(wildcards)
+    if wildcards.matrix == "distances_fitted":
+        out["icp"] = matrix_stores(wildcards.rr)["icp"]
+    return out
+
+
 def input_refine_chunks(wildcards):
     """The chunks of exact distances the plan (a checkpoint) asked for."""
     plan = checkpoints.distance_refine_plan.get(rr=wildcards.rr, matrix=wildcards.matrix)

@@ -106,9 +106,8 @@ rule distance_bounds:
 
 checkpoint distance_refine_plan:
     input:
+        unpack(input_refine_decisions),
         bounds="{rr}/{matrix}/refine/bounds.npz",
-        scans=accepted_path,
-        table=scans_path,
     output:
         plan="{rr}/{matrix}/refine/plan.npz",
     log:
@@ -144,7 +143,7 @@ rule distance_refine_chunk:
 
 rule distance_refine_gather:
     input:
-        unpack(input_refine_common),
+        unpack(input_refine_decisions),
         bounds="{rr}/{matrix}/refine/bounds.npz",
         chunks=input_refine_chunks,
     output:

@@ -79,3 +79,18 @@ def metric_or_weights(smk, faces=None):
     if faces:
         check_levels(levels, faces[0], files[0])
     return metric
+
+
+def refine_transforms(smk, ids):
+    """distance.mode refine, fitted matrix: the fusion with ICP the recognition stage reports
+    (facegeo.workflow.refinement.fusion_transforms), when the metric file has a fusion rule."""
+    if "icp" not in smk.input.keys() or "metric" not in smk.input.keys():
+        return {}
+    import json
+
+    from facegeo.io.store import read_matrices
+    from facegeo.workflow.refinement import fusion_transforms
+
+    doc = json.loads(Path(smk.input.metric).read_text())
+    matrices, icp_scans, _ = read_matrices(smk.input.icp)
+    return fusion_transforms(doc, matrices["total"], list(icp_scans["scan_id"]), ids)

@@ -4,7 +4,7 @@ the record."""
 
 import numpy as np
 from _helpers import geodesic_params, log_to, metric_or_weights, read_faces, read_table, \
-    save_npz, step, write_csv, write_json
+    refine_transforms, save_npz, step, write_csv, write_json
 
 log_to(snakemake)  # noqa: F821
 smk = snakemake  # noqa: F821
@@ -31,7 +31,7 @@ with step("refine", str(smk.output.block)):
         bounds, scans, all_scans, computed,
         exact_parts(faces, metric_or_weights(smk, faces), geodesic_params(smk.params.geodesic)),
         gallery_expression=smk.params.gallery_expression,
-        far_target=float(smk.params.far_target))
+        far_target=float(smk.params.far_target), transforms=refine_transforms(smk, ids))
 save_npz(smk.output.block, rows=np.array(ids), cols=np.array(ids), **matrices)
 write_csv(smk.output.pairs, refined)
 write_json(smk.output.record, record)

@@ -2,7 +2,7 @@
 need, in chunks of at most distance.refine_pairs pairs."""
 
 import numpy as np
-from _helpers import log_to, read_table, save_npz, step
+from _helpers import log_to, read_table, refine_transforms, save_npz, step
 
 log_to(snakemake)  # noqa: F821
 smk = snakemake  # noqa: F821
@@ -16,7 +16,8 @@ with np.load(smk.input.bounds) as z:
 with step("plan", str(smk.output.plan)):
     pairs = plan_pairs(bound, scans, all_scans,
                        gallery_expression=smk.params.gallery_expression,
-                       far_target=float(smk.params.far_target))
+                       far_target=float(smk.params.far_target),
+                       transforms=refine_transforms(smk, scans["scan_id"].tolist()))
 chunks = chunk_pairs(len(pairs), smk.params.chunk)
 save_npz(smk.output.plan, pairs=pairs, chunks=np.array(chunks))
 print(f"{len(pairs)} of {len(scans) * (len(scans) - 1) // 2} pairs planned, {chunks} chunks")
