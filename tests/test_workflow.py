@@ -212,6 +212,60 @@ def test_same_config_twice_gives_identical_distances(tmp_path):
             assert np.array_equal(value, stores[1][name][key]), f"{name}/{key} differs"
 
 
+def refine_config(tmp_path):
+    path = tmp_path / "refine.yaml"
+    path.write_text("distance:\n  mode: refine\n  refine_pairs: 7\n")
+    return path
+
+
+def test_dryrun_refine_mode(tmp_path):
+    r = snakemake(tmp_path / "run", "-n", "--configfile", str(ROOT / "config" / "smoke.yaml"),
+                  str(refine_config(tmp_path)))
+    assert r.returncode == 0, r.stdout + r.stderr
+    out = r.stdout + r.stderr
+    for rule in ("distance_bounds", "distance_refine_plan"):
+        assert rule in out
+    assert "distance_block" not in out
+
+
+@SLOW
+def test_refine_mode_reports_what_exact_mode_reports(tmp_path):
+    """config/smoke.yaml in both modes: every rate, rank and CMC of every method the same
+    (fusion included), the refined pairs' distances bit for bit the exact ones."""
+    import json
+
+    from facegeo.io.store import read_matrices
+    from facegeo.io.tables import read_table
+
+    runs = {}
+    for mode, extra in (("exact", []), ("refine", [str(refine_config(tmp_path))])):
+        r = snakemake(tmp_path / mode, "results/recognition/summary.json", "--cores", "2",
+                      "--configfile", str(ROOT / "config" / "smoke.yaml"), *extra,
+                      timeout=1800)
+        assert r.returncode == 0, r.stdout + r.stderr
+        runs[mode] = tmp_path / mode / "results"
+    summaries = {m: json.loads((p / "recognition" / "summary.json").read_text())
+                 for m, p in runs.items()}
+    for s in summaries.values():
+        s.pop("provenance")
+    assert summaries["exact"] == summaries["refine"]
+    assert "fusion" in summaries["exact"]
+    for table in ("cmc.csv", "ranks.csv"):
+        assert ((runs["exact"] / "recognition" / table).read_bytes()
+                == (runs["refine"] / "recognition" / table).read_bytes())
+    for store in ("distances", "distances_fitted"):
+        exact = read_matrices(runs["exact"] / f"{store}.zarr")[0]
+        refined, scans, _ = read_matrices(runs["refine"] / f"{store}.zarr")
+        record = json.loads((runs["refine"] / store / "refine" / "record.json").read_text())
+        pairs = read_table(runs["refine"] / store / "refine" / "refined.csv", all_text=True)
+        assert record["refined"] == len(pairs) > 0
+        pos = {s: k for k, s in enumerate(scans["scan_id"])}
+        i, j = pairs["scan_a"].map(pos).to_numpy(), pairs["scan_b"].map(pos).to_numpy()
+        for key in ("total", "start", "velocity", "length", "levels_used"):
+            np.testing.assert_array_equal(refined[key][i, j], exact[key][i, j])
+        assert (refined["total"] <= exact["total"]).all()
+
+
 def mixed_folder_dataset(root):
     """Good scans of two subjects and the one scan of a third, whose id sorts first (the
     figures must pick their scans from a subject with pairs), then one of each kind of

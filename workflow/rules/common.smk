@@ -325,7 +325,8 @@ def input_refine_common(wildcards):
 
 def input_refine_decisions(wildcards):
     """What the refinement keeps exact besides the matrix's own decisions: for the fitted
-    matrix, its fusion with ICP (the ICP matrix; the fusion rule is in the metric file)."""
+    matrix, its fusion with ICP (the ICP matrix; the fusion rule is in the metric file).
+    """
     out = input_refine_common(wildcards)
     if wildcards.matrix == "distances_fitted":
         out["icp"] = matrix_stores(wildcards.rr)["icp"]
@@ -334,7 +335,9 @@ def input_refine_decisions(wildcards):
 
 def input_refine_chunks(wildcards):
     """The chunks of exact distances the plan (a checkpoint) asked for."""
-    plan = checkpoints.distance_refine_plan.get(rr=wildcards.rr, matrix=wildcards.matrix)
+    plan = checkpoints.distance_refine_plan.get(
+        rr=wildcards.rr, matrix=wildcards.matrix
+    )
     with np.load(plan.output.plan) as z:
         count = int(z["chunks"])
     return [
