@@ -467,7 +467,8 @@ def max_level_from_summaries(paths, requested: float | str,
 # ---------------------------------------------------------------------------- kernels
 
 #: The numba kernel modules `warm_kernels` compiles, in the order the workflow needs them.
-KERNEL_MODULES = ("facegeo.mesh._kernels", "facegeo.geometry._curve_kernels")
+KERNEL_MODULES = ("facegeo.mesh._kernels", "facegeo.geometry._curve_kernels",
+                  "facegeo.geometry._bound_kernels")
 
 
 def kernel_sources() -> list[str]:
@@ -481,7 +482,7 @@ def warm_kernels(log=print) -> dict:
     """Compile the numba kernels once, before the jobs that use them start, by running the
     real code on two tiny synthetic scans: pre-processing (the remesher's kernels), then
     curves, distances under the paper's and a weighted metric, a Karcher mean and a geodesic
-    (path straightening).
+    (path straightening), then the lower bound of ``distance.mode: refine``.
 
     Each module is compiled under its lock (`facegeo.core.jit.compiling`), so that the jobs
     that import it meanwhile wait and load it from numba's cache instead of compiling it
@@ -499,7 +500,7 @@ def warm_kernels(log=print) -> dict:
 
     from facegeo.core.jit import compiling
 
-    mesh, curves = KERNEL_MODULES
+    mesh, curves, bounds = KERNEL_MODULES
     files = dict(zip(KERNEL_MODULES, kernel_sources()))
     out = {"modules": {}, "cpu_s": {}, "numba": numba.__version__}
 
@@ -517,7 +518,26 @@ def warm_kernels(log=print) -> dict:
         if need_curves:
             _warm_geometry(faces)
         done(curves, need_curves, t0)
+    t0 = time.process_time()
+    with compiling(files[bounds]) as need_bounds:
+        if need_bounds:
+            _warm_bounds()
+        done(bounds, need_bounds, t0)
     return out
+
+
+def _warm_bounds() -> None:
+    """The angle bound of distance.mode refine on three tiny faces (shifted circles)."""
+    from facegeo.geometry import bounds as bd
+    from facegeo.geometry import face_space as fs
+
+    k, n = 2, 8
+    s = 2.0 * np.pi * np.arange(n) / n
+    vel = np.stack([np.stack([np.stack([-np.sin(s + t), np.cos(s + t), np.zeros(n)], -1)] * k)
+                    for t in (0.0, 0.2, 0.5)])
+    inp = bd.bound_inputs(np.zeros((3, k, 3)), vel, np.ones((3, k)), np.ones((3, k), bool),
+                          1.0, fs.FaceMetric.paper(k))
+    bd.angle_bounds(inp)
 
 
 def _warm_faces():
