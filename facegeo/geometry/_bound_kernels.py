@@ -19,14 +19,16 @@ wait_for_compile(__file__)
 
 
 @_jit
-def angle_bound_block(vel, start, length, valid, rows, cols, level, full, ws, out):
+def angle_bound_block(vel, start, length, valid, rows, cols, level, full, ws, row0, upper, out):
     """The three parts' level sums of the pointwise-angle bound of every pair ``(rows[r],
     cols[c])`` into ``out[r, c, :]``.
 
     vel (F, K, N, 3) unit samples, start (F, K, 3), length (F, K), valid (F, K) uint8,
     rows (R,), cols (C,) int64, level (3, K) the metric's level weights, full (3,) each
     part's total level weight, ws (K, N) the per-sample weights times ``2 pi / N``, out
-    (R, C, 3). For each part the sum over the
+    (R, C, 3). With `upper` (the rows of this call are ``row0 ...`` of a square block whose
+    rows and columns are the same faces) only the entries with ``c > row0 + r`` are written.
+    For each part the sum over the
     levels valid in both faces of ``level * term`` is rescaled by ``full / valid`` when a
     level is missing, as `facegeo.geometry.face_space._combine` does; the velocity term is
     ``sum_s ws theta_s^2`` with ``theta = 2 asin(|a - b| / 2)``.
@@ -36,6 +38,8 @@ def angle_bound_block(vel, start, length, valid, rows, cols, level, full, ws, ou
     for r in range(rows.shape[0]):
         i = rows[r]
         for c in range(cols.shape[0]):
+            if upper and c <= row0 + r:
+                continue
             j = cols[c]
             if i == j:
                 out[r, c, 0] = 0.0

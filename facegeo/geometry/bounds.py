@@ -291,7 +291,9 @@ def angle_bound_parts(inputs: BoundInputs, rows=None, cols=None, workers: int = 
     valid = np.ascontiguousarray(inputs.valid.astype(np.uint8))
     start = np.ascontiguousarray(inputs.start)
     length = np.ascontiguousarray(inputs.length)
-    sums = np.empty((len(rows), len(cols), 3))
+    # a square block over the same faces: each pair once, then mirrored
+    upper = bool(np.array_equal(rows, cols))
+    sums = (np.zeros if upper else np.empty)((len(rows), len(cols), 3))
     spans = [(s, min(s + int(chunk), len(rows))) for s in range(0, len(rows), int(chunk))]
     cols_c = np.ascontiguousarray(cols)
 
@@ -299,7 +301,7 @@ def angle_bound_parts(inputs: BoundInputs, rows=None, cols=None, workers: int = 
         s, e = span
         kern.angle_bound_block(inputs.velocity, start, length, valid,
                                np.ascontiguousarray(rows[s:e]), cols_c, level, full, ws,
-                               sums[s:e])
+                               int(s), upper, sums[s:e])
 
     if int(workers) == 1 or len(spans) <= 1:
         for span in spans:
@@ -307,6 +309,8 @@ def angle_bound_parts(inputs: BoundInputs, rows=None, cols=None, workers: int = 
     else:
         with ThreadPoolExecutor(max_workers=int(workers)) as pool:
             list(pool.map(run, spans))
+    if upper:
+        sums += np.transpose(sums, (1, 0, 2))
     dl = inputs.level_step
     total = np.sqrt(dl * (coef[0] * sums[..., 0] + coef[1] * sums[..., 1]
                           + coef[2] * sums[..., 2])) * (1.0 - BOUND_RTOL)
