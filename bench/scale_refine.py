@@ -9,6 +9,11 @@ velocity sample along a field smooth in ``s`` and ``lambda`` and projects the cu
 moves the start points smoothly and scales the lengths smoothly. Five scans per subject, the
 first called neutral (the gallery).
 
+Metric (``--metric``): ``scaled`` (default), every weight 1 and each part divided by its root
+mean square over random pairs, so that the three parts weigh alike, as a fitted metric's
+scales make them (under the paper's equal weights the start points and lengths, in mm,
+dominate the velocity part, in radians, and the bound is nearly the distance); or ``paper``.
+
 For each size n (default 500, 1000, 2000, 4000 faces) it measures:
 
 - the bound stage, both bounds: CPU and wall time, and peak memory (the largest traced numpy
@@ -99,9 +104,9 @@ def make_faces(n_faces: int, bases, seed: int):
     vel = np.stack([f.velocity for f in b])
     start = np.stack([f.start for f in b])
     length = np.stack([f.length for f in b])
-    vel, start, length = perturb(vel, start, length, rng, 0.12, 2.0, 0.03)      # subjects
+    vel, start, length = perturb(vel, start, length, rng, 0.10, 1.8, 0.025)      # subjects
     rep = np.repeat(np.arange(n_sub), len(EXPRESSIONS))
-    vel, start, length = perturb(vel[rep], start[rep], length[rep], rng, 0.06, 1.2, 0.015)
+    vel, start, length = perturb(vel[rep], start[rep], length[rep], rng, 0.065, 1.2, 0.016)
     levels = bases[0].levels
     faces = [Face(levels=levels, start=start[i], velocity=vel[i], length=length[i])
              for i in range(len(rep))]
@@ -128,6 +133,27 @@ def fit_exponent(sizes, values) -> float:
     return float(np.polyfit(x, y, 1)[0]) if len(sizes) > 1 else float("nan")
 
 
+def bench_metric(faces, kind: str, seed: int):
+    """The paper's metric, or ``scaled``: each part divided by its root mean square over 200
+    random pairs, so that the three parts weigh alike (as a fitted metric's scales make
+    them; under the paper's weights the start points and lengths, in mm, dominate)."""
+    from facegeo.geometry import bounds as bd
+    from facegeo.geometry import face_space as fs
+
+    k = faces[0].n_levels
+    paper = fs.FaceMetric.paper(k)
+    if kind == "paper":
+        return paper
+    rng = np.random.default_rng(seed)
+    idx = rng.choice(len(faces), size=min(len(faces), 21), replace=False)
+    parts = bd.angle_bound_parts(bd._faces_inputs([faces[i] for i in idx], paper, None))
+    off = ~np.eye(len(idx), dtype=bool)
+    scale = [float(np.sqrt(np.mean(parts[p][off] ** 2))) for p in ("start", "velocity",
+                                                                  "length")]
+    return fs.FaceMetric(weights=(1.0, 1.0, 1.0), level=np.ones((3, k)), scale=scale,
+                         name="scaled")
+
+
 def run_size(n: int, bases, args) -> dict:
     from facegeo.eval.refine import refine_distances
     from facegeo.geometry import bounds as bd
@@ -137,7 +163,7 @@ def run_size(n: int, bases, args) -> dict:
 
     faces, scans = make_faces(n, bases, args.seed)
     params = GeodesicParams()
-    metric = fs.FaceMetric.paper(20)
+    metric = bench_metric(faces, args.metric, args.seed)
     inp = bd._faces_inputs(faces, metric, params)
     bd.angle_bounds(inp, [0, 1], [0, 1])                       # compile outside the timing
     chord, c_cpu, c_wall, c_mem = timed(lambda: bd.chord_bounds(inp))
@@ -146,7 +172,8 @@ def run_size(n: int, bases, args) -> dict:
     row = {"n": n, "pairs": n * (n - 1) // 2,
            "chord_cpu_s": c_cpu, "chord_wall_s": c_wall, "chord_peak_mb": c_mem,
            "angle_cpu_s": a_cpu, "angle_wall_s": a_wall, "angle_peak_mb": a_mem,
-           "chord_over_angle_median": float(np.median(chord[off] / angle[off]))}
+           "chord_gap_median_pct": float(100 * np.median(1 - chord[off] / angle[off])),
+           "angle_chord_max_rel": float(np.max(chord[off] / angle[off]))}
     if n <= args.refine_up_to:
         cpu_exact = [0.0]
 
@@ -185,11 +212,11 @@ def run_size(n: int, bases, args) -> dict:
                     "exact_cpu_s": per_pair * len(planned), "ratio": None, "rounds": None,
                     "extrapolated": True, "exact_cpu_per_pair_ms": 1e3 * per_pair})
     row["exact_all_pairs_cpu_s"] = row["exact_cpu_per_pair_ms"] * 1e-3 * row["pairs"]
-    row["_faces"], row["_scans"], row["_angle"] = faces, scans, angle
+    row["_faces"], row["_scans"], row["_metric"] = faces, scans, metric
     return row
 
 
-def agreement(faces, scans, n_exact: int, args) -> dict:
+def agreement(faces, scans, metric, n_exact: int, args) -> dict:
     """Exact against refined on the first `n_exact` faces."""
     from facegeo.eval import recognition as rec
     from facegeo.eval.refine import refine_distances
@@ -200,10 +227,11 @@ def agreement(faces, scans, n_exact: int, args) -> dict:
 
     faces, scans = faces[:n_exact], scans.iloc[:n_exact].reset_index(drop=True)
     params = GeodesicParams()
-    ex, e_cpu, _, _ = timed(lambda: fs.pairwise_distances(faces, params=params,
+    ex, e_cpu, _, _ = timed(lambda: fs.pairwise_distances(faces, weights=metric,
+                                                           params=params,
                                                            workers=args.workers,
                                                            show_progress=False).total)
-    bound = bd.lower_bounds(faces, params=params, workers=args.workers)
+    bound = bd.lower_bounds(faces, weights=metric, params=params, workers=args.workers)
 
     def exact(pairs):
         return ex[pairs[:, 0], pairs[:, 1]]
@@ -211,7 +239,7 @@ def agreement(faces, scans, n_exact: int, args) -> dict:
     res = refine_distances(bound, exact, scans, far_target=0.001,
                            totals=verification_totals(scans))
     out = {"n": n_exact, "pairs": n_exact * (n_exact - 1) // 2, "exact_cpu_s": e_cpu,
-           "refined": res.counts()["refined"], "ratio_max_all_pairs":
+           "n_refined": res.counts()["refined"], "ratio_max_all_pairs":
            float((ex[~np.eye(n_exact, dtype=bool)] / bound[~np.eye(n_exact, dtype=bool)]).max())}
     for name, d in (("exact", ex), ("refined", res.distances), ("bound", bound)):
         s, _, _, ranks = rec.evaluate(d, scans, "neutral", 0.001)
@@ -251,7 +279,7 @@ def print_tables(rows, agree, markdown: bool) -> None:
             line("angle bound: CPU s", "angle_cpu_s", 2),
             line("angle bound: wall s", "angle_wall_s", 2),
             line("angle bound: peak MB", "angle_peak_mb", 0),
-            line("median chord / angle bound", "chord_over_angle_median", 4),
+            line("chord bound below angle bound, median %", "chord_gap_median_pct", 4),
             line("pairs refined (planned where extrapolated)", "refined"),
             line("pairs planned", "planned"),
             line("exact CPU ms per pair", "exact_cpu_per_pair_ms", 1),
@@ -278,7 +306,7 @@ def print_tables(rows, agree, markdown: bool) -> None:
                                                           "_bound")])]
                  for name in ("exact", "refined", "bound")]
         caption = (f"Exact against refined on n = {agree['n']} faces ({agree['pairs']:,} pairs, "
-                   f"exact matrix {agree['exact_cpu_s']:.0f} CPU s; {agree['refined']:,} pairs "
+                   f"exact matrix {agree['exact_cpu_s']:.0f} CPU s; {agree['n_refined']:,} pairs "
                    f"refined; largest exact / angle bound over all pairs "
                    f"{agree['ratio_max_all_pairs']:.6f}).")
         print(caption)
@@ -298,6 +326,7 @@ def main(argv=None) -> None:
                         help="planned pairs timed exactly where the refinement is extrapolated")
     parser.add_argument("--bases", type=int, default=4, help="scans through the pipeline")
     parser.add_argument("--vertices", type=int, default=8000, help="of those scans")
+    parser.add_argument("--metric", choices=["scaled", "paper"], default="scaled")
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", type=Path, help="also write the results here")
@@ -317,7 +346,9 @@ def main(argv=None) -> None:
         src = max(rows, key=lambda r: r["n"]) if max(args.sizes) >= args.exact else None
         faces, scans = ((src["_faces"], src["_scans"]) if src is not None
                         else make_faces(args.exact, bases, args.seed))
-        agree = agreement(faces, scans, args.exact, args)
+        metric = (src["_metric"] if src is not None
+                  else bench_metric(faces, args.metric, args.seed))
+        agree = agreement(faces, scans, metric, args.exact, args)
     print_tables(rows, agree, args.markdown)
     print(f"\npeak RSS {__import__('resource').getrusage(0).ru_maxrss / 1024:.0f} MB",
           file=sys.stderr)
