@@ -228,3 +228,10 @@ def test_parts_of_the_angle_bound(faces, missing):
     assert (parts["velocity"][~np.eye(len(use), dtype=bool)] > 0).all()
     np.testing.assert_array_equal(parts["total"], bd.lower_bounds(use, weights=metric,
                                                                   params=PARAMS))
+
+
+def test_square_blocks_are_symmetric(faces):
+    use = with_missing(faces)
+    for kind in bd.KINDS:
+        b = bd.lower_bounds(use, kind=kind)
+        np.testing.assert_array_equal(b, b.T)

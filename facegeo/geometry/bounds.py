@@ -247,6 +247,9 @@ def chord_bounds(inputs: BoundInputs, rows=None, cols=None, block: int = 1024) -
             total[s:s + int(block)] += coef[p] * sq
     out = np.sqrt(inputs.level_step * total) * (1.0 - BOUND_RTOL)
     out[rows[:, None] == cols[None, :]] = 0.0
+    if np.array_equal(rows, cols):
+        # the products of a square block round each pair two ways: both are bounds
+        np.minimum(out, out.T, out=out)
     return out
 
 

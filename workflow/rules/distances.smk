@@ -96,7 +96,7 @@ rule distance_bounds:
         "logs/{rr}/{matrix}/refine/bounds.log",
     benchmark:
         "benchmarks/{rr}/{matrix}/refine/bounds.tsv"
-    threads: 1
+    threads: shared_threads(8, workflow.resource_settings.cores)  # facegeo.workflow.schedule
     params:
         weights=stage_param("run", "distance", "weights"),
         geodesic=stage_param("run", "geodesic"),
