@@ -17,5 +17,7 @@ rule kernels:
     benchmark:
         "benchmarks/kernels.tsv"
     priority: PRIORITY["kernels"]
+    params:
+        bounds=ANY_REFINE,
     script:
         "../scripts/kernels.py"
