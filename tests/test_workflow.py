@@ -273,8 +273,8 @@ def test_dryrun_refine_mode(tmp_path):
 @SLOW
 def test_refine_mode_reports_what_exact_mode_reports(smoke_run, tmp_path):
     """config/smoke.yaml in both modes (exact: the shared smoke run): every rate, rank and CMC
-    of every method the same (fusion included), the refined pairs' distances bit for bit the
-    exact ones."""
+    of every method the same (fusion included), the refined pairs' distances the exact ones,
+    the others below them."""
     import json
 
     from facegeo.io.store import read_matrices
@@ -302,9 +302,15 @@ def test_refine_mode_reports_what_exact_mode_reports(smoke_run, tmp_path):
         assert record["refined"] == len(pairs) > 0
         pos = {s: k for k, s in enumerate(scans["scan_id"])}
         i, j = pairs["scan_a"].map(pos).to_numpy(), pairs["scan_b"].map(pos).to_numpy()
-        for key in ("total", "start", "velocity", "length", "levels_used"):
-            np.testing.assert_array_equal(refined[key][i, j], exact[key][i, j])
-        assert (refined["total"] <= exact["total"]).all()
+        # the refined pairs hold the exact distances, to the rounding of a different batching
+        # (a chunk of pairs, not a block of rows by columns: sums in another order)
+        for key in ("total", "start", "velocity", "length"):
+            np.testing.assert_allclose(refined[key][i, j], exact[key][i, j], rtol=1e-12, atol=0)
+        np.testing.assert_array_equal(refined["levels_used"][i, j], exact["levels_used"][i, j])
+        # every other pair holds its lower bound
+        bound = np.ones(exact["total"].shape, dtype=bool)
+        bound[i, j] = bound[j, i] = False
+        assert (refined["total"][bound] <= exact["total"][bound]).all()
 
 
 def mixed_folder_dataset(root):
