@@ -39,4 +39,4 @@ metric:
     subjects: 4
     expressions: [neutral, smile, frown, angry, squint, scared]
     seed: 100
-    n_vertices: 5000
+    n_vertices: 8000
