@@ -179,12 +179,16 @@ def test_interrupted_run_resumes_without_redoing_finished_jobs(tmp_path):
     # Snakemake stops on them without the flag; README, "After a crash")
     r = subprocess.run(cmd + ["--unlock"], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
-    r = subprocess.run(cmd + ["--rerun-incomplete"], capture_output=True, text=True,
+    # resumed up to the distance and baseline stores (every per-scan stage and the pairwise
+    # ones), not the means, figures and report, which the smoke run covers
+    r = subprocess.run(cmd + ["--rerun-incomplete", "results/distances.zarr",
+                              "results/baseline.zarr"], capture_output=True, text=True,
                        timeout=900)
     assert r.returncode == 0, r.stdout + r.stderr
     for path, mtime in done.items():
         assert path.stat().st_mtime_ns == mtime, f"{path.name} was redone"
-    assert (tmp_path / "results" / "report.html").is_file()
+    assert (tmp_path / "results" / "distances.zarr").is_dir()
+    assert (tmp_path / "results" / "baseline.zarr").is_dir()
     for store in (tmp_path / "results" / "curves").glob("*.zarr"):
         assert read_face(store).velocity.ndim == 3
 
