@@ -482,8 +482,9 @@ def pair_distances(faces: Sequence[Face], pairs, weights=DEFAULT_WEIGHTS, *, par
     """Distances in H between the listed pairs of `faces`.
 
     The same computation as `pairwise_distances` (one batched curve geodesic per curve pair,
-    each pair stopping on its own), so a pair's numbers are the very ones `pairwise_distances`
-    gives it, bit for bit, whatever other pairs are listed with it. A pair ``(i, i)`` is 0.
+    each pair stopping on its own): a pair's numbers are the ones `pairwise_distances` gives
+    it, bit for bit in the tests' runs, and to about 1e-12 relative between workflow jobs
+    that batch other pairs with it (sums in another order). A pair ``(i, i)`` is 0.
 
     Parameters
     ----------
