@@ -1,5 +1,7 @@
 # Default run: facegeo's synthetic faces, 6 subjects x the paper's six expressions (36 scans):
 # every method, the Karcher means and the report, in a few minutes on 2 cores.
+# Jobs are sized from the number of scans (scans_per_job, distance.block_size and
+# baseline.block_size are auto by default: facegeo.workflow.sizes).
 # Every key (and its default) is documented in workflow/schemas/config.schema.yaml; a config
 # passed with --configfile is merged over this one, so it names only what it changes.
 
@@ -19,12 +21,10 @@ curves:
 
 distance:
   weights: {start: 1.0, velocity: 1.0, length: 1.0}
-  block_size: 20
 
 baseline:
   init: canonical   # ICP from the identity in the scans' canonical frames; pca: arbitrary poses
   method: point_to_plane
-  block_size: 20
 
 recognition:
   gallery_expression: neutral

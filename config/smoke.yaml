@@ -16,13 +16,9 @@ geodesic:
   T: 8
   max_iter: 40
 
-distance:
-  block_size: 5   # 2 blocks of rows: 3 block jobs, gathered
-
 baseline:
   max_points: 1000
   n_starts: 2
-  block_size: 5
 
 figures:
   path_steps: 3

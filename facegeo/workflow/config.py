@@ -33,7 +33,7 @@ from typing import Any
 from facegeo.core.errors import ConfigError
 
 __all__ = ["SCHEMA", "load_schema", "validate", "library_defaults", "with_defaults", "flatten",
-           "nest", "merge", "sweep_combinations", "STAGE_KEYS", "stage_values", "stage_hash",
+           "nest", "merge", "sweep_combinations", "STAGE_KEYS", "AUTO_STAGE_SIZES", "stage_values", "stage_hash",
            "Combination", "combination_name", "folder_value", "check_finite", "stage_plan",
            "train_dataset"]
 
@@ -233,6 +233,13 @@ STAGE_KEYS = {
 STAGE_KEYS["curves"] = STAGE_KEYS["frames"] + (("curves", None),)
 STAGE_KEYS["icp"] = STAGE_KEYS["frames"] + (("baseline", None),)
 
+#: The job-size keys a shared stage depends on (`facegeo.workflow.sizes.SIZE_KEYS`) and the
+#: fixed size `stage_values` records for their value ``auto``: a job size changes no result,
+#: only how the work is split, so a stage's folder is named alike whether its jobs are sized
+#: ``auto`` or by these numbers.
+AUTO_STAGE_SIZES = {("scans_per_job",): 8, ("baseline", "block_size"): 20,
+                    ("baseline", "registered", "scans_per_job"): 50}
+
 #: Keys of the ``baseline`` section that only the registered mode reads.
 REGISTERED_KEYS = ("mode", "registered")
 
@@ -256,7 +263,8 @@ UNSWEPT = ("dataset__kind", "metric__train")
 
 def stage_values(config: dict, stage: str) -> dict:
     """The config values the stage depends on (`STAGE_KEYS`), nested like the config; of
-    ``baseline``, the keys its mode reads (`baseline_options`)."""
+    ``baseline``, the keys its mode reads (`baseline_options`); a job size ``auto`` as the
+    number `AUTO_STAGE_SIZES` gives it."""
     out: dict = {}
     for section, key in STAGE_KEYS[stage]:
         if section not in config:
@@ -267,6 +275,12 @@ def stage_values(config: dict, stage: str) -> dict:
             out[section] = _copy(config[section])
         elif isinstance(config[section], dict) and key in config[section]:
             out.setdefault(section, {})[key] = _copy(config[section][key])
+    for keys, size in AUTO_STAGE_SIZES.items():
+        node = out
+        for key in keys[:-1]:
+            node = node.get(key) if isinstance(node, dict) else None
+        if isinstance(node, dict) and node.get(keys[-1]) == "auto":
+            node[keys[-1]] = size
     return out
 
 

@@ -25,10 +25,12 @@ properties:
       about 2 s of start-up, as much as the work on a small scan, so scans are done in
       batches: ceil(n / scans_per_job) jobs per stage, scans dealt round-robin. Each scan
       still gets its own files and its own rejection; results do not depend on this value.
-    type: integer
-    minimum: 1
-    maximum: 100000
-    default: 8
+      auto: chosen from the number of scans, a few minutes of work a job and at most 64
+      jobs (facegeo.workflow.sizes; so are the other sizes that accept auto).
+    anyOf:
+      - {type: integer, minimum: 1, maximum: 100000}
+      - {type: string, enum: [auto]}
+    default: auto
 
   dataset:
     description: Which scans the pipeline runs on.
@@ -225,11 +227,13 @@ properties:
           velocity: {type: number, minimum: 0, maximum: 1000000, default: 1.0}
           length: {type: number, minimum: 0, maximum: 1000000, default: 1.0}
       block_size:
-        description: Rows (and columns) of the distance matrix per job.
-        type: integer
-        minimum: 1
-        maximum: 100000
-        default: 20
+        description: >
+          Rows (and columns) of the distance matrix per job; auto: chosen from the number of
+          scans (facegeo.workflow.sizes: a few minutes of work a block, at most 136 blocks).
+        anyOf:
+          - {type: integer, minimum: 1, maximum: 100000}
+          - {type: string, enum: [auto]}
+        default: auto
       mode:
         description: >
           exact: every pair's geodesic distance, in blocks of block_size scans. refine: a
@@ -243,11 +247,13 @@ properties:
         enum: [exact, refine]
         default: exact
       refine_pairs:
-        description: Most pairs per job of exact distances in mode refine.
-        type: integer
-        minimum: 1
-        maximum: 100000000
-        default: 2000
+        description: >
+          Most pairs per job of exact distances in mode refine; auto: chosen from the number
+          of scans (facegeo.workflow.sizes: a few minutes of work a chunk, at most 64 chunks).
+        anyOf:
+          - {type: integer, minimum: 1, maximum: 100000000}
+          - {type: string, enum: [auto]}
+        default: auto
       metric:
         description: >
           A fitted metric file (facegeo fit-metric, or results/metric/fitted.json of an
@@ -402,11 +408,14 @@ properties:
         default: 2
       seed: {type: integer, minimum: 0, maximum: 4294967295, default: 0}
       block_size:
-        description: Rows (and columns) of the baseline matrix per job.
-        type: integer
-        minimum: 1
-        maximum: 100000
-        default: 20
+        description: >
+          Rows (and columns) of the baseline matrix per job; auto: chosen from the number of
+          scans and baseline.init (facegeo.workflow.sizes: a few minutes of work a block, at
+          most 136 blocks).
+        anyOf:
+          - {type: integer, minimum: 1, maximum: 100000}
+          - {type: string, enum: [auto]}
+        default: auto
       registered:
         description: >
           The reference and the depth grid of mode registered
@@ -469,11 +478,12 @@ properties:
           scans_per_job:
             description: >
               Scans per registration job (a registration costs about a tenth of a second of
-              CPU, a job's start-up seconds).
-            type: integer
-            minimum: 1
-            maximum: 100000
-            default: 50
+              CPU, a job's start-up seconds); auto: chosen from the number of scans
+              (facegeo.workflow.sizes).
+            anyOf:
+              - {type: integer, minimum: 1, maximum: 100000}
+              - {type: string, enum: [auto]}
+            default: auto
           margin:
             description: ICP aligns the scan's vertices within radius + margin of the nose tip's axis, mm.
             type: number

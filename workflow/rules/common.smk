@@ -32,6 +32,7 @@ from facegeo.viz import selection as fgselection
 from facegeo.viz.report import read_caption
 from facegeo.workflow import config as fgconfig
 from facegeo.workflow import jobs as fgbatch
+from facegeo.workflow import sizes as fgsizes
 
 validate(config, schema="../schemas/config.schema.yaml")
 # defaults of the sections backed by library classes (preprocess, curves) come from them
@@ -177,10 +178,14 @@ def accepted_path(wildcards):
     return f"{curves_root(wildcards)}/data/accepted.csv"
 
 
+def _scan_table(wildcards):
+    """(key, table, rows) of the job's scan table (data checkpoint), not copied."""
+    return _read_table(checkpoints.data.get(fr=frames_root(wildcards)).output.scans)
+
+
 def scans(wildcards):
     """The scan table of the job's frames root (data checkpoint)."""
-    path = checkpoints.data.get(fr=frames_root(wildcards)).output.scans
-    return _read_table(path)[1].copy()
+    return _scan_table(wildcards)[1].copy()
 
 
 def scan_ids(wildcards):
@@ -213,11 +218,26 @@ def scan_row(wildcards, scan):
 
 # ---------------------------------------------------------------------------- batches
 
+_SIZES = {}
+
+
+def job_sizes(cfg, wildcards):
+    """The per-job sizes (facegeo.workflow.sizes.job_sizes) of the stage config `cfg`, for
+    the job's data set: the sizes fixed in `cfg`, the others chosen from the number of
+    scans of its scan table."""
+    n = len(_scan_table(wildcards)[1])
+    key = (id(cfg), n)
+    if key not in _SIZES:
+        _SIZES[key] = fgsizes.job_sizes(cfg, n)
+    return _SIZES[key]
+
 
 def scan_batches(wildcards):
     """The batches of the per-scan stages (facegeo.workflow.jobs.batches over the scan table)."""
     cfg = FRAMES[frames_root(wildcards)]
-    return fgbatch.batches(scan_ids(wildcards), cfg["scans_per_job"])
+    return fgbatch.batches(
+        scan_ids(wildcards), job_sizes(cfg, wildcards).scans_per_job
+    )
 
 
 def batch_ids(wildcards):
@@ -301,7 +321,7 @@ def refine_mode(wildcards):
 def _distance_blocks(wildcards, matrix):
     if refine_mode(wildcards):
         return [f"{wildcards.rr}/{matrix}/refine/matrix.npz"]
-    size = run_config(wildcards)["distance"]["block_size"]
+    size = job_sizes(run_config(wildcards), wildcards).distance_block
     return [
         f"{wildcards.rr}/{matrix}/blocks/{r}_{c}.npz"
         for r, c in fgbatch.blocks(len(accepted(wildcards)), size)
@@ -347,13 +367,18 @@ def input_refine_chunks(wildcards):
 
 
 def params_distance_rows(wildcards):
-    size = run_config(wildcards)["distance"]["block_size"]
+    size = job_sizes(run_config(wildcards), wildcards).distance_block
     return fgbatch.block_ids(accepted_ids(wildcards), wildcards.row, size)
 
 
 def params_distance_cols(wildcards):
-    size = run_config(wildcards)["distance"]["block_size"]
+    size = job_sizes(run_config(wildcards), wildcards).distance_block
     return fgbatch.block_ids(accepted_ids(wildcards), wildcards.col, size)
+
+
+def params_refine_pairs(wildcards):
+    """Most pairs per chunk of exact distances (distance.refine_pairs)."""
+    return job_sizes(run_config(wildcards), wildcards).refine_pairs
 
 
 def _mode_option(wildcards):
@@ -385,7 +410,7 @@ def params_fitted_options(wildcards):
 
 
 def _icp_size(wildcards):
-    return ICP[wildcards.ir]["baseline"]["block_size"]
+    return job_sizes(ICP[wildcards.ir], wildcards).baseline_block
 
 
 def params_icp_rows(wildcards):
@@ -415,7 +440,7 @@ def input_icp_blocks(wildcards):
     root = icp_root(wildcards)
     if ICP[root]["baseline"]["mode"] == "registered":
         return [f"{root}/baseline/registered/pairs.npz"]
-    size = ICP[root]["baseline"]["block_size"]
+    size = job_sizes(ICP[root], wildcards).baseline_block
     return [
         f"{root}/baseline/blocks/{r}_{c}.npz"
         for r, c in fgbatch.blocks(len(scans(wildcards)), size)
@@ -445,7 +470,7 @@ def params_reference_meshes(wildcards):
 
 def register_batches(wildcards):
     """The registration jobs' scans: baseline.registered.scans_per_job a job."""
-    size = ICP[wildcards.ir]["baseline"]["registered"]["scans_per_job"]
+    size = job_sizes(ICP[wildcards.ir], wildcards).register_scans
     return fgbatch.batches(scan_ids(wildcards), size)
 
 

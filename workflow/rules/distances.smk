@@ -117,7 +117,7 @@ checkpoint distance_refine_plan:
     params:
         gallery_expression=stage_param("run", "recognition", "gallery_expression"),
         far_target=stage_param("run", "recognition", "far_target"),
-        chunk=stage_param("run", "distance", "refine_pairs"),
+        chunk=params_refine_pairs,
     script:
         "../scripts/distance_refine_plan.py"
 
@@ -134,7 +134,7 @@ rule distance_refine_chunk:
         "benchmarks/{rr}/{matrix}/refine/chunks/{chunk}.tsv"
     threads: 1
     params:
-        chunk=stage_param("run", "distance", "refine_pairs"),
+        chunk=params_refine_pairs,
         weights=stage_param("run", "distance", "weights"),
         geodesic=stage_param("run", "geodesic"),
     script:

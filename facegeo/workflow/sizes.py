@@ -1,0 +1,194 @@
+"""How the workflow splits its work into jobs: the per-job sizes that ``auto`` stands for.
+
+Five config keys set how much work one job does: ``scans_per_job`` (a batch of scans of the
+per-scan stages, frames and curves), ``distance.block_size`` (rows and columns of a block of
+the face-space distance matrices), ``baseline.block_size`` (of the ICP matrix),
+``baseline.registered.scans_per_job`` (scans a registration job registers) and
+``distance.refine_pairs`` (exact distances per chunk in mode refine). None changes a result;
+each changes the number of jobs. A number fixes the size; ``auto`` (the default) lets
+`job_sizes` choose it from the number of scans n of the data set (the scan table, known
+after the ``data`` checkpoint, before any per-scan job).
+
+The rule (`auto_jobs`): a stage whose work costs W CPU seconds in all runs in
+``ceil(W / TARGET_JOB_CPU_S)`` jobs, at most the stage's cap (`MAX_BATCHES` batches,
+`MAX_RANGES` row ranges of a matrix, so at most ``MAX_RANGES (MAX_RANGES + 1) / 2`` blocks;
+`MAX_BATCHES` refine chunks): a job then does a few minutes of work, against about
+`JOB_START_CPU_S` of start-up, and the job count stays bounded however large the data set
+(`job_counts`). Where W is small, the stage still gets up to `MIN_JOBS` jobs (for the cores
+of a small machine), but never jobs of less than `MIN_JOB_CPU_S` each: a data set of a
+handful of scans runs each stage in one job. W is n times the measured cost of a scan, or
+the n (n + 1) / 2 pairs of the upper triangle times the measured cost of a pair (the costs
+below, measured at the default config's sizes; see docs/benchmarks.md).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from typing import Any
+
+__all__ = ["JOB_START_CPU_S", "TARGET_JOB_CPU_S", "MIN_JOB_CPU_S", "MIN_JOBS", "MAX_BATCHES",
+           "MAX_RANGES", "SCAN_CPU_S", "DISTANCE_PAIR_CPU_S", "ICP_PAIR_CPU_S",
+           "REGISTER_SCAN_CPU_S", "SIZE_KEYS", "JobSizes", "auto_jobs", "job_sizes",
+           "job_counts"]
+
+#: CPU seconds of a job's start-up (interpreter, numpy, scipy, the Snakemake script
+#: preamble): about 2 s (facegeo.workflow.jobs).
+JOB_START_CPU_S = 2.0
+#: The work `auto` aims at per job, CPU seconds: three minutes, 90 times the start-up.
+TARGET_JOB_CPU_S = 180.0
+#: No job of a stage split for the cores does less work than this, CPU seconds (five times
+#: the start-up).
+MIN_JOB_CPU_S = 10.0
+#: Jobs a stage is split into at least, where each still does `MIN_JOB_CPU_S` of work.
+MIN_JOBS = 4
+#: Most batches of a per-scan stage (and registration batches, refine chunks).
+MAX_BATCHES = 64
+#: Most row (and column) ranges of a matrix: at most 136 blocks.
+MAX_RANGES = 16
+
+#: CPU seconds per scan of the frames stage (pre-processing 0.63 s, nose tip, frame and surface
+#: distance 0.63 s on 10.4k-vertex ICT-FaceKit scans: docs/benchmarks.md, "Per-scan stages");
+#: the curves stage (0.09 s a scan) shares its batches.
+SCAN_CPU_S = 1.3
+#: CPU seconds per face pair of the geodesic distance at K = 20, N = 100, T = 20 (the full
+#: 60-face matrix, 1,770 pairs, in 28.9 s: docs/benchmarks.md, "Curve geodesics").
+DISTANCE_PAIR_CPU_S = 0.016
+#: CPU seconds per ICP pair (both directions), by ``baseline.init`` (synthetic scans of 18.8k
+#: vertices: docs/benchmarks.md, "ICP baseline").
+ICP_PAIR_CPU_S = {"canonical": 0.23, "pca": 1.22}
+#: CPU seconds of registering one scan to the reference (mode registered: about a tenth of a
+#: second, docs/benchmarks.md, "Registered baseline").
+REGISTER_SCAN_CPU_S = 0.1
+
+#: The job-size keys (config key paths) and the `JobSizes` field each sets.
+SIZE_KEYS = {("scans_per_job",): "scans_per_job",
+             ("distance", "block_size"): "distance_block",
+             ("baseline", "block_size"): "baseline_block",
+             ("baseline", "registered", "scans_per_job"): "register_scans",
+             ("distance", "refine_pairs"): "refine_pairs"}
+
+
+@dataclasses.dataclass(frozen=True)
+class JobSizes:
+    """The per-job sizes of a run (each >= 1).
+
+    Attributes
+    ----------
+    scans_per_job : int
+        Scans per batch of the frames and curves stages.
+    distance_block : int
+        Rows (and columns) per block of the face-space distance matrices.
+    baseline_block : int
+        Rows (and columns) per block of the ICP matrix (``baseline.mode`` pairwise).
+    register_scans : int
+        Scans per registration job (``baseline.mode`` registered).
+    refine_pairs : int
+        Most pairs per chunk of exact distances (``distance.mode`` refine).
+    """
+
+    scans_per_job: int
+    distance_block: int
+    baseline_block: int
+    register_scans: int
+    refine_pairs: int
+
+
+def auto_jobs(work_cpu_s: float, cap: int) -> int:
+    """The number of jobs for a stage of `work_cpu_s` CPU seconds in all.
+
+    ``ceil(work / TARGET_JOB_CPU_S)``, at least ``min(MIN_JOBS, floor(work /
+    MIN_JOB_CPU_S))``, at most `cap`, and at least 1.
+
+    Parameters
+    ----------
+    work_cpu_s : float >= 0
+        The stage's CPU seconds, start-up excluded.
+    cap : int >= 1
+        The stage's most jobs.
+    """
+    work = max(0.0, float(work_cpu_s))
+    jobs = math.ceil(work / TARGET_JOB_CPU_S)
+    jobs = max(jobs, min(MIN_JOBS, math.floor(work / MIN_JOB_CPU_S)))
+    return max(1, min(int(cap), jobs))
+
+
+def _batch_size(n: int, cost: float) -> int:
+    """Items per batch when n items of `cost` CPU seconds each are split by `auto_jobs`."""
+    jobs = auto_jobs(n * cost, MAX_BATCHES)
+    return max(1, math.ceil(n / jobs))
+
+
+def _block_size(n: int, pair_cost: float) -> int:
+    """Rows per block of an (n, n) matrix of `pair_cost` CPU seconds a pair: the largest
+    number of row ranges k whose k (k + 1) / 2 blocks `auto_jobs` allows, at most
+    `MAX_RANGES`."""
+    pairs = n * (n + 1) / 2
+    jobs = auto_jobs(pairs * pair_cost, MAX_RANGES * (MAX_RANGES + 1) // 2)
+    ranges = max(1, int((math.isqrt(8 * jobs + 1) - 1) // 2))  # k (k + 1) / 2 <= jobs
+    return max(1, math.ceil(n / min(ranges, MAX_RANGES)))
+
+
+def _get(config: Mapping, keys: tuple[str, ...]) -> Any:
+    value: Any = config
+    for key in keys:
+        value = (value or {}).get(key, "auto") if isinstance(value, Mapping) else "auto"
+    return value
+
+
+def job_sizes(config: Mapping, n_scans: int) -> JobSizes:
+    """The per-job sizes of a run: each key of `SIZE_KEYS` as the config fixes it, or, where
+    it is ``auto`` (or absent), chosen from the data set's size by `auto_jobs`.
+
+    Parameters
+    ----------
+    config : mapping
+        The run's config (``baseline.init`` chooses the ICP pair cost).
+    n_scans : int >= 0
+        Scans of the data set (the scan table, rejected scans included: one rejection does
+        not change the split).
+
+    Returns
+    -------
+    JobSizes
+    """
+    n = max(1, int(n_scans))
+    init = _get(config, ("baseline", "init"))
+    icp_cost = ICP_PAIR_CPU_S.get(init, ICP_PAIR_CPU_S["canonical"])
+    chosen = {
+        "scans_per_job": _batch_size(n, SCAN_CPU_S),
+        "distance_block": _block_size(n, DISTANCE_PAIR_CPU_S),
+        "baseline_block": _block_size(n, icp_cost),
+        "register_scans": _batch_size(n, REGISTER_SCAN_CPU_S),
+        # every pair refined at worst: chunks of TARGET_JOB_CPU_S, at most MAX_BATCHES
+        "refine_pairs": max(math.ceil(TARGET_JOB_CPU_S / DISTANCE_PAIR_CPU_S),
+                            math.ceil(n * (n - 1) / 2 / MAX_BATCHES)),
+    }
+    for keys, field in SIZE_KEYS.items():
+        value = _get(config, keys)
+        if value != "auto":
+            chosen[field] = int(value)
+    return JobSizes(**chosen)
+
+
+def job_counts(config: Mapping, n_scans: int) -> dict[str, int]:
+    """The jobs of each sized stage of a run over `n_scans` scans, as the workflow makes them
+    (`facegeo.workflow.jobs.batches` and `facegeo.workflow.jobs.blocks` at `job_sizes`), for
+    every scan accepted and both distance matrices (the paper's and the fitted one):
+    ``frames``, ``curves``, ``distance_block``, ``distance_block_fitted``,
+    ``baseline_block`` (mode pairwise), ``baseline_register`` (mode registered).
+    """
+    from facegeo.workflow.jobs import blocks
+
+    n = max(0, int(n_scans))
+    sizes = job_sizes(config, n)
+    batches = max(1, math.ceil(n / sizes.scans_per_job))
+    out = {"frames": batches, "curves": batches,
+           "distance_block": len(blocks(n, sizes.distance_block)),
+           "distance_block_fitted": len(blocks(n, sizes.distance_block))}
+    if _get(config, ("baseline", "mode")) == "registered":
+        out["baseline_register"] = max(1, math.ceil(n / sizes.register_scans))
+    else:
+        out["baseline_block"] = len(blocks(n, sizes.baseline_block))
+    return out
