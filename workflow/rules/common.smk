@@ -157,7 +157,9 @@ _TABLES = {}
 
 def _read_table(path):
     """A scan table (scan_id, subject, expression, path, ...), read once per version of the
-    file: input functions call this for every job."""
+    file: input functions call this for every job. (key, table, scan id -> row as a dict,
+    subject -> its scan ids sorted), so that a job's input function looks up its scans
+    instead of filtering the table (thousands of jobs over thousands of scans)."""
     key = (path, os.stat(path).st_mtime_ns)
     if _TABLES.get(path, (None,))[0] != key:
         table = pd.read_csv(
@@ -165,8 +167,12 @@ def _read_table(path):
             dtype={"scan_id": str, "subject": str, "expression": str, "path": str},
             keep_default_na=False,
         )
-        rows = {sid: table.iloc[i] for i, sid in enumerate(table["scan_id"])}
-        _TABLES[path] = (key, table, rows)
+        rows = dict(zip(table["scan_id"], table.to_dict("records")))
+        members = {}
+        for sid, subject in zip(table["scan_id"], table["subject"]):
+            members.setdefault(subject, []).append(sid)
+        members = {subject: sorted(ids) for subject, ids in members.items()}
+        _TABLES[path] = (key, table, rows, members)
     return _TABLES[path]
 
 
@@ -179,7 +185,7 @@ def accepted_path(wildcards):
 
 
 def _scan_table(wildcards):
-    """(key, table, rows) of the job's scan table (data checkpoint), not copied."""
+    """(key, table, rows, members) of the job's scan table (data checkpoint), not copied."""
     return _read_table(checkpoints.data.get(fr=frames_root(wildcards)).output.scans)
 
 
@@ -189,31 +195,35 @@ def scans(wildcards):
 
 
 def scan_ids(wildcards):
-    return scans(wildcards)["scan_id"].tolist()
+    return list(_scan_table(wildcards)[2])
+
+
+def _accepted_table(wildcards):
+    """(key, table, rows, members) of the accepted scans (accepted checkpoint), not copied."""
+    return _read_table(checkpoints.accepted.get(cr=curves_root(wildcards)).output.scans)
 
 
 def accepted(wildcards):
     """The scans every step after the curves uses: the scan table without the rejected
     scans, written by the `accepted` checkpoint (<curves root>/data/accepted.csv)."""
-    path = checkpoints.accepted.get(cr=curves_root(wildcards)).output.scans
-    return _read_table(path)[1].copy()
+    return _accepted_table(wildcards)[1].copy()
 
 
 def accepted_ids(wildcards):
-    return accepted(wildcards)["scan_id"].tolist()
+    return list(_accepted_table(wildcards)[2])
 
 
 def subjects(wildcards):
-    return sorted(accepted(wildcards)["subject"].unique().tolist())
+    return sorted(_accepted_table(wildcards)[3])
 
 
 def scan_row(wildcards, scan):
-    """The scan's row of the scan table."""
+    """The scan's row of the scan table (a dict: column -> value)."""
     path = checkpoints.data.get(fr=frames_root(wildcards)).output.scans
     row = _read_table(path)[2].get(scan)
     if row is None:
         raise ValueError(f"scan {scan!r} is not in the scan table {path}")
-    return row.copy()
+    return dict(row)
 
 
 # ---------------------------------------------------------------------------- batches
@@ -235,9 +245,7 @@ def job_sizes(cfg, wildcards):
 def scan_batches(wildcards):
     """The batches of the per-scan stages (facegeo.workflow.jobs.batches over the scan table)."""
     cfg = FRAMES[frames_root(wildcards)]
-    return fgbatch.batches(
-        scan_ids(wildcards), job_sizes(cfg, wildcards).scans_per_job
-    )
+    return fgbatch.batches(scan_ids(wildcards), job_sizes(cfg, wildcards).scans_per_job)
 
 
 def batch_ids(wildcards):
@@ -324,7 +332,7 @@ def _distance_blocks(wildcards, matrix):
     size = job_sizes(run_config(wildcards), wildcards).distance_block
     return [
         f"{wildcards.rr}/{matrix}/blocks/{r}_{c}.npz"
-        for r, c in fgbatch.blocks(len(accepted(wildcards)), size)
+        for r, c in fgbatch.blocks(len(_accepted_table(wildcards)[2]), size)
     ]
 
 
@@ -443,7 +451,7 @@ def input_icp_blocks(wildcards):
     size = job_sizes(ICP[root], wildcards).baseline_block
     return [
         f"{root}/baseline/blocks/{r}_{c}.npz"
-        for r, c in fgbatch.blocks(len(scans(wildcards)), size)
+        for r, c in fgbatch.blocks(len(_scan_table(wildcards)[2]), size)
     ]
 
 
@@ -564,14 +572,13 @@ def final_outputs(wildcards):
 
 
 def subject_members(wildcards, subject):
-    table = accepted(wildcards)
-    return sorted(table[table["subject"] == subject]["scan_id"].tolist())
+    return list(_accepted_table(wildcards)[3].get(subject, []))
 
 
 def loo_subjects(wildcards):
     """Subjects with 2 or more scans: each of their scans gets a leave-one-out mean."""
-    counts = accepted(wildcards)["subject"].value_counts()
-    return sorted(counts[counts >= 2].index.tolist())
+    members = _accepted_table(wildcards)[3]
+    return sorted(s for s, ids in members.items() if len(ids) >= 2)
 
 
 def params_subject_members(wildcards):
