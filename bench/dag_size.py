@@ -37,7 +37,6 @@ import time
 from pathlib import Path
 
 import yaml
-
 from _markdown import provenance, table
 
 REPO = Path(__file__).resolve().parents[1]
@@ -113,7 +112,7 @@ def dry_run(n: int | None, config: Path | None, workdir: Path) -> dict:
     env = {**os.environ, "PYTHONPATH": str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", "")}
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    proc = subprocess.run(cmd, cwd=workdir, env=env, capture_output=True, text=True)
+    proc = subprocess.run(cmd, cwd=workdir, env=env, capture_output=True, text=True, check=False)
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if proc.returncode != 0:

@@ -1,5 +1,6 @@
 """facegeo.workflow.sizes: the per-job sizes that `auto` chooses from the data set's size."""
 
+import itertools
 import math
 from pathlib import Path
 
@@ -55,7 +56,7 @@ def test_sizes_grow_with_the_data_set_and_jobs_stay_bounded():
         previous = sizes, counts
     counts = [fs.job_counts(cfg, n) for n in range(1, 400)]
     for stage in counts[0]:
-        assert all(a[stage] <= b[stage] for a, b in zip(counts, counts[1:])), stage
+        assert all(a[stage] <= b[stage] for a, b in itertools.pairwise(counts)), stage
     # the DAG bound: under 2,000 jobs of the sized stages at FRGC size and ten times it
     for n in (4000, 40000):
         assert sum(fs.job_counts(cfg, n).values()) < 600

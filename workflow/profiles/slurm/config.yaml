@@ -5,9 +5,11 @@
 # Run it from a login node, in the repository (or pass --directory and an absolute profile
 # path). Set your account and partition below (or pass e.g.
 # --default-resources slurm_account=abc slurm_partition=compute). Resources per rule:
-# runtime in minutes, memory in MB; every rule is single-threaded and the distance matrices
-# are split into blocks (distance.block_size, baseline.block_size in the config), so the
-# number of jobs, not their size, grows with the data set.
+# runtime in minutes, memory in MB; every rule is single-threaded. Jobs are sized from the
+# number of scans (scans_per_job, distance.block_size, baseline.block_size: auto,
+# facegeo.workflow.sizes): a few minutes of work a job until a stage reaches its most jobs (64
+# batches, 136 blocks a matrix), then longer jobs: at 4,000 scans an ICP block is 250 x 250
+# pairs, about 4 h of CPU. Fix the sizes in the config for shorter jobs.
 executor: slurm
 jobs: 200
 latency-wait: 60
@@ -33,7 +35,7 @@ set-resources:
   mean_loo: {runtime: 120, mem_mb: 4000}
   mean_all: {runtime: 120, mem_mb: 4000}
   karcher_distances: {runtime: 120, mem_mb: 4000}
-  baseline_block: {runtime: 240, mem_mb: 3000}
+  baseline_block: {runtime: 480, mem_mb: 3000}
   baseline_gather: {runtime: 20, mem_mb: 4000}
   baseline_reference: {runtime: 60, mem_mb: 4000}  # baseline.mode registered
   baseline_register: {runtime: 30, mem_mb: 3000}   # baseline.registered.scans_per_job scans
