@@ -32,6 +32,7 @@ from facegeo.viz import selection as fgselection
 from facegeo.viz.report import read_caption
 from facegeo.workflow import config as fgconfig
 from facegeo.workflow import jobs as fgbatch
+from facegeo.workflow import sizes as fgsizes
 
 validate(config, schema="../schemas/config.schema.yaml")
 # defaults of the sections backed by library classes (preprocess, curves) come from them
@@ -156,7 +157,9 @@ _TABLES = {}
 
 def _read_table(path):
     """A scan table (scan_id, subject, expression, path, ...), read once per version of the
-    file: input functions call this for every job."""
+    file: input functions call this for every job. (key, table, scan id -> row as a dict,
+    subject -> its scan ids sorted), so that a job's input function looks up its scans
+    instead of filtering the table (thousands of jobs over thousands of scans)."""
     key = (path, os.stat(path).st_mtime_ns)
     if _TABLES.get(path, (None,))[0] != key:
         table = pd.read_csv(
@@ -164,8 +167,12 @@ def _read_table(path):
             dtype={"scan_id": str, "subject": str, "expression": str, "path": str},
             keep_default_na=False,
         )
-        rows = {sid: table.iloc[i] for i, sid in enumerate(table["scan_id"])}
-        _TABLES[path] = (key, table, rows)
+        rows = dict(zip(table["scan_id"], table.to_dict("records")))
+        members = {}
+        for sid, subject in zip(table["scan_id"], table["subject"]):
+            members.setdefault(subject, []).append(sid)
+        members = {subject: sorted(ids) for subject, ids in members.items()}
+        _TABLES[path] = (key, table, rows, members)
     return _TABLES[path]
 
 
@@ -177,47 +184,68 @@ def accepted_path(wildcards):
     return f"{curves_root(wildcards)}/data/accepted.csv"
 
 
+def _scan_table(wildcards):
+    """(key, table, rows, members) of the job's scan table (data checkpoint), not copied."""
+    return _read_table(checkpoints.data.get(fr=frames_root(wildcards)).output.scans)
+
+
 def scans(wildcards):
     """The scan table of the job's frames root (data checkpoint)."""
-    path = checkpoints.data.get(fr=frames_root(wildcards)).output.scans
-    return _read_table(path)[1].copy()
+    return _scan_table(wildcards)[1].copy()
 
 
 def scan_ids(wildcards):
-    return scans(wildcards)["scan_id"].tolist()
+    return list(_scan_table(wildcards)[2])
+
+
+def _accepted_table(wildcards):
+    """(key, table, rows, members) of the accepted scans (accepted checkpoint), not copied."""
+    return _read_table(checkpoints.accepted.get(cr=curves_root(wildcards)).output.scans)
 
 
 def accepted(wildcards):
     """The scans every step after the curves uses: the scan table without the rejected
     scans, written by the `accepted` checkpoint (<curves root>/data/accepted.csv)."""
-    path = checkpoints.accepted.get(cr=curves_root(wildcards)).output.scans
-    return _read_table(path)[1].copy()
+    return _accepted_table(wildcards)[1].copy()
 
 
 def accepted_ids(wildcards):
-    return accepted(wildcards)["scan_id"].tolist()
+    return list(_accepted_table(wildcards)[2])
 
 
 def subjects(wildcards):
-    return sorted(accepted(wildcards)["subject"].unique().tolist())
+    return sorted(_accepted_table(wildcards)[3])
 
 
 def scan_row(wildcards, scan):
-    """The scan's row of the scan table."""
+    """The scan's row of the scan table (a dict: column -> value)."""
     path = checkpoints.data.get(fr=frames_root(wildcards)).output.scans
     row = _read_table(path)[2].get(scan)
     if row is None:
         raise ValueError(f"scan {scan!r} is not in the scan table {path}")
-    return row.copy()
+    return dict(row)
 
 
 # ---------------------------------------------------------------------------- batches
+
+_SIZES = {}
+
+
+def job_sizes(cfg, wildcards):
+    """The per-job sizes (facegeo.workflow.sizes.job_sizes) of the stage config `cfg`, for
+    the job's data set: the sizes fixed in `cfg`, the others chosen from the number of
+    scans of its scan table."""
+    n = len(_scan_table(wildcards)[1])
+    key = (id(cfg), n)
+    if key not in _SIZES:
+        _SIZES[key] = fgsizes.job_sizes(cfg, n)
+    return _SIZES[key]
 
 
 def scan_batches(wildcards):
     """The batches of the per-scan stages (facegeo.workflow.jobs.batches over the scan table)."""
     cfg = FRAMES[frames_root(wildcards)]
-    return fgbatch.batches(scan_ids(wildcards), cfg["scans_per_job"])
+    return fgbatch.batches(scan_ids(wildcards), job_sizes(cfg, wildcards).scans_per_job)
 
 
 def batch_ids(wildcards):
@@ -301,10 +329,10 @@ def refine_mode(wildcards):
 def _distance_blocks(wildcards, matrix):
     if refine_mode(wildcards):
         return [f"{wildcards.rr}/{matrix}/refine/matrix.npz"]
-    size = run_config(wildcards)["distance"]["block_size"]
+    size = job_sizes(run_config(wildcards), wildcards).distance_block
     return [
         f"{wildcards.rr}/{matrix}/blocks/{r}_{c}.npz"
-        for r, c in fgbatch.blocks(len(accepted(wildcards)), size)
+        for r, c in fgbatch.blocks(len(_accepted_table(wildcards)[2]), size)
     ]
 
 
@@ -347,13 +375,18 @@ def input_refine_chunks(wildcards):
 
 
 def params_distance_rows(wildcards):
-    size = run_config(wildcards)["distance"]["block_size"]
+    size = job_sizes(run_config(wildcards), wildcards).distance_block
     return fgbatch.block_ids(accepted_ids(wildcards), wildcards.row, size)
 
 
 def params_distance_cols(wildcards):
-    size = run_config(wildcards)["distance"]["block_size"]
+    size = job_sizes(run_config(wildcards), wildcards).distance_block
     return fgbatch.block_ids(accepted_ids(wildcards), wildcards.col, size)
+
+
+def params_refine_pairs(wildcards):
+    """Most pairs per chunk of exact distances (distance.refine_pairs)."""
+    return job_sizes(run_config(wildcards), wildcards).refine_pairs
 
 
 def _mode_option(wildcards):
@@ -385,7 +418,7 @@ def params_fitted_options(wildcards):
 
 
 def _icp_size(wildcards):
-    return ICP[wildcards.ir]["baseline"]["block_size"]
+    return job_sizes(ICP[wildcards.ir], wildcards).baseline_block
 
 
 def params_icp_rows(wildcards):
@@ -415,10 +448,10 @@ def input_icp_blocks(wildcards):
     root = icp_root(wildcards)
     if ICP[root]["baseline"]["mode"] == "registered":
         return [f"{root}/baseline/registered/pairs.npz"]
-    size = ICP[root]["baseline"]["block_size"]
+    size = job_sizes(ICP[root], wildcards).baseline_block
     return [
         f"{root}/baseline/blocks/{r}_{c}.npz"
-        for r, c in fgbatch.blocks(len(scans(wildcards)), size)
+        for r, c in fgbatch.blocks(len(_scan_table(wildcards)[2]), size)
     ]
 
 
@@ -445,7 +478,7 @@ def params_reference_meshes(wildcards):
 
 def register_batches(wildcards):
     """The registration jobs' scans: baseline.registered.scans_per_job a job."""
-    size = ICP[wildcards.ir]["baseline"]["registered"]["scans_per_job"]
+    size = job_sizes(ICP[wildcards.ir], wildcards).register_scans
     return fgbatch.batches(scan_ids(wildcards), size)
 
 
@@ -539,14 +572,13 @@ def final_outputs(wildcards):
 
 
 def subject_members(wildcards, subject):
-    table = accepted(wildcards)
-    return sorted(table[table["subject"] == subject]["scan_id"].tolist())
+    return list(_accepted_table(wildcards)[3].get(subject, []))
 
 
 def loo_subjects(wildcards):
     """Subjects with 2 or more scans: each of their scans gets a leave-one-out mean."""
-    counts = accepted(wildcards)["subject"].value_counts()
-    return sorted(counts[counts >= 2].index.tolist())
+    members = _accepted_table(wildcards)[3]
+    return sorted(s for s, ids in members.items() if len(ids) >= 2)
 
 
 def params_subject_members(wildcards):
