@@ -116,7 +116,7 @@ def tiny_folder_dataset(tmp_path):
     cfg = tmp_path / "my.yaml"
     cfg.write_text(f"dataset: {{kind: folder, manifest: {tmp_path / 'data' / 'manifest.csv'}}}\n"
                    "curves: {levels: 5, points: 30}\n"
-                   "baseline: {max_points: 500, block_size: 4}\n"
+                   "baseline: {max_points: 500}\n"
                    # the profile is under test, not the metric fit: no training set
                    "metric: {train: null}\n")
     return cfg
@@ -383,7 +383,7 @@ def test_mixed_folder_runs_to_the_end_and_lists_what_it_could_not_use(tmp_path):
     cfg.write_text(f"dataset: {{kind: folder, manifest: {manifest}}}\n"
                    "curves: {levels: 5, points: 30, max_level: 80.0}\n"
                    "geodesic: {T: 8, max_iter: 40}\n"
-                   "baseline: {max_points: 500, block_size: 8}\n"
+                   "baseline: {max_points: 500}\n"
                    "figures: {path_steps: 3}\n")
     r = snakemake(tmp_path, "--cores", "2", "--configfile", str(cfg), timeout=1200)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-5000:]
