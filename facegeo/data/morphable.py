@@ -30,8 +30,22 @@ scared    browInnerUp_L/R 1, browOuterUp_L/R 0.6, eyeWide_L/R 1, jawOpen 0.3,
           mouthStretch_L/R 0.6
 ========  ========================================================================
 
+and the strong expressions `STRONG_EXPRESSIONS` (lips apart, the mouth's inside open to the
+scanner; not in the default set):
+
+========  ========================================================================
+open      jawOpen 1 (the mouth wide open)
+surprise  jawOpen 0.7, browInnerUp_L/R 1, browOuterUp_L/R 1, eyeWide_L/R 1,
+          mouthFunnel 0.3
+shout     jawOpen 0.9, mouthStretch_L/R 0.8, mouthUpperUp_L/R 0.6,
+          mouthLowerDown_L/R 1, browDown_L/R 0.8, noseSneer_L/R 0.5
+puff      cheekPuff_L/R 1, mouthPucker 0.3
+========  ========================================================================
+
 The mesh keeps the model's triangles (for ICT-FaceKit: open eyes and mouth); the scanner
-effects of `facegeo.data.scanner` are applied on top. The true nose tip is vertex
+effects of `facegeo.data.scanner` (kind mesh) or the range scanner of
+`facegeo.data.range_scanner` (kind range: one viewpoint, a grid of rays, a neck; the
+model's Multi-PIE landmarks place its eye regions and occluders) are applied on top. The true nose tip is vertex
 ``nose_tip_index`` of the noiseless face.
 """
 
@@ -45,7 +59,8 @@ import numpy as np
 
 from facegeo.core.errors import ConfigError, ModelFileError
 from facegeo.mesh.base import Mesh
-from facegeo.data.scanner import GeneratedScan, ScannerSettings, ScanResult, apply_scanner, write_scans
+from facegeo.data.range_scanner import RangeScannerSettings, scan_with
+from facegeo.data.scanner import GeneratedScan, ScannerSettings, ScanResult, write_scans
 from facegeo.data.synthetic import scan_rng, subject_ids
 
 #: name -> {blendshape: weight}; see the module docstring.
@@ -62,10 +77,27 @@ EXPRESSION_BLENDSHAPES: dict[str, dict[str, float]] = {
     "scared": {"browInnerUp_L": 1.0, "browInnerUp_R": 1.0, "browOuterUp_L": 0.6,
                "browOuterUp_R": 0.6, "eyeWide_L": 1.0, "eyeWide_R": 1.0, "jawOpen": 0.3,
                "mouthStretch_L": 0.6, "mouthStretch_R": 0.6},
+    "open": {"jawOpen": 1.0},
+    "surprise": {"jawOpen": 0.7, "browInnerUp_L": 1.0, "browInnerUp_R": 1.0,
+                 "browOuterUp_L": 1.0, "browOuterUp_R": 1.0, "eyeWide_L": 1.0,
+                 "eyeWide_R": 1.0, "mouthFunnel": 0.3},
+    "shout": {"jawOpen": 0.9, "mouthStretch_L": 0.8, "mouthStretch_R": 0.8,
+              "mouthUpperUp_L": 0.6, "mouthUpperUp_R": 0.6, "mouthLowerDown_L": 1.0,
+              "mouthLowerDown_R": 1.0, "browDown_L": 0.8, "browDown_R": 0.8,
+              "noseSneer_L": 0.5, "noseSneer_R": 0.5},
+    "puff": {"cheekPuff_L": 1.0, "cheekPuff_R": 1.0, "mouthPucker": 0.3},
 }
 
-#: The expressions, in a fixed order (their index seeds the scans).
-EXPRESSIONS = tuple(EXPRESSION_BLENDSHAPES)
+#: The default expressions, in a fixed order (their index seeds the scans).
+EXPRESSIONS = ("neutral", "smile", "frown", "angry", "squint", "scared")
+
+#: Strong expressions (lips apart), after the default ones in the seeding order.
+STRONG_EXPRESSIONS = ("open", "surprise", "shout", "puff")
+
+#: Every expression, in the order whose index seeds the scans (the default ones first, so
+#: that their scans do not depend on the strong ones).
+ALL_EXPRESSIONS = EXPRESSIONS + STRONG_EXPRESSIONS
+assert ALL_EXPRESSIONS == tuple(EXPRESSION_BLENDSHAPES)
 
 #: Range of the per-scan expression intensity (the weights above are multiplied by it).
 INTENSITY_RANGE = (0.8, 1.0)
@@ -205,7 +237,7 @@ def load_model(path: str | Path) -> MorphableModel:
 
 
 def check_expressions(model: MorphableModel, expressions) -> tuple[str, ...]:
-    """Validate expression names against `EXPRESSIONS` and the model's blendshapes."""
+    """Validate expression names against `ALL_EXPRESSIONS` and the model's blendshapes."""
     out = tuple(expressions)
     if not out:
         raise ConfigError("no expressions given")
@@ -213,7 +245,7 @@ def check_expressions(model: MorphableModel, expressions) -> tuple[str, ...]:
         raise ConfigError(f"expressions repeat: {', '.join(out)}")
     for e in out:
         if e not in EXPRESSION_BLENDSHAPES:
-            raise ConfigError(f"unknown expression {e!r}; known: {', '.join(EXPRESSIONS)}")
+            raise ConfigError(f"unknown expression {e!r}; known: {', '.join(ALL_EXPRESSIONS)}")
         missing = [b for b in EXPRESSION_BLENDSHAPES[e] if b not in model.expression_names]
         if missing:
             raise ModelFileError(f"{model.path}: array 'expression_names' lacks the blendshapes "
@@ -259,14 +291,44 @@ def model_face(model: MorphableModel, identity: np.ndarray, expression: str = "n
     return v
 
 
+def model_landmarks(model: MorphableModel, vertices: np.ndarray) -> dict[str, np.ndarray]:
+    """The range scanner's landmarks (`facegeo.data.range_scanner.LANDMARK_OFFSETS`) of a
+    face with the model's 68 Multi-PIE landmarks: the eye centres (means of points 36-41 and
+    42-47, 0-based), the mouth (mean of 48-67), the chin (8) and a forehead point 25 mm above
+    the brows (mean of 17-26). Empty when the model has no 68 landmarks (the scanner then
+    places them from the nose tip).
+
+    Parameters
+    ----------
+    model : MorphableModel
+    vertices : (n, 3) float, mm
+        The face (`model_face`).
+
+    Returns
+    -------
+    dict of str to (3,) float64
+    """
+    lm = model.landmarks
+    if lm is None or len(lm) != 68:
+        return {}
+    p = np.asarray(vertices, dtype=np.float64)[lm]
+    return {"eye_right": p[36:42].mean(axis=0), "eye_left": p[42:48].mean(axis=0),
+            "mouth": p[48:68].mean(axis=0), "chin": p[8].copy(),
+            "forehead": p[17:27].mean(axis=0) + np.array([0.0, 25.0, 0.0])}
+
+
 def morph_scan(model: MorphableModel, seed: int, subject: int, expression: str, *,
-               n_modes: int | None = None, scanner: ScannerSettings | None = None,
+               n_modes: int | None = None,
+               scanner: ScannerSettings | RangeScannerSettings | None = None,
                intensity_range: tuple[float, float] = INTENSITY_RANGE,
                name: str = "<morph>") -> tuple[ScanResult, np.ndarray]:
     """One simulated scan of model subject number `subject` (1-based).
 
     The identity weights come from ``scan_rng(seed, subject, None)``, the intensity and
     the scanner effects from the scan's own generator (see `facegeo.data.synthetic.scan_rng`).
+    `scanner` chooses the scanner: `ScannerSettings` (or None) the mesh scanner
+    (`facegeo.data.scanner.apply_scanner`), `RangeScannerSettings` the range scanner
+    (`facegeo.data.range_scanner.range_scan`, with `model_landmarks`).
 
     Returns
     -------
@@ -275,18 +337,19 @@ def morph_scan(model: MorphableModel, seed: int, subject: int, expression: str, 
         The identity weights.
     """
     check_expressions(model, [expression])
-    identity = sample_identity(model, scan_rng(seed, subject, None, _SEED_TAG, EXPRESSIONS),
+    identity = sample_identity(model, scan_rng(seed, subject, None, _SEED_TAG, ALL_EXPRESSIONS),
                                n_modes)
-    rng = scan_rng(seed, subject, expression, _SEED_TAG, EXPRESSIONS)
+    rng = scan_rng(seed, subject, expression, _SEED_TAG, ALL_EXPRESSIONS)
     intensity = 0.0 if expression == "neutral" else float(rng.uniform(*intensity_range))
     v = model_face(model, identity, expression, intensity)
     mesh = Mesh(v, model.triangles, name=name)
-    return apply_scanner(mesh, v[model.nose_tip_index], rng, scanner), identity
+    landmarks = model_landmarks(model, v) if isinstance(scanner, RangeScannerSettings) else None
+    return scan_with(mesh, v[model.nose_tip_index], rng, scanner, landmarks), identity
 
 
 def generate_morph(model_path: str | Path, out: str | Path, n_subjects: int,
                    expressions=EXPRESSIONS, seed: int = 0, *, n_modes: int | None = None,
-                   scanner: ScannerSettings | None = None,
+                   scanner: ScannerSettings | RangeScannerSettings | None = None,
                    intensity_range: tuple[float, float] = INTENSITY_RANGE,
                    show_progress: bool | None = None) -> list[dict[str, str]]:
     """Write a morphable-model data set: ``out/scans/<scan_id>.ply``, ``out/manifest.csv``,
@@ -299,12 +362,13 @@ def generate_morph(model_path: str | Path, out: str | Path, n_subjects: int,
     out : path
     n_subjects : int
     expressions : sequence of str
-        Names from `EXPRESSIONS`.
+        Names from `ALL_EXPRESSIONS` (default `EXPRESSIONS`).
     seed : int
         The same seed gives byte-identical files.
     n_modes : int, optional
         Use only the first `n_modes` identity modes (default all).
-    scanner : ScannerSettings, optional
+    scanner : ScannerSettings or RangeScannerSettings, optional
+        The mesh scanner (default) or the range scanner (which adds ``out/views.csv``).
     intensity_range : (float, float)
     show_progress : bool, optional
 
@@ -331,6 +395,7 @@ def generate_morph(model_path: str | Path, out: str | Path, n_subjects: int,
                        desc="morph", show_progress=show_progress)
 
 
-__all__ = ["EXPRESSIONS", "EXPRESSION_BLENDSHAPES", "INTENSITY_RANGE", "MorphableModel",
-           "check_expressions", "expression_weights", "generate_morph", "load_model",
-           "model_face", "morph_scan", "sample_identity"]
+__all__ = ["ALL_EXPRESSIONS", "EXPRESSIONS", "EXPRESSION_BLENDSHAPES", "INTENSITY_RANGE",
+           "MorphableModel", "STRONG_EXPRESSIONS", "check_expressions", "expression_weights",
+           "generate_morph", "load_model", "model_face", "model_landmarks", "morph_scan",
+           "sample_identity"]

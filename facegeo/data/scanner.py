@@ -580,9 +580,12 @@ def write_scans(out, scans, total: int | None = None, desc: str = "scans",
     manifest; `facegeo.data.manifest.write_manifest`), ``out/truth.csv``
     (``scan_id,nose_x,nose_y,nose_z``: the true nose tip in scan coordinates, mm;
     `facegeo.data.manifest.write_truth`) and ``out/poses.csv`` (`POSE_COLUMNS`: the applied
-    pose, generator frame -> scan, and the holes and fragments made). Every file is
-    written to a temporary name and renamed; the tables are written last, so a data set
-    with tables is complete.
+    pose, generator frame -> scan, and the holes and fragments made). Range scans
+    (`facegeo.data.range_scanner.RangeScanResult`) add ``out/views.csv``
+    (`facegeo.data.range_scanner.VIEW_COLUMNS`: scanner, yaw, pitch, roll in degrees, whether
+    the nose tip is in the scan, the fraction of the face seen, points, occluders); a data
+    set of mesh scans has none. Every file is written to a temporary name and renamed; the
+    tables are written last, so a data set with tables is complete.
 
     Parameters
     ----------
@@ -605,7 +608,7 @@ def write_scans(out, scans, total: int | None = None, desc: str = "scans",
 
     out = Path(out)
     (out / "scans").mkdir(parents=True, exist_ok=True)
-    rows, truth, poses = [], [], []
+    rows, truth, poses, views = [], [], [], []
     for item in progress(scans, desc=desc, total=total, enabled=show_progress):
         rel = f"scans/{item.scan_id}.ply"
         write_mesh(out / rel, item.result.mesh)
@@ -617,9 +620,18 @@ def write_scans(out, scans, total: int | None = None, desc: str = "scans",
                       "nose_z": tip[2]})
         poses.append([item.scan_id, *(repr(float(x)) for x in r.pose[:3, :4].ravel()),
                       str(int(r.n_holes)), str(int(r.n_fragments))])
+        view = getattr(r, "view_row", None)
+        views.append(None if view is None else {"scan_id": item.scan_id, **view()})
     write_manifest(out / "manifest.csv", rows)
     write_truth(out / "truth.csv", truth)
     _atomic_csv(out / "poses.csv", POSE_COLUMNS, poses)
+    if any(v is not None for v in views):
+        from facegeo.data.range_scanner import VIEW_COLUMNS
+
+        blank = dict.fromkeys(VIEW_COLUMNS, "")
+        _atomic_csv(out / "views.csv", list(VIEW_COLUMNS),
+                    [[{**blank, "scanner": "mesh", **(v or {"scan_id": row["scan_id"]})}[c]
+                      for c in VIEW_COLUMNS] for v, row in zip(views, rows)])
     return rows
 
 

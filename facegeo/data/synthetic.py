@@ -66,7 +66,8 @@ from scipy.spatial import Delaunay
 
 from facegeo.core.errors import ConfigError
 from facegeo.mesh.base import Mesh
-from facegeo.data.scanner import GeneratedScan, ScannerSettings, apply_scanner, write_scans
+from facegeo.data.range_scanner import RangeScannerSettings, scan_with
+from facegeo.data.scanner import GeneratedScan, ScannerSettings, write_scans
 
 #: The expressions this generator knows, in a fixed order (their index seeds the scans).
 EXPRESSIONS = ("neutral", "smile", "frown", "angry", "squint", "scared")
@@ -525,11 +526,34 @@ def subject_ids(n_subjects: int) -> list[str]:
     return [f"s{i:0{width}d}" for i in range(1, int(n_subjects) + 1)]
 
 
+def face_landmarks(identity: Identity, expression: str = "neutral",
+                   intensity: float = 1.0) -> dict[str, np.ndarray]:
+    """The range scanner's landmarks (`facegeo.data.range_scanner.LANDMARK_OFFSETS`) on the
+    face surface: the eye centres (``xi = -/+ eye_spacing`` at the eye height), the mouth,
+    the chin (menton) and a forehead point 25 mm above the brows, all on ``u``-lines of the
+    parametrisation.
+
+    Returns
+    -------
+    dict of str to (3,) float64, mm
+        Generator frame.
+    """
+    L = _landmarks(identity)
+    half = 0.5 * identity.face_width
+    uy = np.array([[-L["eye"] / half, L["y_eye"]], [L["eye"] / half, L["y_eye"]],
+                   [0.0, L["y_mouth"]], [0.0, max(L["y_menton"], Y_MIN)],
+                   [0.0, min(L["y_brow"] + 25.0, Y_MAX)]])
+    pts = face_points(identity, uy, expression, intensity)
+    return dict(zip(("eye_right", "eye_left", "mouth", "chin", "forehead"), pts))
+
+
 def synth_scan(seed: int, subject: int, expression: str, *, n_vertices: int = 20000,
-               scanner: ScannerSettings | None = None,
+               scanner: ScannerSettings | RangeScannerSettings | None = None,
                intensity_range: tuple[float, float] = INTENSITY_RANGE,
                name: str = "<synth>"):
-    """One simulated scan of synthetic subject number `subject` (1-based).
+    """One simulated scan of synthetic subject number `subject` (1-based), with the mesh
+    scanner (`scanner` a `ScannerSettings` or None) or the range scanner
+    (`RangeScannerSettings`; landmarks from `face_landmarks`).
 
     Returns
     -------
@@ -542,11 +566,14 @@ def synth_scan(seed: int, subject: int, expression: str, *, n_vertices: int = 20
     intensity = 0.0 if expression == "neutral" else float(rng.uniform(*intensity_range))
     mesh, tip, _ = synth_face(identity, expression, intensity=intensity,
                               n_vertices=n_vertices, rng=rng, name=name)
-    return apply_scanner(mesh, tip, rng, scanner), identity
+    landmarks = (face_landmarks(identity, expression, intensity)
+                 if isinstance(scanner, RangeScannerSettings) else None)
+    return scan_with(mesh, tip, rng, scanner, landmarks), identity
 
 
 def generate_synth(out: str | Path, n_subjects: int, expressions=EXPRESSIONS, seed: int = 0,
-                   *, n_vertices: int = 20000, scanner: ScannerSettings | None = None,
+                   *, n_vertices: int = 20000,
+                   scanner: ScannerSettings | RangeScannerSettings | None = None,
                    intensity_range: tuple[float, float] = INTENSITY_RANGE,
                    show_progress: bool | None = None) -> list[dict[str, str]]:
     """Write a synthetic data set: ``out/scans/<scan_id>.ply``, ``out/manifest.csv``,
@@ -563,9 +590,10 @@ def generate_synth(out: str | Path, n_subjects: int, expressions=EXPRESSIONS, se
         The same seed gives byte-identical files.
     n_vertices : int
         Approximate vertex count of each clean face.
-    scanner : ScannerSettings, optional
+    scanner : ScannerSettings or RangeScannerSettings, optional
         Scanner effects (default ``ScannerSettings()``; ``ScannerSettings.none()`` for
-        clean frontal faces).
+        clean frontal faces); `RangeScannerSettings` for the range scanner (which adds
+        ``out/views.csv``).
     intensity_range : (float, float)
         Range of the expression intensities.
     show_progress : bool, optional
@@ -596,5 +624,5 @@ def generate_synth(out: str | Path, n_subjects: int, expressions=EXPRESSIONS, se
 
 __all__ = ["EXPRESSIONS", "IDENTITY_PARAMETERS", "INTENSITY_RANGE", "Identity", "U_MAX",
            "Y_MAX", "Y_MIN", "A_REF", "check_expressions", "expression_components",
-           "face_points", "generate_synth", "nose_tip_height", "sample_identity",
+           "face_landmarks", "face_points", "generate_synth", "nose_tip_height", "sample_identity",
            "sample_parameters", "scan_rng", "subject_ids", "synth_face", "synth_scan"]
