@@ -33,6 +33,21 @@ def test_dryrun_smoke_config(tmp_path):
     assert r.returncode == 0, r.stdout + r.stderr
 
 
+def test_dryrun_range_config(tmp_path):
+    """config/range.yaml (range scans of the morphable model, the metric trained on range
+    scans of other identities) plans its run; the model is only named, so a placeholder at
+    its relative path serves."""
+    model = tmp_path / "shared" / "data" / "ict-facekit" / "ict_face_region.npz"
+    model.parent.mkdir(parents=True)
+    model.write_bytes(b"placeholder")
+    work = tmp_path / "work"
+    r = snakemake(work, "-n", "--configfile", str(ROOT / "config" / "range.yaml"))
+    assert r.returncode == 0, r.stdout + r.stderr
+    out = r.stdout + r.stderr
+    for rule in ("data", "metric_train_data", "metric_fit", "report"):
+        assert rule in out
+
+
 @pytest.mark.parametrize("override, key", [
     ("dataset: {kind: scanner}", "kind"),
     ("curves: {levels: 0}", "levels"),

@@ -35,7 +35,7 @@ from facegeo.core.errors import ConfigError
 __all__ = ["SCHEMA", "load_schema", "validate", "library_defaults", "with_defaults", "flatten",
            "nest", "merge", "sweep_combinations", "STAGE_KEYS", "stage_values", "stage_hash",
            "Combination", "combination_name", "folder_value", "check_finite", "stage_plan",
-           "train_dataset"]
+           "train_dataset", "dataset_options", "range_scanner_defaults"]
 
 #: The workflow's config schema (package data; ``workflow/schemas/config.schema.yaml`` links to it).
 SCHEMA = Path(str(resources.files(__package__).joinpath("config.schema.yaml")))
@@ -74,15 +74,39 @@ def library_defaults() -> dict[str, dict[str, Any]]:
     return {"preprocess": pre, "curves": curves}
 
 
+def range_scanner_defaults() -> dict[str, Any]:
+    """Defaults of a ``scanner`` section of kind range: the fields of
+    `facegeo.data.range_scanner.RangeScannerSettings` (pairs as lists)."""
+    from facegeo.data.range_scanner import RangeScannerSettings
+
+    return {f.name: (list(f.default) if isinstance(f.default, tuple) else f.default)
+            for f in dataclasses.fields(RangeScannerSettings)}
+
+
+def _scanner_with_defaults(section: dict | None) -> dict | None:
+    if not isinstance(section, dict) or section.get("kind", "mesh") != "range":
+        return section
+    return {**range_scanner_defaults(), **section}
+
+
 def with_defaults(config: dict) -> dict:
     """`config` (validated, schema defaults filled) with the class-backed defaults added
-    where a key is absent; `config` itself is not changed."""
+    where a key is absent (also in a ``scanner`` section of kind range, of ``dataset`` and
+    of ``metric.train``); `config` itself is not changed."""
     out = dict(config)
     for section, defaults in library_defaults().items():
         given = dict(out.get(section) or {})
         for key, value in defaults.items():
             given.setdefault(key, value)
         out[section] = given
+    if isinstance(out.get("dataset"), dict) and "scanner" in out["dataset"]:
+        out["dataset"] = {**out["dataset"],
+                          "scanner": _scanner_with_defaults(out["dataset"]["scanner"])}
+    train = (out.get("metric") or {}).get("train") if isinstance(out.get("metric"), dict) \
+        else None
+    if isinstance(train, dict) and "scanner" in train:
+        out["metric"] = {**out["metric"],
+                         "train": {**train, "scanner": _scanner_with_defaults(train["scanner"])}}
     return out
 
 
@@ -254,15 +278,29 @@ SWEEP_STAGES = "results/sweep/stages"
 UNSWEPT = ("dataset__kind", "metric__train")
 
 
+def dataset_options(section: dict) -> dict:
+    """A data-set section as the stages read it: without ``scanner`` when that is of kind
+    mesh (the scanner every data set had before kinds existed), so that ``scanner: {kind:
+    mesh}`` and no scanner give the same stage folders."""
+    out = _copy(section)
+    scanner = out.get("scanner")
+    if isinstance(scanner, dict) and scanner.get("kind", "mesh") == "mesh":
+        del out["scanner"]
+    return out
+
+
 def stage_values(config: dict, stage: str) -> dict:
     """The config values the stage depends on (`STAGE_KEYS`), nested like the config; of
-    ``baseline``, the keys its mode reads (`baseline_options`)."""
+    ``baseline``, the keys its mode reads (`baseline_options`); of ``dataset``, what
+    `dataset_options` keeps."""
     out: dict = {}
     for section, key in STAGE_KEYS[stage]:
         if section not in config:
             continue
         if section == "baseline" and key is None:
             out[section] = baseline_options(config)
+        elif section == "dataset" and key is None and isinstance(config[section], dict):
+            out[section] = dataset_options(config[section])
         elif key is None:
             out[section] = _copy(config[section])
         elif isinstance(config[section], dict) and key in config[section]:

@@ -6,6 +6,83 @@ description: >
 type: object
 additionalProperties: false
 default: {}
+$defs:
+  scanner:
+    description: >
+      The scanner that makes the generated scans (synthetic, morphable). kind mesh (the
+      default; no other keys): the whole front of the face, posed and perturbed
+      (facegeo.data.scanner.ScannerSettings). kind range: one viewpoint, one ray per grid cell,
+      a neck, optional occluders (facegeo.data.range_scanner.RangeScannerSettings, whose
+      defaults apply to every key left out; angles in degrees, lengths in mm, fractions and
+      probabilities in [0, 1], 0 switches an effect off). A range-scanned data set also has
+      data/generated/views.csv (yaw, pitch, roll, whether the nose tip is in view).
+    type: object
+    additionalProperties: false
+    properties:
+      kind: {type: string, enum: [mesh, range], default: mesh}
+      yaw:
+        description: Yaw range [low, high], uniform; positive turns the nose towards +x.
+        type: array
+        items: {type: number, minimum: -90, maximum: 90}
+        minItems: 2
+        maxItems: 2
+      pitch:
+        description: Pitch range [low, high], uniform; positive tilts the nose down.
+        type: array
+        items: {type: number, minimum: -90, maximum: 90}
+        minItems: 2
+        maxItems: 2
+      max_roll: {type: number, minimum: 0, maximum: 45}
+      max_translation: {type: number, minimum: 0, maximum: 1000}
+      pivot_depth: {type: number, minimum: 0, maximum: 1000}
+      grid_pitch:
+        description: Spacing of the rays at the sensor distance, mm (FRGC about 0.6).
+        type: number
+        exclusiveMinimum: 0
+        maximum: 100
+      sensor_distance:
+        description: Sensor to the frontal nose tip, mm; 0 casts parallel rays.
+        type: number
+        minimum: 0
+        maximum: 100000
+      field_of_view:
+        description: Width and height of the sensor's window at the sensor distance, mm.
+        type: array
+        items: {type: number, exclusiveMinimum: 0, maximum: 10000}
+        minItems: 2
+        maxItems: 2
+      max_incidence: {type: number, exclusiveMinimum: 0, maximum: 90}
+      depth_noise: {type: number, minimum: 0, maximum: 100}
+      dropout: {type: number, minimum: 0, maximum: 1}
+      dropout_blobs: {type: integer, minimum: 0, maximum: 10000}
+      dropout_blob_radius:
+        type: array
+        items: {type: number, minimum: 0, maximum: 1000}
+        minItems: 2
+        maxItems: 2
+      spikes: {type: number, minimum: 0, maximum: 1}
+      spike_depth:
+        type: array
+        items: {type: number, minimum: 0, maximum: 1000}
+        minItems: 2
+        maxItems: 2
+      eye_radius: {type: number, minimum: 0, maximum: 100}
+      eye_dropout: {type: number, minimum: 0, maximum: 1}
+      eye_spikes: {type: number, minimum: 0, maximum: 1}
+      neck_length: {type: number, minimum: 0, maximum: 1000}
+      neck_width: {type: number, minimum: 0, maximum: 1000}
+      neck_depth: {type: number, minimum: 0, maximum: 1000}
+      neck_blend: {type: number, minimum: 0, maximum: 1000}
+      shoulders: {type: number, minimum: 0, maximum: 1000}
+      hand: {type: number, minimum: 0, maximum: 1}
+      glasses: {type: number, minimum: 0, maximum: 1}
+      hair: {type: number, minimum: 0, maximum: 1}
+      hair_thickness: {type: number, minimum: 0, maximum: 100}
+    if: {properties: {kind: {const: mesh}}}
+    then:
+      description: kind mesh takes none of the range scanner's keys (only kind).
+      propertyNames: {enum: [kind]}
+
 properties:
 
   on_scan_error:
@@ -102,6 +179,8 @@ properties:
         minimum: 1
         maximum: 65536
         default: 256
+      scanner:
+        $ref: "#/$defs/scanner"
     allOf:
       - if: {properties: {kind: {const: morphable}}}
         then: {required: [model]}
@@ -291,6 +370,11 @@ properties:
           model: {type: string}
           manifest: {type: string}
           max_file_mib: {type: integer, minimum: 1, maximum: 65536}
+          scanner:
+            description: >
+              The training scans' scanner (as dataset.scanner; not taken from it: give the
+              same keys so that a metric for range scans is fitted on range scans).
+            $ref: "#/$defs/scanner"
       arcs:
         description: Arcs of the curve parameter s with a weight of their own per level.
         type: integer

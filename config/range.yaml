@@ -1,0 +1,38 @@
+# Range scans of morphable-model faces (ICT-FaceKit extract): 20 subjects x 5 expressions,
+# three of them strong with the mouth open, seen as a single-viewpoint range scanner sees
+# them (facegeo.data.range_scanner): one ray per 0.8 mm grid cell from 1 m, the head turned
+# by up to 30 degrees of yaw and 10 of pitch, so part of a cheek and the side of the nose are
+# missing; a neck in view; depth noise, dropout, spikes, holes at the eyes and the open mouth.
+#
+#   snakemake --cores all --configfile config/range.yaml
+#
+# The model path is relative to the working directory (as in morphable.yaml). Every range
+# scanner key left out takes RangeScannerSettings' default (workflow/schemas/config.schema.yaml).
+
+dataset:
+  kind: morphable
+  model: ../shared/data/ict-facekit/ict_face_region.npz
+  subjects: 20
+  expressions: [neutral, smile, open, surprise, shout]
+  seed: 0
+  scanner: &range_scanner
+    kind: range
+    yaw: [-30, 30]
+    pitch: [-10, 10]
+    grid_pitch: 0.8
+    sensor_distance: 1000
+    depth_noise: 0.1
+    dropout: 0.002
+    spikes: 0.0005
+    neck_length: 80
+
+# The fitted metric: trained on 20 other ICT identities (seed 101) scanned by the same range
+# scanner (the same keys), never on the 20 tested.
+metric:
+  train:
+    kind: morphable
+    model: ../shared/data/ict-facekit/ict_face_region.npz
+    subjects: 20
+    expressions: [neutral, smile, open, surprise, shout]
+    seed: 101
+    scanner: *range_scanner
