@@ -16,8 +16,8 @@ simulates that:
 3. One ray per grid cell is cast from the sensor at ``(0, 0, sensor_distance)`` through the
    points ``(j * grid_pitch, i * grid_pitch, 0)`` of the plane ``z = 0`` (so the grid
    spacing at the sensor distance is `grid_pitch`; ``sensor_distance = 0`` casts parallel
-   rays along ``-z``), with open3d's ``RaycastingScene``. A ray keeps its first hit, as the
-   exact point of the hit triangle, when that triangle faces the sensor within
+   rays along ``-z``), with open3d's ``RaycastingScene``. A ray keeps its first hit (where
+   the ray meets the plane of the triangle open3d found, in float64), when that triangle faces the sensor within
    `max_incidence` degrees (the inside of the head, seen through its open back, and grazing
    surfaces give nothing, as on real scanners).
 4. Per pixel: Gaussian depth noise along the ray, random dropout (single pixels and small
@@ -551,7 +551,9 @@ def range_scan(mesh: Mesh, nose_tip: np.ndarray, rng: np.random.Generator,
     -------
     RangeScanResult
         The scan in scan coordinates (``vertex_data``: ``pixel`` (n, 2) int32 row and
-        column, ``part`` (n,) int8 `PARTS` code), the pose (generator frame -> scan), the
+        column of the cropped image, ``cell`` (n, 2) int32 grid indices ``(i, j)`` of the
+        ray through ``(j grid_pitch, i grid_pitch, 0)``, ``part`` (n,) int8 `PARTS` code;
+        the PLY files hold only the points), the pose (generator frame -> scan), the
         true nose tip in scan coordinates, the angles, whether the tip is in the scan.
 
     Raises
@@ -652,23 +654,25 @@ def range_scan(mesh: Mesh, nose_tip: np.ndarray, rng: np.random.Generator,
     ans = scene.cast_rays(o3d.core.Tensor(rays), nthreads=1)
     hit = np.isfinite(ans["t_hit"].numpy())
     prim = ans["primitive_ids"].numpy().astype(np.int64)
-    uv = ans["primitive_uvs"].numpy().astype(np.float64)
 
     h = np.flatnonzero(hit)
     tri = T[prim[h]]
-    bary = np.column_stack([1.0 - uv[h, 0] - uv[h, 1], uv[h, 0], uv[h, 1]])
-    point = np.einsum("nk,nkd->nd", bary, V[tri])        # exact, in float64
     normal = np.cross(V[tri[:, 1]] - V[tri[:, 0]], V[tri[:, 2]] - V[tri[:, 0]])
     length = np.linalg.norm(normal, axis=1)
-    cos = -np.einsum("ij,ij->i", normal, direction[h]) / np.maximum(length, 1e-300)
+    along = np.einsum("ij,ij->i", normal, direction[h])
+    cos = -along / np.maximum(length, 1e-300)
     seen = (length > 0) & (cos >= np.cos(np.radians(s.max_incidence)) - 1e-12) & (cos > 0)
     part_h = tri_part[prim[h]]
     f = field_index[h]
 
+    # the hit in float64: the ray meets the plane of the triangle open3d found (float32)
+    safe = np.where(seen, along, -1.0)
+    depth = np.einsum("ij,ij->i", normal, V[tri[:, 0]] - origin[h]) / safe
+    point = origin[h] + depth[:, None] * direction[h]
+    gen = (point - pose[:3, 3]) @ R                      # generator frame
+
     # per-pixel effects
-    depth = np.einsum("ij,ij->i", point - origin[h], direction[h])
     drop = u_drop[f] < s.dropout
-    gen = np.einsum("nk,nkd->nd", bary, V_gen[tri])
     eye_d = np.minimum(np.linalg.norm(gen - L["eye_right"], axis=1),
                        np.linalg.norm(gen - L["eye_left"], axis=1))
     in_eye = (part_h == PARTS["face"]) & (eye_d < s.eye_radius)
@@ -697,8 +701,10 @@ def range_scan(mesh: Mesh, nose_tip: np.ndarray, rng: np.random.Generator,
     valid[h] = valid_h
     part = np.full(n_rays, -1, dtype=np.int8)
     part[h] = part_h
+    cell = np.stack([I, J], axis=-1).astype(np.int32)
     out = triangulate_range_grid(points.reshape(rows, cols, 3), valid.reshape(rows, cols),
-                                 name=mesh.name, grids={"part": part.reshape(rows, cols)})
+                                 name=mesh.name, grids={"part": part.reshape(rows, cols),
+                                                        "cell": cell})
 
     tip_scan = pose[:3, :3] @ tip + pose[:3, 3]
     tol = 1.5 * p + 3.0 * s.depth_noise
