@@ -91,7 +91,7 @@ def main(argv=None) -> None:
                      f"{max(yaws):.0f}"])
     header = ["grid pitch (mm)", "points per scan, median (min-max)", "rays per scan",
               "CPU per scan (s)", "face seen, mean (min)", "nose tip hidden",
-              "largest |yaw| (deg)"]
+              "largest yaw, absolute (deg)"]
     title = (f"{args.scans} range scans per pitch of {source} faces, yaw {args.yaw[0]:g} to "
              f"{args.yaw[1]:g}, pitch {args.pitch[0]:g} to {args.pitch[1]:g} degrees")
     if args.markdown:
