@@ -79,9 +79,11 @@ def _add_common(p: argparse.ArgumentParser, known: tuple[str, ...], generate,
                         "%(default)s)")
     r = p.add_argument_group("range scanner (--scanner range; facegeo.data.range_scanner)")
     r.add_argument("--yaw", type=_pair, default=RS.yaw, metavar="LO,HI",
-                   help=f"yaw range, uniform (default {_show_pair(RS.yaw)} degrees)")
+                   help=f"yaw range, uniform; a negative LO needs '=': --yaw=-30,30 (default "
+                        f"{_show_pair(RS.yaw)} degrees)")
     r.add_argument("--pitch", type=_pair, default=RS.pitch, metavar="LO,HI",
-                   help=f"pitch range, uniform (default {_show_pair(RS.pitch)} degrees)")
+                   help=f"pitch range, uniform; positive tilts the nose down (default "
+                        f"{_show_pair(RS.pitch)} degrees)")
     r.add_argument("--max-roll", type=float, default=RS.max_roll, metavar="DEG",
                    help="roll bound (default %(default)s degrees)")
     r.add_argument("--grid-pitch", type=float, default=RS.grid_pitch, metavar="MM",

@@ -154,6 +154,8 @@ class RangeScannerSettings:
 
     def __post_init__(self) -> None:
         for f in fields(self):
+            if isinstance(getattr(self, f.name), list):       # pairs given as lists
+                object.__setattr__(self, f.name, tuple(getattr(self, f.name)))
             value = getattr(self, f.name)
             values = value if isinstance(value, tuple) else (value,)
             if isinstance(value, tuple) and (len(value) != 2 or not value[0] <= value[1]):
