@@ -33,9 +33,10 @@ from typing import Any
 from facegeo.core.errors import ConfigError
 
 __all__ = ["SCHEMA", "load_schema", "validate", "library_defaults", "with_defaults", "flatten",
-           "nest", "merge", "sweep_combinations", "STAGE_KEYS", "AUTO_STAGE_SIZES", "stage_values",
-           "stage_hash", "Combination", "combination_name", "folder_value", "check_finite", "stage_plan",
-           "train_dataset", "dataset_options", "range_scanner_defaults"]
+           "nest", "merge", "sweep_combinations", "STAGE_KEYS", "AUTO_STAGE_SIZES",
+           "stage_values", "stage_hash", "Combination", "combination_name", "folder_value",
+           "check_finite", "stage_plan", "train_dataset", "dataset_options",
+           "range_scanner_defaults"]
 
 #: The workflow's config schema (package data; ``workflow/schemas/config.schema.yaml`` links to it).
 SCHEMA = Path(str(resources.files(__package__).joinpath("config.schema.yaml")))
