@@ -48,9 +48,10 @@ def test_good_manifest(dataset):
 
 
 def test_tsv_and_sniffing_and_optional_columns(dataset):
-    tsv = ("scan_id\tsubject\texpression\tpath\tsession\tunits\tnose_x\tnose_y\tnose_z\n"
-           "s1_neutral\ts1\tneutral\tscans/s1_neutral.ply\tA\tcm\t1.5\t-2\t30\n"
-           "s1_smile\ts1\tsmile\tscans/s1_smile.ply\t\t\t\t\t\n")
+    tsv = ("scan_id\tsubject\texpression\tpath\tsession\tunits\tnose_x\tnose_y\tnose_z"
+           "\tyaw\tmouth\n"
+           "s1_neutral\ts1\tneutral\tscans/s1_neutral.ply\tA\tcm\t1.5\t-2\t30\t-22.5\topen\n"
+           "s1_smile\ts1\tsmile\tscans/s1_smile.ply\t\t\t\t\t\t\t\n")
     for name in ("m.tsv", "m.txt"):  # by extension, then sniffed
         df = read_manifest(_write(dataset / name, tsv))
         assert list(df.columns) == list(KNOWN_COLUMNS)
@@ -60,6 +61,21 @@ def test_tsv_and_sniffing_and_optional_columns(dataset):
                                       [1.5, -2.0, 30.0])
         assert df.loc[1, ["nose_x", "nose_y", "nose_z"]].isna().all()
         assert df["nose_x"].dtype == np.float64
+        assert df["yaw"].dtype == np.float64 and df.loc[0, "yaw"] == -22.5
+        assert np.isnan(df.loc[1, "yaw"])
+        assert df["mouth"].tolist() == ["open", ""]
+
+
+@pytest.mark.parametrize("column, value, problem", [
+    ("yaw", "left", "yaw 'left' is not a number of degrees"),
+    ("yaw", "200", r"yaw '200' is not within \[-180, 180\] degrees"),
+    ("yaw", "nan", "yaw 'nan' is not within"),
+    ("mouth", "ajar", "mouth 'ajar' is not one of open, closed"),
+])
+def test_bad_yaw_and_mouth(dataset, column, value, problem):
+    text = f"scan_id,subject,expression,path,{column}\na,s1,smile,scans/s1_smile.ply,{value}\n"
+    with pytest.raises(ManifestError, match=rf"m\.csv: line 2 \(scan_id 'a'\): {problem}"):
+        read_manifest(_write(dataset / "m.csv", text))
 
 
 def test_absolute_path_inside_folder_accepted(dataset):

@@ -415,3 +415,39 @@ def test_partial_auc_hand_computed():
     assert partial_auc(perfect, 0.01) == pytest.approx(1.0)
     with pytest.raises(RecognitionError):
         partial_auc(roc, 0.0)
+
+
+def test_rates_by_yaw_bin_and_mouth_hand_computed():
+    from facegeo.eval.recognition import summarise, yaw_bin
+
+    assert [yaw_bin(v) for v in (0.0, -9.99, 10.0, -25.0, 30.0, 89.0, np.nan)] == \
+        ["0-10", "0-10", "10-20", "20-30", "30+", "30+", ""]
+    # the scan table as the workflow reads it (text); C_open was rejected
+    all_scans = pd.concat([SCANS6, scan_table(["C"], ["open"])], ignore_index=True).assign(
+        yaw=["0", "-15", "5", "12", "", "25", "31"],
+        mouth=["closed", "open", "closed", "closed", "", "open", "open"])
+    summary, *_ = summarise({"paper": (D6, SCANS6, "p")}, SCANS6, all_scans)
+    nan = float("nan")
+    by_yaw = summary["paper"]["by_yaw"]
+    assert list(by_yaw) == ["0-10", "10-20", "20-30", "30+"]
+    # probes A_smile (rank 1), B_smile (rank 2), C_smile (rank 3); the gallery is neutral
+    expected = {"0-10": (2, 0, 0, nan, nan), "10-20": (2, 0, 2, 0.5, 0.5),
+                "20-30": (1, 0, 1, 0.0, 0.0), "30+": (1, 1, 1, nan, 0.0)}
+    for label, (n, rejected, probes, rank1, as_misses) in expected.items():
+        got = by_yaw[label]
+        assert (got["n_scans"], got["n_rejected"], got["n_probes"]) == (n, rejected, probes)
+        assert got["failure_to_acquire"] == rejected / n
+        np.testing.assert_equal([got["rank1"], got["rank1_rejected_as_misses"]],
+                                [rank1, as_misses])
+    by_mouth = summary["paper"]["by_mouth"]
+    assert list(by_mouth) == ["closed", "open"]
+    assert by_mouth["open"] == {"n_scans": 3, "n_rejected": 1, "failure_to_acquire": 1 / 3,
+                                "n_probes": 3, "rank1": 0.5, "rank1_rejected_as_misses": 1 / 3}
+    assert by_mouth["closed"]["rank1"] == 0.0 and by_mouth["closed"]["n_probes"] == 1
+    # no labels: no groups (a table without the columns gives the summary it always gave)
+    plain, *_ = summarise({"paper": (D6, SCANS6, "p")}, SCANS6, all_scans.drop(
+        columns=["yaw", "mouth"]))
+    assert "by_yaw" not in plain["paper"] and "by_mouth" not in plain["paper"]
+    empty, *_ = summarise({"paper": (D6, SCANS6, "p")}, SCANS6, all_scans.assign(
+        yaw="", mouth=""))
+    assert "by_yaw" not in empty["paper"] and "by_mouth" not in empty["paper"]

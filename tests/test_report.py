@@ -478,3 +478,28 @@ def test_every_figure_has_one_caption_file_that_both_reports_read():
     listed = re.search(r"FIGURES = \(([^)]*)\)", common).group(1)
     assert set(re.findall(r'"(\w+)"', listed)) | {"metric_weights"} == \
         {c for c in named.values() if c != "distance_matrix"}
+
+
+def test_report_rank1_by_yaw_bin_and_mouth_when_summary_has_them():
+    groups = {"by_yaw": {"0-10": {"n_scans": 4, "n_rejected": 0, "failure_to_acquire": 0.0,
+                                  "n_probes": 2, "rank1": 1.0, "rank1_rejected_as_misses": 1.0},
+                         "20-30": {"n_scans": 4, "n_rejected": 1, "failure_to_acquire": 0.25,
+                                   "n_probes": 3, "rank1": 0.5,
+                                   "rank1_rejected_as_misses": 1 / 3}},
+              "by_mouth": {"open": {"n_scans": 2, "n_rejected": 0, "failure_to_acquire": 0.0,
+                                    "n_probes": 2, "rank1": 0.5,
+                                    "rank1_rejected_as_misses": 0.5}}}
+    summary = {"paper": {"rank1": 0.8, "eer": 0.1, **groups},
+               "icp": {"rank1": 0.9, "eer": 0.05, "by_yaw": {
+                   "20-30": {**groups["by_yaw"]["20-30"], "rank1": 1.0,
+                             "rank1_rejected_as_misses": 2 / 3}}}}
+    text = report.render_report(summary, {})
+    yaw = text[text.index('id="by-yaw"'):text.index("</table>", text.index('id="by-yaw"'))]
+    assert "<th>yaw</th><th>probes</th><th>FTA</th><th>paper</th><th>icp</th>" in yaw
+    assert '0.500 <span class="note">(0.333)</span>' in yaw         # paper, 20-30
+    assert '1.000 <span class="note">(0.667)</span>' in yaw         # icp, 20-30
+    assert "<td>–</td>" in yaw or ">–<" in yaw                       # icp has no 0-10 bin
+    assert "0.250" in yaw                                             # the bin's FTA
+    assert 'id="by-mouth"' in text and "Rank-1 by mouth" in text
+    bare = report.render_report({"paper": {"rank1": 0.8, "eer": 0.1}}, {})
+    assert 'id="by-yaw"' not in bare and 'id="by-mouth"' not in bare

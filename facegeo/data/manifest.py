@@ -22,6 +22,10 @@ column         required  meaning
 ``nose_x``,    no        a known nose tip in scan coordinates, mm; the three columns come
 ``nose_y``,              together, and a row gives all three or none
 ``nose_z``
+``yaw``        no        the head's turn away from the sensor, degrees in [-180, 180] (empty:
+                         not known); recognition reports rates per bin of ``|yaw|``
+``mouth``      no        ``open`` or ``closed`` (empty: not known); recognition reports the
+                         open-mouth probes apart
 =============  ========  ===============================================================
 
 Any other column is an error (a misspelt column would otherwise be ignored silently).
@@ -52,12 +56,14 @@ from facegeo.mesh.units import UNITS
 #: Columns every manifest has, in canonical order.
 REQUIRED_COLUMNS = ("scan_id", "subject", "expression", "path")
 #: Columns a manifest may have, in canonical order.
-OPTIONAL_COLUMNS = ("session", "units", "nose_x", "nose_y", "nose_z")
+OPTIONAL_COLUMNS = ("session", "units", "nose_x", "nose_y", "nose_z", "yaw", "mouth")
 #: All known columns.
 KNOWN_COLUMNS = REQUIRED_COLUMNS + OPTIONAL_COLUMNS
 #: Columns of ``truth.csv``.
 TRUTH_COLUMNS = ("scan_id", "nose_x", "nose_y", "nose_z")
 NOSE_COLUMNS = ("nose_x", "nose_y", "nose_z")
+#: Values of the ``mouth`` column (or empty: not known).
+MOUTH_STATES = ("open", "closed")
 
 #: Allowed scan ids: safe as file names (no separators, not hidden, no ``..``) and as
 #: Snakemake wildcard values.
@@ -130,7 +136,8 @@ def read_manifest(path: str | os.PathLike, *, check_files: bool = True) -> pd.Da
     pandas.DataFrame
         One row per scan in file order, columns `REQUIRED_COLUMNS` then the optional
         columns present (in `OPTIONAL_COLUMNS` order). ``path`` holds absolute, resolved
-        paths (str); ``nose_*`` are float64 (NaN where a row gives none); the others str.
+        paths (str); ``nose_*`` and ``yaw`` are float64 (NaN where a row gives none); the
+        others str.
         ``df.attrs`` holds ``"manifest"`` (the manifest's absolute path) and ``"root"``
         (the resolved data-set folder).
 
@@ -241,6 +248,11 @@ def read_manifest(path: str | os.PathLike, *, check_files: bool = True) -> pd.Da
                     raise ManifestError(f"{where}: nose coordinates {given} are not finite")
             for c, v in zip(NOSE_COLUMNS, coords):
                 value[c] = v
+        if "yaw" in value:
+            value["yaw"] = _yaw(value["yaw"], where)
+        if "mouth" in value and value["mouth"] not in ("", *MOUTH_STATES):
+            raise ManifestError(f"{where}: mouth {value['mouth']!r} is not one of "
+                                f"{', '.join(MOUTH_STATES)} (or empty: not known)")
         raw = value["path"]
         if not raw:
             raise ManifestError(f"{where}: empty path")
@@ -264,7 +276,7 @@ def read_manifest(path: str | os.PathLike, *, check_files: bool = True) -> pd.Da
         value["path"] = str(resolved)
         for c in columns:
             out[c].append(value[c])
-    df = pd.DataFrame({c: (np.asarray(out[c], dtype=np.float64) if c in NOSE_COLUMNS
+    df = pd.DataFrame({c: (np.asarray(out[c], dtype=np.float64) if c in (*NOSE_COLUMNS, "yaw")
                            else out[c]) for c in columns})
     df.attrs["manifest"] = str(path.resolve())
     df.attrs["root"] = str(root)
@@ -334,6 +346,19 @@ def _csv_text(columns: list[str], records: list[list[str]]) -> str:
     writer.writerow(columns)
     writer.writerows(records)
     return buf.getvalue()
+
+
+def _yaw(text: str, where: str) -> float:
+    """A ``yaw`` cell: degrees in [-180, 180], or NaN when empty."""
+    if not text:
+        return math.nan
+    try:
+        yaw = float(text)
+    except ValueError:
+        raise ManifestError(f"{where}: yaw {text!r} is not a number of degrees") from None
+    if not (math.isfinite(yaw) and -180.0 <= yaw <= 180.0):
+        raise ManifestError(f"{where}: yaw {text!r} is not within [-180, 180] degrees")
+    return yaw
 
 
 def write_manifest(path: str | os.PathLike,

@@ -347,6 +347,19 @@ def morph_scan(model: MorphableModel, seed: int, subject: int, expression: str, 
     return scan_with(mesh, v[model.nose_tip_index], rng, scanner, landmarks), identity
 
 
+#: An expression whose ``jawOpen`` weight is at least this opens the mouth (lips apart, the
+#: inside of the mouth in view): ``open``, ``surprise``, ``shout``; ``scared`` (0.3) keeps
+#: the lips nearly together.
+MOUTH_OPEN_JAW = 0.5
+
+
+def mouth_state(expression: str) -> str:
+    """``open`` or ``closed``: the manifest's ``mouth`` of a scan of `expression` (by its
+    nominal ``jawOpen`` weight, `MOUTH_OPEN_JAW`)."""
+    jaw = EXPRESSION_BLENDSHAPES.get(expression, {}).get("jawOpen", 0.0)
+    return "open" if jaw >= MOUTH_OPEN_JAW else "closed"
+
+
 def generate_morph(model_path: str | Path, out: str | Path, n_subjects: int,
                    expressions=EXPRESSIONS, seed: int = 0, *, n_modes: int | None = None,
                    scanner: ScannerSettings | RangeScannerSettings | None = None,
@@ -389,13 +402,13 @@ def generate_morph(model_path: str | Path, out: str | Path, n_subjects: int,
                 scan_id = f"{sid}_{e}"
                 scan, _ = morph_scan(model, seed, i, e, n_modes=n_modes, scanner=scanner,
                                      intensity_range=intensity_range, name=scan_id)
-                yield GeneratedScan(scan_id, sid, e, scan)
+                yield GeneratedScan(scan_id, sid, e, scan, mouth=mouth_state(e))
 
     return write_scans(out, scans(), total=len(subjects) * len(expressions),
                        desc="morph", show_progress=show_progress)
 
 
 __all__ = ["ALL_EXPRESSIONS", "EXPRESSIONS", "EXPRESSION_BLENDSHAPES", "INTENSITY_RANGE",
-           "MorphableModel", "STRONG_EXPRESSIONS", "check_expressions", "expression_weights",
-           "generate_morph", "load_model", "model_face", "model_landmarks", "morph_scan",
-           "sample_identity"]
+           "MOUTH_OPEN_JAW", "MorphableModel", "STRONG_EXPRESSIONS", "check_expressions",
+           "expression_weights", "generate_morph", "load_model", "model_face",
+           "model_landmarks", "morph_scan", "mouth_state", "sample_identity"]

@@ -555,6 +555,8 @@ class GeneratedScan:
     subject: str
     expression: str
     result: ScanResult
+    #: ``open``, ``closed`` or None (not known): the manifest's ``mouth`` column.
+    mouth: str | None = None
 
 
 #: Columns of ``poses.csv``: the pose (generator frame -> scan) as a row-major 3 x 4
@@ -577,7 +579,8 @@ def write_scans(out, scans, total: int | None = None, desc: str = "scans",
 
     Writes ``out/scans/<scan_id>.ply`` (binary PLY, `facegeo.io.meshes.write_mesh`), then
     ``out/manifest.csv`` (``scan_id,subject,expression,path``, path relative to the
-    manifest; `facegeo.data.manifest.write_manifest`), ``out/truth.csv``
+    manifest, then ``yaw`` for range scans and ``mouth`` where the generator knows it;
+    `facegeo.data.manifest.write_manifest`), ``out/truth.csv``
     (``scan_id,nose_x,nose_y,nose_z``: the true nose tip in scan coordinates, mm;
     `facegeo.data.manifest.write_truth`) and ``out/poses.csv`` (`POSE_COLUMNS`: the applied
     pose, generator frame -> scan, and the holes and fragments made). Range scans
@@ -612,9 +615,14 @@ def write_scans(out, scans, total: int | None = None, desc: str = "scans",
     for item in progress(scans, desc=desc, total=total, enabled=show_progress):
         rel = f"scans/{item.scan_id}.ply"
         write_mesh(out / rel, item.result.mesh)
-        rows.append({"scan_id": item.scan_id, "subject": item.subject,
-                     "expression": item.expression, "path": rel})
+        row = {"scan_id": item.scan_id, "subject": item.subject,
+               "expression": item.expression, "path": rel}
         r = item.result
+        if getattr(r, "angles", None) is not None:  # a range scan: the yaw it was seen at
+            row["yaw"] = float(r.angles[0])
+        if item.mouth is not None:
+            row["mouth"] = item.mouth
+        rows.append(row)
         tip = [float(x) for x in r.nose_tip]
         truth.append({"scan_id": item.scan_id, "nose_x": tip[0], "nose_y": tip[1],
                       "nose_z": tip[2]})

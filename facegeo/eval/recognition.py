@@ -646,6 +646,133 @@ def pairs_table(matrices: dict[str, np.ndarray], scans: pd.DataFrame) -> pd.Data
 # --------------------------------------------------------------------------- rejected scans
 
 
+def protocol_probes(all_scans: pd.DataFrame, gallery_expression: str | None) -> set[str]:
+    """The probes of the identification protocol on every scan, rejected ones included.
+
+    Parameters
+    ----------
+    all_scans : DataFrame
+        ``scan_id``, ``subject``, ``expression`` of every scan.
+    gallery_expression : str or None
+        The gallery is `choose_gallery` on `all_scans`; the probes are every other scan of a
+        subject with a gallery scan. None: every scan is a probe (against Karcher means).
+
+    Returns
+    -------
+    set of str
+        Probe scan ids.
+    """
+    all_scans = all_scans.reset_index(drop=True)
+    ids = all_scans["scan_id"].astype(str)
+    if gallery_expression is None:
+        return set(ids)
+    gallery = choose_gallery(all_scans, gallery_expression)
+    is_gallery = np.zeros(len(all_scans), dtype=bool)
+    is_gallery[gallery.to_numpy()] = True
+    has_gallery = all_scans["subject"].astype(str).isin(gallery.index.astype(str))
+    return set(ids[~is_gallery & has_gallery.to_numpy()])
+
+
+#: Edges of the ``|yaw|`` bins (degrees) rates are reported in: [0, 10), [10, 20), [20, 30)
+#: and 30 or more (the manifest's ``yaw`` column, `facegeo.data.manifest`).
+YAW_BIN_EDGES = (0.0, 10.0, 20.0, 30.0)
+
+
+def yaw_bin(yaw: float) -> str:
+    """The label of the `YAW_BIN_EDGES` bin of ``|yaw|`` (degrees): ``"0-10"``, ...,
+    ``"30+"``; ``""`` when `yaw` is NaN (not known)."""
+    if not np.isfinite(yaw):
+        return ""
+    a = abs(float(yaw))
+    edges = YAW_BIN_EDGES
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        if lo <= a < hi:
+            return f"{lo:g}-{hi:g}"
+    return f"{edges[-1]:g}+"
+
+
+def protocol_groups(all_scans: pd.DataFrame) -> dict[str, pd.Series]:
+    """The groups of scans rates are reported for, from the scan table's optional columns.
+
+    Parameters
+    ----------
+    all_scans : DataFrame
+        The scan table; optional columns ``yaw`` (degrees, numbers or text, empty when not
+        known) and ``mouth`` (``open``, ``closed`` or empty).
+
+    Returns
+    -------
+    dict
+        ``"yaw"`` (bin labels of `yaw_bin`) and ``"mouth"``, each a Series of labels by
+        scan id (``""``: not known), present only when some scan has a label.
+    """
+    ids = all_scans["scan_id"].astype(str).to_numpy()
+    out: dict[str, pd.Series] = {}
+    if "yaw" in all_scans.columns:
+        yaw = pd.to_numeric(all_scans["yaw"].replace("", np.nan), errors="coerce")
+        labels = [yaw_bin(v) for v in yaw.to_numpy(dtype=np.float64)]
+        if any(labels):
+            out["yaw"] = pd.Series(labels, index=ids)
+    if "mouth" in all_scans.columns:
+        labels = all_scans["mouth"].fillna("").astype(str).to_numpy()
+        if any(labels):
+            out["mouth"] = pd.Series(labels, index=ids)
+    return out
+
+
+def rates_by_group(ranks: pd.DataFrame, all_scans: pd.DataFrame, accepted_ids,
+                   gallery_expression: str | None, groups: dict[str, pd.Series]
+                   ) -> dict[str, Any]:
+    """Identification and failure to acquire within each protocol group (`protocol_groups`).
+
+    For each group label (scans with an empty label are left out): ``n_scans`` and
+    ``n_rejected`` (all scans of the label), ``failure_to_acquire``, ``n_probes`` (the
+    probes of `protocol_probes` with that label), ``rank1`` (accepted probes of the label
+    found at rank 1 / accepted probes of the label, NaN without any) and
+    ``rank1_rejected_as_misses`` (found at rank 1 / all its probes).
+
+    Parameters
+    ----------
+    ranks : DataFrame
+        ``scan_id``, ``rank`` of every accepted probe.
+    all_scans : DataFrame
+    accepted_ids : iterable of str
+    gallery_expression : str or None
+    groups : dict
+        Name -> Series of labels by scan id.
+
+    Returns
+    -------
+    dict
+        ``"by_<name>"`` -> label -> rates, labels in sorted order (``yaw`` bins by their
+        lower edge); plain Python types.
+    """
+    accepted = set(map(str, accepted_ids))
+    probes = protocol_probes(all_scans, gallery_expression)
+    rank_of = dict(zip(ranks["scan_id"].astype(str), ranks["rank"].to_numpy()))
+    out: dict[str, Any] = {}
+    for name, labels in groups.items():
+        table: dict[str, Any] = {}
+        present = [x for x in dict.fromkeys(labels.to_numpy()) if x]
+        present.sort(key=lambda x: (float(x.split("-")[0].rstrip("+")), x) if name == "yaw"
+                     else (0.0, x))
+        for label in present:
+            members = labels.index[labels.to_numpy() == label].astype(str)
+            n_rejected = int(sum(m not in accepted for m in members))
+            mine = [m for m in members if m in probes]
+            ranked = [rank_of[m] for m in mine if m in rank_of]
+            hits = int(sum(int(r) == 1 for r in ranked))
+            table[label] = {
+                "n_scans": int(len(members)), "n_rejected": n_rejected,
+                "failure_to_acquire": float(n_rejected / len(members)),
+                "n_probes": int(len(mine)),
+                "rank1": float(hits / len(ranked)) if ranked else float("nan"),
+                "rank1_rejected_as_misses": float(hits / len(mine)) if mine else float("nan"),
+            }
+        out[f"by_{name}"] = table
+    return out
+
+
 def rates_with_rejections(summary: dict[str, Any], ranks: pd.DataFrame,
                           all_scans: pd.DataFrame, accepted_ids,
                           gallery_expression: str | None = "neutral",
@@ -699,14 +826,7 @@ def rates_with_rejections(summary: dict[str, Any], ranks: pd.DataFrame,
                                f"in the scan table")
     n_total = len(all_scans)
     n_rejected = n_total - len(accepted)
-    if gallery_expression is None:
-        probes = set(ids)
-    else:
-        gallery = choose_gallery(all_scans, gallery_expression)
-        is_gallery = np.zeros(n_total, dtype=bool)
-        is_gallery[gallery.to_numpy()] = True
-        has_gallery = all_scans["subject"].astype(str).isin(gallery.index.astype(str))
-        probes = set(ids[~is_gallery & has_gallery.to_numpy()])
+    probes = protocol_probes(all_scans, gallery_expression)
     hits = int(((ranks["rank"].to_numpy() == 1)
                 & ranks["scan_id"].astype(str).isin(probes).to_numpy()).sum())
     out: dict[str, Any] = {
@@ -797,7 +917,9 @@ def summarise(matrices: dict[str, tuple[np.ndarray, pd.DataFrame, str]], scans: 
     ``fusion`` (``fitted`` and ``icp`` under the metric file's `fusion_rule`, when the file
     and both matrices are there), ``karcher`` (identification against Karcher means, when
     `karcher` is given). Each has `evaluate`'s rates over the accepted scans and
-    `rates_with_rejections`' rates over all scans; ``fitted`` also names its metric file.
+    `rates_with_rejections`' rates over all scans; where the scan table has ``yaw`` or
+    ``mouth`` labels, `rates_by_group`'s ``by_yaw`` and ``by_mouth``; ``fitted`` also names
+    its metric file.
 
     Parameters
     ----------
@@ -839,6 +961,7 @@ def summarise(matrices: dict[str, tuple[np.ndarray, pd.DataFrame, str]], scans: 
     scans = scans.reset_index(drop=True)
     all_scans = scans if all_scans is None else all_scans.reset_index(drop=True)
     accepted_ids = scans["scan_id"].astype(str).tolist()
+    groups = protocol_groups(all_scans)
     summary: dict[str, Any] = {}
     cmcs, rocs, ranks = [], [], []
     totals: dict[str, np.ndarray] = {}
@@ -852,6 +975,7 @@ def summarise(matrices: dict[str, tuple[np.ndarray, pd.DataFrame, str]], scans: 
         s.update(extra or {})
         s.update(rates_with_rejections(s, rank, all_scans, accepted_ids, gallery_expression,
                                        roc, far_target))
+        s.update(rates_by_group(rank, all_scans, accepted_ids, gallery_expression, groups))
         summary[method] = s
         cmcs.append(cmc.assign(method=method))
         rocs.append(roc.assign(method=method))
@@ -891,7 +1015,8 @@ def summarise(matrices: dict[str, tuple[np.ndarray, pd.DataFrame, str]], scans: 
             "n_gallery": out["n_gallery"], "n_probes": out["n_probes"],
             "metric": "fitted" if metric_doc is not None else "paper",
             "protocol": KARCHER_PROTOCOL,
-            **rates_with_rejections(out, out["ranks"], all_scans, accepted_ids, None)}
+            **rates_with_rejections(out, out["ranks"], all_scans, accepted_ids, None),
+            **rates_by_group(out["ranks"], all_scans, accepted_ids, None, groups)}
         cmcs.append(out["cmc"].assign(method="karcher"))
         ranks.append(out["ranks"].assign(method="karcher"))
     if not summary:

@@ -457,6 +457,41 @@ def _expression_section(table: pd.DataFrame) -> str:
             + _table(["probe expression", *methods], rows, "by-expression") + note)
 
 
+#: The protocol groups of summary.json (`facegeo.eval.recognition.rates_by_group`) shown in
+#: the report: key, heading, what a label means.
+GROUP_SECTIONS = (("by_yaw", "Rank-1 by head turn", "|yaw| of the probe, degrees"),
+                  ("by_mouth", "Rank-1 by mouth", "the probe's mouth"))
+
+
+def _group_sections(summary: Mapping[str, Any]) -> str:
+    """Rank-1 (and failure to acquire) per yaw bin and per mouth state, where summary.json
+    has them; an empty string otherwise."""
+    methods = {m: v for m, v in _methods(summary).items() if isinstance(v, Mapping)}
+    out = []
+    for key, heading, meaning in GROUP_SECTIONS:
+        have = {m: v[key] for m, v in methods.items() if isinstance(v.get(key), Mapping)}
+        if not have:
+            continue
+        labels = list(dict.fromkeys(label for table in have.values() for label in table))
+        rows = []
+        for label in labels:
+            first = next(t[label] for t in have.values() if label in t)
+            row = [html.escape(str(label)), _fmt(first.get("n_probes")),
+                   _fmt(first.get("failure_to_acquire"), 3)]
+            for table in have.values():
+                cell = table.get(label)
+                row.append("–" if cell is None else
+                           f'{_fmt(cell.get("rank1"), 3)} <span class="note">'
+                           f'({_fmt(cell.get("rank1_rejected_as_misses"), 3)})</span>')
+            rows.append(row)
+        out.append(f"<h3>{html.escape(heading)}</h3>"
+                   f'<p class="note">Rank-1 of the probes in each group ({html.escape(meaning)}'
+                   "), over the accepted probes; in brackets with the rejected probes counted "
+                   "as misses. FTA: the group's scans rejected before recognition.</p>"
+                   + _table([key[3:], "probes", "FTA", *have], rows, key.replace("_", "-")))
+    return "".join(out)
+
+
 def _failed_section(rejected: pd.DataFrame | None, levels: pd.DataFrame | None,
                     n_scans: int | None) -> str:
     parts = ['<h2 id="failed">What failed</h2>', "<h3>Rejected scans</h3>"]
@@ -641,6 +676,7 @@ def render_report(summary: Mapping[str, Any], config: Mapping[str, Any], figures
         parts.append(f"<p>{html.escape(note)}</p>")
     if by_expression is not None and len(by_expression):
         parts.append(_expression_section(by_expression))
+    parts.append(_group_sections(summary))
     if views:
         parts.append('<h2 id="faces">Faces in 3D</h2><p class="note">Drag to turn, scroll to '
                      "zoom, double-click to reset; the slider moves along the geodesic.</p>")
