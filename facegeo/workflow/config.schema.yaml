@@ -349,6 +349,16 @@ properties:
       max_iter: {type: integer, minimum: 0, maximum: 10000, default: 30}
       max_halvings: {type: integer, minimum: 0, maximum: 60, default: 8}
       exp_steps: {type: integer, minimum: 1, maximum: 10000, default: 20}
+      subjects_per_job:
+        description: >
+          Subjects per job of the subjects' Karcher means, and of their leave-one-out means
+          (one job computes several subjects', each subject still in its own files; results
+          do not depend on this value). auto: chosen from the numbers of scans and subjects,
+          a few minutes of work a job and at most 64 jobs (facegeo.workflow.sizes).
+        anyOf:
+          - {type: integer, minimum: 1, maximum: 100000}
+          - {type: string, enum: [auto]}
+        default: auto
 
   baseline:
     description: >

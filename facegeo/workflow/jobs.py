@@ -34,10 +34,12 @@ from facegeo.core.tolerances import MAX_MESH_BYTES
 from facegeo.workflow.rejection import read_rejection, rejection_reason, write_rejected
 from facegeo.io.store import save_npz, write_json
 
-__all__ = ["FRAME_OUTPUTS", "CURVE_OUTPUTS", "frame_paths", "curve_path", "batches", "blocks",
-           "block_ids", "STATUS_COLUMNS", "ScanGuard", "scan_guard", "frames_batch", "curves_batch",
-           "write_mean", "leave_one_out_means", "max_level_from_summaries", "KERNEL_MODULES",
-           "kernel_sources", "warm_kernels"]
+__all__ = ["FRAME_OUTPUTS", "CURVE_OUTPUTS", "MEAN_OUTPUTS", "LOO_OUTPUT", "frame_paths",
+           "curve_path", "mean_paths", "loo_path", "batches", "subject_batches", "blocks",
+           "block_ids", "STATUS_COLUMNS", "MEAN_STATUS_COLUMNS", "LOO_STATUS_COLUMNS",
+           "ScanGuard", "scan_guard", "frames_batch", "curves_batch", "write_mean",
+           "subject_means_batch", "leave_one_out_means", "leave_one_out_batch",
+           "max_level_from_summaries", "KERNEL_MODULES", "kernel_sources", "warm_kernels"]
 
 #: Per-scan outputs of the frames stage: name -> path below the frames root.
 FRAME_OUTPUTS = {"preprocessed_mesh": "preprocessed/{scan}.ply",
@@ -49,6 +51,15 @@ FRAME_OUTPUTS = {"preprocessed_mesh": "preprocessed/{scan}.ply",
 STATUS_COLUMNS = ("scan_id", "status", "step", "reason")
 #: Per-scan output of the curves stage, below the curves root.
 CURVE_OUTPUTS = {"store": "curves/{scan}.zarr"}
+#: Per-subject outputs of the Karcher means (rule mean_subject), below the combination's root.
+MEAN_OUTPUTS = {"store": "means/{subject}.zarr", "mesh": "means/{subject}.ply",
+                "summary": "means/{subject}.json"}
+#: A subject's folder of leave-one-out means (rule mean_loo), below the combination's root.
+LOO_OUTPUT = "means/loo/{subject}"
+#: Columns of a batch of subject means' status table (one row per subject).
+MEAN_STATUS_COLUMNS = ("subject", "n_scans", "iterations", "converged")
+#: Columns of a batch of leave-one-out means' status table (one row per subject).
+LOO_STATUS_COLUMNS = ("subject", "n_scans", "n_means")
 
 
 def frame_paths(root: str | os.PathLike, scan: str) -> dict[str, str]:
@@ -59,6 +70,16 @@ def frame_paths(root: str | os.PathLike, scan: str) -> dict[str, str]:
 def curve_path(root: str | os.PathLike, scan: str) -> str:
     """The curve store of `scan` below the curves root."""
     return f"{root}/{CURVE_OUTPUTS['store'].format(scan=scan)}"
+
+
+def mean_paths(root: str | os.PathLike, subject: str) -> dict[str, str]:
+    """The Karcher mean files of `subject` below the combination's root (`MEAN_OUTPUTS`)."""
+    return {k: f"{root}/{v.format(subject=subject)}" for k, v in MEAN_OUTPUTS.items()}
+
+
+def loo_path(root: str | os.PathLike, subject: str) -> str:
+    """The folder of `subject`'s leave-one-out means below the combination's root."""
+    return f"{root}/{LOO_OUTPUT.format(subject=subject)}"
 
 
 def batches(scan_ids: Sequence[str], scans_per_job: int) -> list[list[str]]:
@@ -81,6 +102,30 @@ def batches(scan_ids: Sequence[str], scans_per_job: int) -> list[list[str]]:
     ids = [str(s) for s in scan_ids]
     count = max(1, -(-len(ids) // size))
     return [ids[b::count] for b in range(count)]
+
+
+def subject_batches(members: Mapping[str, Sequence[str]], subjects_per_job: int,
+                    min_scans: int = 1) -> list[list[str]]:
+    """Split the subjects with at least `min_scans` scans into batches of the Karcher-mean
+    jobs: the subjects in sorted order, dealt round-robin by `batches`.
+
+    Parameters
+    ----------
+    members : mapping of subject -> sequence of scan ids
+    subjects_per_job : int >= 1
+    min_scans : int
+        Leave out subjects with fewer scans (2 for the leave-one-out means).
+
+    Returns
+    -------
+    list of lists of str
+        Every such subject in exactly one batch, sorted within each; the same for the same
+        subjects whatever the order of `members`; at least one batch (possibly empty).
+    """
+    if int(subjects_per_job) < 1:
+        raise ValueError(f"subjects_per_job must be >= 1, got {subjects_per_job}")
+    subjects = sorted(str(s) for s, ids in members.items() if len(ids) >= int(min_scans))
+    return batches(subjects, subjects_per_job)
 
 
 def blocks(n: int, block_size: int) -> list[tuple[int, int]]:
@@ -368,6 +413,101 @@ def write_mean(folder_or_paths, result, label: str, members: Sequence[str],
         "distances": dict(zip(members, result.distances)), "iterations": result.iterations,
         "converged": result.converged, "step": result.step, "weights": result.weights,
         "metric": result.metric.name})
+
+
+def _batch_faces(store: str | os.PathLike, subjects: Sequence[tuple[str, Sequence[str]]]):
+    """Each subject's faces, in the order of its scan ids, from one read of the faces store."""
+    from facegeo.io.store import read_faces
+
+    ids = [s for _subject, scans in subjects for s in scans]
+    faces = dict(zip(ids, read_faces(store, ids)))
+    return [(str(subject), list(scans), [faces[s] for s in scans])
+            for subject, scans in subjects]
+
+
+def subject_means_batch(store: str | os.PathLike,
+                        subjects: Sequence[tuple[str, Sequence[str]]],
+                        root: str | os.PathLike, metric_for, *, karcher: Mapping[str, Any],
+                        params=None, log=print) -> list[dict]:
+    """The Karcher mean of each subject of a batch, written to `mean_paths(root, subject)`.
+
+    Each subject's mean is computed and written as it would be alone: its faces in the order
+    of its scan ids, under ``metric_for(faces)``.
+
+    Parameters
+    ----------
+    store : path-like
+        The faces store (`facegeo.io.store.write_faces`).
+    subjects : sequence of (subject, scan ids)
+        The batch, each subject with its (accepted) scans, at least one.
+    root : path-like
+        The combination's root.
+    metric_for : callable
+        Faces -> the FaceMetric or (3,) weights to average them under.
+    karcher : mapping
+        `facegeo.geometry.karcher.karcher_mean` options: ``tol``, ``max_iter``,
+        ``max_halvings``, ``exp_steps``.
+    params : GeodesicParams, optional
+
+    Returns
+    -------
+    list of dict
+        Per subject (`MEAN_STATUS_COLUMNS`), in the order of `subjects`.
+    """
+    from facegeo.geometry.karcher import karcher_mean
+
+    k = dict(karcher)
+    statuses = []
+    for subject, members, faces in _batch_faces(store, subjects):
+        label = f"subject {subject}"
+        if not members:
+            raise ValueError(f"{label}: no faces to average")
+        try:
+            result = karcher_mean(faces, metric_for(faces), tol=k["tol"],
+                                  max_iter=k["max_iter"], max_halvings=k["max_halvings"],
+                                  exp_steps=k["exp_steps"], params=params)
+        except Exception as exc:
+            log(traceback.format_exc().rstrip())
+            raise RuntimeError(f"{label}: Karcher mean failed: {type(exc).__name__}: "
+                               f"{exc}") from exc
+        write_mean(mean_paths(root, subject), result, label, members, subject=subject)
+        log(f"{label}: {len(members)} faces, {result.iterations} iterations, converged "
+            f"{result.converged}, variance {result.variance[0]:.4g} -> "
+            f"{result.variance[-1]:.4g}")
+        statuses.append(dict(zip(MEAN_STATUS_COLUMNS, (subject, len(members),
+                                                       int(result.iterations),
+                                                       bool(result.converged)))))
+    return statuses
+
+
+def leave_one_out_batch(store: str | os.PathLike,
+                        subjects: Sequence[tuple[str, Sequence[str]]],
+                        root: str | os.PathLike, metric_for, *, karcher: Mapping[str, Any],
+                        params=None, log=print) -> list[dict]:
+    """`leave_one_out_means` for each subject of a batch, into `loo_path(root, subject)`.
+
+    Parameters
+    ----------
+    store, subjects, root, metric_for, karcher, params
+        As `subject_means_batch`; each subject with 2 or more scans.
+
+    Returns
+    -------
+    list of dict
+        Per subject (`LOO_STATUS_COLUMNS`), in the order of `subjects`.
+    """
+    statuses = []
+    for subject, members, faces in _batch_faces(store, subjects):
+        try:
+            ids = leave_one_out_means(dict(zip(members, faces)), subject,
+                                      loo_path(root, subject), metric_for(faces),
+                                      karcher=karcher, params=params, log=log)
+        except Exception as exc:
+            log(traceback.format_exc().rstrip())
+            raise RuntimeError(f"subject {subject}: leave-one-out Karcher means failed: "
+                               f"{type(exc).__name__}: {exc}") from exc
+        statuses.append(dict(zip(LOO_STATUS_COLUMNS, (subject, len(members), len(ids)))))
+    return statuses
 
 
 def leave_one_out_means(faces: Mapping[str, Any], subject: str, out: str | os.PathLike,

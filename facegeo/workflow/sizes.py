@@ -1,13 +1,15 @@
 """How the workflow splits its work into jobs: the per-job sizes that ``auto`` stands for.
 
-Five config keys set how much work one job does: ``scans_per_job`` (a batch of scans of the
+Six config keys set how much work one job does: ``scans_per_job`` (a batch of scans of the
 per-scan stages, frames and curves), ``distance.block_size`` (rows and columns of a block of
 the face-space distance matrices), ``baseline.block_size`` (of the ICP matrix),
-``baseline.registered.scans_per_job`` (scans a registration job registers) and
-``distance.refine_pairs`` (exact distances per chunk in mode refine). None changes a result;
-each changes the number of jobs. A number fixes the size; ``auto`` (the default) lets
-`job_sizes` choose it from the number of scans n of the data set (the scan table, known
-after the ``data`` checkpoint, before any per-scan job).
+``baseline.registered.scans_per_job`` (scans a registration job registers),
+``distance.refine_pairs`` (exact distances per chunk in mode refine) and
+``karcher.subjects_per_job`` (subjects whose Karcher means, and apart from them whose
+leave-one-out means, one job computes). None changes a result; each changes the number of
+jobs. A number fixes the size; ``auto`` (the default) lets `job_sizes` choose it from the
+number of scans n (and subjects) of the data set (the scan table, known after the ``data``
+checkpoint, before any per-scan job).
 
 The rule (`auto_jobs`): a stage whose work costs W CPU seconds in all runs in
 ``ceil(W / TARGET_JOB_CPU_S)`` jobs, at most the stage's cap (`MAX_BATCHES` batches,
@@ -17,8 +19,11 @@ The rule (`auto_jobs`): a stage whose work costs W CPU seconds in all runs in
 (`job_counts`). Where W is small, the stage still gets up to `MIN_JOBS` jobs (for the cores
 of a small machine), but never jobs of less than `MIN_JOB_CPU_S` each: a data set of a
 handful of scans runs each stage in one job. W is n times the measured cost of a scan, or
-the n (n + 1) / 2 pairs of the upper triangle times the measured cost of a pair (the costs
-below, measured at the default config's sizes; see docs/benchmarks.md).
+the n (n + 1) / 2 pairs of the upper triangle times the measured cost of a pair, or, for
+the Karcher means, the faces averaged times the measured cost of a face (the n scans once
+for the subjects' means; each scan in the m - 1 leave-one-out means of its subject's other
+scans, m = n / subjects on average). The costs below are measured at the default config's
+sizes; see docs/benchmarks.md.
 """
 
 from __future__ import annotations
@@ -30,7 +35,7 @@ from typing import Any
 
 __all__ = ["JOB_START_CPU_S", "TARGET_JOB_CPU_S", "MIN_JOB_CPU_S", "MIN_JOBS", "MAX_BATCHES",
            "MAX_RANGES", "SCAN_CPU_S", "DISTANCE_PAIR_CPU_S", "ICP_PAIR_CPU_S",
-           "REGISTER_SCAN_CPU_S", "SIZE_KEYS", "JobSizes", "auto_jobs", "job_sizes",
+           "REGISTER_SCAN_CPU_S", "KARCHER_FACE_CPU_S", "SIZE_KEYS", "JobSizes", "auto_jobs", "job_sizes",
            "job_counts"]
 
 #: CPU seconds of a job's start-up (interpreter, numpy, scipy, the Snakemake script
@@ -62,12 +67,19 @@ ICP_PAIR_CPU_S = {"canonical": 0.23, "pca": 1.22}
 #: second, docs/benchmarks.md, "Registered baseline").
 REGISTER_SCAN_CPU_S = 0.1
 
-#: The job-size keys (config key paths) and the `JobSizes` field each sets.
-SIZE_KEYS = {("scans_per_job",): "scans_per_job",
-             ("distance", "block_size"): "distance_block",
-             ("baseline", "block_size"): "baseline_block",
-             ("baseline", "registered", "scans_per_job"): "register_scans",
-             ("distance", "refine_pairs"): "refine_pairs"}
+#: CPU seconds per face of a Karcher mean at K = 20, N = 100, T = 20 (all its iterations): the
+#: default run's per-subject jobs, 6 subjects of 6 scans, less `JOB_START_CPU_S` a job:
+#: mean_subject 16.3 s over 36 faces (0.12 s), mean_loo 30.1 s over 6 x 6 means of 5 faces
+#: (0.10 s) (docs/benchmarks.md, "Per rule, default"); the larger one.
+KARCHER_FACE_CPU_S = 0.12
+
+#: The job-size keys (config key paths) and the `JobSizes` fields each sets.
+SIZE_KEYS = {("scans_per_job",): ("scans_per_job",),
+             ("distance", "block_size"): ("distance_block",),
+             ("baseline", "block_size"): ("baseline_block",),
+             ("baseline", "registered", "scans_per_job"): ("register_scans",),
+             ("distance", "refine_pairs"): ("refine_pairs",),
+             ("karcher", "subjects_per_job"): ("mean_subjects", "loo_subjects")}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -86,6 +98,10 @@ class JobSizes:
         Scans per registration job (``baseline.mode`` registered).
     refine_pairs : int
         Most pairs per chunk of exact distances (``distance.mode`` refine).
+    mean_subjects : int
+        Subjects per job of the subjects' Karcher means (rule mean_subject).
+    loo_subjects : int
+        Subjects per job of the leave-one-out means (rule mean_loo).
     """
 
     scans_per_job: int
@@ -93,6 +109,8 @@ class JobSizes:
     baseline_block: int
     register_scans: int
     refine_pairs: int
+    mean_subjects: int
+    loo_subjects: int
 
 
 def auto_jobs(work_cpu_s: float, cap: int) -> int:
@@ -120,6 +138,13 @@ def _batch_size(n: int, cost: float) -> int:
     return max(1, math.ceil(n / jobs))
 
 
+def _subject_batch_size(subjects: int, work_cpu_s: float) -> int:
+    """Subjects per batch when `subjects` subjects of `work_cpu_s` CPU seconds in all are
+    split by `auto_jobs`."""
+    jobs = auto_jobs(work_cpu_s, MAX_BATCHES)
+    return max(1, math.ceil(subjects / jobs))
+
+
 def _block_size(n: int, pair_cost: float) -> int:
     """Rows per block of an (n, n) matrix of `pair_cost` CPU seconds a pair: the largest
     number of row ranges k whose k (k + 1) / 2 blocks `auto_jobs` allows, at most
@@ -137,7 +162,7 @@ def _get(config: Mapping, keys: tuple[str, ...]) -> Any:
     return value
 
 
-def job_sizes(config: Mapping, n_scans: int) -> JobSizes:
+def job_sizes(config: Mapping, n_scans: int, n_subjects: int | None = None) -> JobSizes:
     """The per-job sizes of a run: each key of `SIZE_KEYS` as the config fixes it, or, where
     it is ``auto`` (or absent), chosen from the data set's size by `auto_jobs`.
 
@@ -148,12 +173,15 @@ def job_sizes(config: Mapping, n_scans: int) -> JobSizes:
     n_scans : int >= 0
         Scans of the data set (the scan table, rejected scans included: one rejection does
         not change the split).
+    n_subjects : int >= 0, optional
+        Subjects of the data set (of the same table); default `n_scans` (a scan a subject).
 
     Returns
     -------
     JobSizes
     """
     n = max(1, int(n_scans))
+    subjects = max(1, min(n, int(n if n_subjects is None else n_subjects)))
     init = _get(config, ("baseline", "init"))
     icp_cost = ICP_PAIR_CPU_S.get(init, ICP_PAIR_CPU_S["canonical"])
     chosen = {
@@ -164,29 +192,40 @@ def job_sizes(config: Mapping, n_scans: int) -> JobSizes:
         # every pair refined at worst: chunks of TARGET_JOB_CPU_S, at most MAX_BATCHES
         "refine_pairs": max(math.ceil(TARGET_JOB_CPU_S / DISTANCE_PAIR_CPU_S),
                             math.ceil(n * (n - 1) / 2 / MAX_BATCHES)),
+        # each scan in its subject's mean, and in the m - 1 leave-one-out means of its
+        # subject's other scans (m = n / subjects)
+        "mean_subjects": _subject_batch_size(subjects, n * KARCHER_FACE_CPU_S),
+        "loo_subjects": _subject_batch_size(subjects,
+                                            n * (n / subjects - 1) * KARCHER_FACE_CPU_S),
     }
-    for keys, field in SIZE_KEYS.items():
+    for keys, fields in SIZE_KEYS.items():
         value = _get(config, keys)
         if value != "auto":
-            chosen[field] = int(value)
+            chosen.update(dict.fromkeys(fields, int(value)))
     return JobSizes(**chosen)
 
 
-def job_counts(config: Mapping, n_scans: int) -> dict[str, int]:
-    """The jobs of each sized stage of a run over `n_scans` scans, as the workflow makes them
-    (`facegeo.workflow.jobs.batches` and `facegeo.workflow.jobs.blocks` at `job_sizes`), for
-    every scan accepted and both distance matrices (the paper's and the fitted one):
-    ``frames``, ``curves``, ``distance_block``, ``distance_block_fitted``,
-    ``baseline_block`` (mode pairwise), ``baseline_register`` (mode registered).
+def job_counts(config: Mapping, n_scans: int, n_subjects: int | None = None) -> dict[str, int]:
+    """The jobs of each sized stage of a run over `n_scans` scans of `n_subjects` subjects
+    (default: a scan a subject), as the workflow makes them (`facegeo.workflow.jobs.batches`
+    and `facegeo.workflow.jobs.blocks` at `job_sizes`), for every scan accepted, the scans
+    dealt evenly to the subjects, and both distance matrices (the paper's and the fitted
+    one): ``frames``, ``curves``, ``distance_block``, ``distance_block_fitted``,
+    ``baseline_block`` (mode pairwise), ``baseline_register`` (mode registered),
+    ``mean_subject`` and ``mean_loo`` (the Karcher means).
     """
     from facegeo.workflow.jobs import blocks
 
     n = max(0, int(n_scans))
-    sizes = job_sizes(config, n)
+    s = min(n, max(0, int(n if n_subjects is None else n_subjects)))
+    sizes = job_sizes(config, n, s)
     batches = max(1, math.ceil(n / sizes.scans_per_job))
+    loo = min(s, n - s)   # subjects with 2 or more scans, the scans dealt evenly
     out = {"frames": batches, "curves": batches,
            "distance_block": len(blocks(n, sizes.distance_block)),
-           "distance_block_fitted": len(blocks(n, sizes.distance_block))}
+           "distance_block_fitted": len(blocks(n, sizes.distance_block)),
+           "mean_subject": max(1, math.ceil(s / sizes.mean_subjects)),
+           "mean_loo": max(1, math.ceil(loo / sizes.loo_subjects))}
     if _get(config, ("baseline", "mode")) == "registered":
         out["baseline_register"] = max(1, math.ceil(n / sizes.register_scans))
     else:

@@ -233,12 +233,12 @@ _SIZES = {}
 
 def job_sizes(cfg, wildcards):
     """The per-job sizes (facegeo.workflow.sizes.job_sizes) of the stage config `cfg`, for
-    the job's data set: the sizes fixed in `cfg`, the others chosen from the number of
-    scans of its scan table."""
-    n = len(_scan_table(wildcards)[1])
-    key = (id(cfg), n)
+    the job's data set: the sizes fixed in `cfg`, the others chosen from the numbers of
+    scans and subjects of its scan table."""
+    _key, table, _rows, members = _scan_table(wildcards)
+    key = (id(cfg), len(table), len(members))
     if key not in _SIZES:
-        _SIZES[key] = fgsizes.job_sizes(cfg, n)
+        _SIZES[key] = fgsizes.job_sizes(cfg, len(table), len(members))
     return _SIZES[key]
 
 
@@ -569,6 +569,10 @@ def final_outputs(wildcards):
 
 
 # ---------------------------------------------------------------------------- means
+# The Karcher means run a batch of subjects a job (karcher.subjects_per_job; batches:
+# facegeo.workflow.jobs.subject_batches over the accepted subjects), each subject in its own
+# files (facegeo.workflow.jobs.mean_paths, loo_path); the rules after them depend on the
+# batches' status tables and find the files by these paths.
 
 
 def subject_members(wildcards, subject):
@@ -581,25 +585,60 @@ def loo_subjects(wildcards):
     return sorted(s for s, ids in members.items() if len(ids) >= 2)
 
 
-def params_subject_members(wildcards):
-    return subject_members(wildcards, wildcards.subject)
+def mean_batches(wildcards):
+    """The batches of subjects of rule mean_subject: every accepted subject."""
+    size = job_sizes(run_config(wildcards), wildcards).mean_subjects
+    return fgbatch.subject_batches(_accepted_table(wildcards)[3], size)
 
 
-def params_subject_label(wildcards):
-    return f"subject {wildcards.subject}"
+def loo_batches(wildcards):
+    """The batches of subjects of rule mean_loo: the subjects with 2 or more scans."""
+    size = job_sizes(run_config(wildcards), wildcards).loo_subjects
+    return fgbatch.subject_batches(_accepted_table(wildcards)[3], size, min_scans=2)
 
 
-def input_subject_means(wildcards):
-    return [f"{wildcards.rr}/means/{s}.zarr" for s in subjects(wildcards)]
+def params_mean_batch(wildcards):
+    """The batch's subjects, each with its accepted scans: [subject, [scan ids]] pairs."""
+    batch = mean_batches(wildcards)[int(wildcards.batch)]
+    return [[s, subject_members(wildcards, s)] for s in batch]
 
 
-def input_loo_means(wildcards):
+def params_loo_batch(wildcards):
+    batch = loo_batches(wildcards)[int(wildcards.batch)]
+    return [[s, subject_members(wildcards, s)] for s in batch]
+
+
+def input_mean_batches(wildcards):
+    """Every batch's status table of the subjects' means (the tracked output of mean_subject)."""
+    return [
+        f"{wildcards.rr}/batches/means/{b}.csv"
+        for b in range(len(mean_batches(wildcards)))
+    ]
+
+
+def input_loo_batches(wildcards):
+    return [
+        f"{wildcards.rr}/batches/means_loo/{b}.csv"
+        for b in range(len(loo_batches(wildcards)))
+    ]
+
+
+def params_subject_means(wildcards):
+    """Each accepted subject's mean store, in subject order."""
+    return [
+        fgbatch.mean_paths(wildcards.rr, s)["store"] for s in subjects(wildcards)
+    ]
+
+
+def params_loo_means(wildcards):
     """Each subject's folder of leave-one-out means."""
-    return [f"{wildcards.rr}/means/loo/{s}" for s in loo_subjects(wildcards)]
+    return [fgbatch.loo_path(wildcards.rr, s) for s in loo_subjects(wildcards)]
 
 
-def input_figure_subject_mean(wildcards):
-    return f"{wildcards.rr}/means/{scan_row(wildcards, figure_scan(wildcards))['subject']}.zarr"
+def figure_subject_mean(wildcards):
+    """The mean store of the figure scan's subject."""
+    subject = scan_row(wildcards, figure_scan(wildcards))["subject"]
+    return fgbatch.mean_paths(wildcards.rr, subject)["store"]
 
 
 def params_figure_subject_members(wildcards):
@@ -627,10 +666,6 @@ def matrix_stores(rr):
     }
 
 
-wildcard_constraints:
-    method="paper|fitted|icp",
-
-
 def input_recognition(wildcards):
     rr = wildcards.rr
     inputs = {f"matrix_{name}": path for name, path in matrix_stores(rr).items()}
@@ -640,10 +675,6 @@ def input_recognition(wildcards):
     inputs["rejected"] = f"{curves_root(wildcards)}/rejected.csv"
     inputs.update(input_metric(wildcards))
     return inputs
-
-
-def input_matrix_store(wildcards):
-    return matrix_stores(wildcards.rr)[wildcards.method]
 
 
 def params_expressions(wildcards):
@@ -706,7 +737,7 @@ def report_figures(rr):
     out = {}
     for method in matrix_stores(rr):
         out[f"{rr}/figures/distance_matrix_{method}.png"] = read_caption(
-            os.path.join(REPORT_DIR, "distance_matrix.rst"), {"method": method}
+            os.path.join(REPORT_DIR, f"distance_matrix_{method}.rst")
         )
     names = FIGURES + (("metric_weights",) if metric_file(rr) is not None else ())
     for name in names:
@@ -726,14 +757,15 @@ def report_captions(wildcards):
 
 def input_report_views(wildcards):
     """What the report's 3D views show: the figure scan (canonical mesh and its curves) and
-    its subject's Karcher mean."""
+    its subject's Karcher mean (figure_subject_mean, written by a mean_subject
+    batch)."""
     scan = figure_scan(wildcards)
     return {
         "view_mesh": fgbatch.frame_paths(frames_root(wildcards), scan)[
             "canonical_mesh"
         ],
         "view_store": fgbatch.curve_path(curves_root(wildcards), scan),
-        "view_mean": input_figure_subject_mean(wildcards),
+        "mean_batches": input_mean_batches(wildcards),
     }
 
 

@@ -1,41 +1,42 @@
 # Karcher means (docs/method.md section 5): one per subject, one of all subjects' means, and for
 # the karcher recognition method one per scan of its subject's other scans (leave one out, so
-# that no probe takes part in the mean it is compared with), one job per subject:
-# <rr>/means/loo/<subject>/<scan>.zarr|ply|json.
+# that no probe takes part in the mean it is compared with). A job computes the means of a
+# batch of subjects (karcher.subjects_per_job), each subject in its own files:
+#   mean_subject  <rr>/means/<subject>.zarr|ply|json; status table <rr>/batches/means/<batch>.csv
+#   mean_loo      <rr>/means/loo/<subject>/<scan>.zarr|ply|json (subjects of 2 or more scans);
+#                 status table <rr>/batches/means_loo/<batch>.csv
+# The rules that read the means depend on the status tables.
 
 
 rule mean_subject:
     input:
         unpack(input_run_common_metric),
     output:
-        store=directory("{rr}/means/{subject}.zarr"),
-        mesh="{rr}/means/{subject}.ply",
-        summary="{rr}/means/{subject}.json",
+        status="{rr}/batches/means/{batch}.csv",
     log:
-        "logs/{rr}/means/{subject}.log",
+        "logs/{rr}/means/batches/{batch}.log",
     benchmark:
-        "benchmarks/{rr}/means/{subject}.tsv"
+        "benchmarks/{rr}/means/batches/{batch}.tsv"
     params:
-        members=params_subject_members,
-        label=params_subject_label,
+        subjects=params_mean_batch,
         karcher=stage_param("run", "karcher"),
         weights=stage_param("run", "distance", "weights"),
         geodesic=stage_param("run", "geodesic"),
     script:
-        "../scripts/mean.py"
+        "../scripts/mean_subjects.py"
 
 
 rule mean_loo:
     input:
         unpack(input_run_common_metric),
     output:
-        folder=directory("{rr}/means/loo/{subject}"),
+        status="{rr}/batches/means_loo/{batch}.csv",
     log:
-        "logs/{rr}/means/loo/{subject}.log",
+        "logs/{rr}/means/loo/batches/{batch}.log",
     benchmark:
-        "benchmarks/{rr}/means/loo/{subject}.tsv"
+        "benchmarks/{rr}/means/loo/batches/{batch}.tsv"
     params:
-        members=params_subject_members,
+        subjects=params_loo_batch,
         karcher=stage_param("run", "karcher"),
         weights=stage_param("run", "distance", "weights"),
         geodesic=stage_param("run", "geodesic"),
@@ -46,7 +47,8 @@ rule mean_loo:
 rule mean_all:
     input:
         unpack(input_metric),
-        stores=input_subject_means,
+        batches=input_mean_batches,
+        scans=accepted_path,
     output:
         store=directory("{rr}/means/_all.zarr"),
         mesh="{rr}/means/_all.ply",
@@ -56,7 +58,7 @@ rule mean_all:
     benchmark:
         "benchmarks/{rr}/means/_all.tsv"
     params:
-        members=None,
+        stores=params_subject_means,
         label="mean of all subjects' means",
         karcher=stage_param("run", "karcher"),
         weights=stage_param("run", "distance", "weights"),
@@ -68,8 +70,8 @@ rule mean_all:
 rule karcher_distances:
     input:
         unpack(input_run_common_metric),
-        means=input_subject_means,
-        loo=input_loo_means,
+        means=input_mean_batches,
+        loo=input_loo_batches,
     output:
         csv="{rr}/recognition/karcher_distances.csv",
     log:
@@ -77,6 +79,8 @@ rule karcher_distances:
     benchmark:
         "benchmarks/{rr}/karcher_distances.tsv"
     params:
+        means=params_subject_means,
+        loo=params_loo_means,
         weights=stage_param("run", "distance", "weights"),
         geodesic=stage_param("run", "geodesic"),
     script:
@@ -86,8 +90,7 @@ rule karcher_distances:
 rule figure_means:
     input:
         unpack(input_run_common),
-        subject_mean=input_figure_subject_mean,
-        means=input_subject_means,
+        means=input_mean_batches,
         all_mean="{rr}/means/_all.zarr",
     output:
         subject_png=report(
@@ -108,5 +111,7 @@ rule figure_means:
         "benchmarks/{rr}/figures/means.tsv"
     params:
         members=params_figure_subject_members,
+        subject_mean=figure_subject_mean,
+        means=params_subject_means,
     script:
         "../scripts/figure_means.py"

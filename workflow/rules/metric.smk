@@ -150,10 +150,12 @@ if ANY_METRIC:
         script:
             "../scripts/gather_matrix.py"
 
-    rule figure_metric_weights:
+    # the fitted metric's weights and its distance matrix, in one job
+    rule figure_metric:
         input:
             metric=input_metric_file,
             mean="{rr}/means/_all.zarr",
+            fitted="{rr}/distances_fitted.zarr",
         output:
             png=report(
                 "{rr}/figures/metric_weights.png",
@@ -161,9 +163,19 @@ if ANY_METRIC:
                 category="Fitted metric",
             ),
             pdf="{rr}/figures/metric_weights.pdf",
+            fitted_png=report(
+                "{rr}/figures/distance_matrix_fitted.png",
+                caption="../report/distance_matrix_fitted.rst",
+                category="Distances",
+                labels={"method": "fitted"},
+            ),
+            fitted_pdf="{rr}/figures/distance_matrix_fitted.pdf",
         log:
-            "logs/{rr}/figures/metric_weights.log",
+            "logs/{rr}/figures/metric.log",
         benchmark:
-            "benchmarks/{rr}/figures/metric_weights.tsv"
+            "benchmarks/{rr}/figures/metric.tsv"
+        params:
+            methods=["fitted"],
+            expressions=params_expressions,
         script:
-            "../scripts/figure_metric_weights.py"
+            "../scripts/figure_metric.py"

@@ -22,22 +22,35 @@ rule recognition:
         "../scripts/recognition.py"
 
 
-rule figure_distance_matrix:
+# The distance matrices of the paper's metric and of ICP, in one job (the fitted metric's is
+# drawn beside its weights: figure_metric, workflow/rules/metric.smk).
+
+
+rule figure_distance_matrices:
     input:
-        store=input_matrix_store,
+        paper="{rr}/distances.zarr",
+        icp="{rr}/baseline.zarr",
     output:
-        png=report(
-            "{rr}/figures/distance_matrix_{method}.png",
-            caption="../report/distance_matrix.rst",
+        paper_png=report(
+            "{rr}/figures/distance_matrix_paper.png",
+            caption="../report/distance_matrix_paper.rst",
             category="Distances",
-            labels={"method": "{method}"},
+            labels={"method": "paper"},
         ),
-        pdf="{rr}/figures/distance_matrix_{method}.pdf",
+        paper_pdf="{rr}/figures/distance_matrix_paper.pdf",
+        icp_png=report(
+            "{rr}/figures/distance_matrix_icp.png",
+            caption="../report/distance_matrix_icp.rst",
+            category="Distances",
+            labels={"method": "icp"},
+        ),
+        icp_pdf="{rr}/figures/distance_matrix_icp.pdf",
     log:
-        "logs/{rr}/figures/distance_matrix_{method}.log",
+        "logs/{rr}/figures/distance_matrices.log",
     benchmark:
-        "benchmarks/{rr}/figures/distance_matrix_{method}.tsv"
+        "benchmarks/{rr}/figures/distance_matrices.tsv"
     params:
+        methods=["paper", "icp"],
         expressions=params_expressions,
     script:
         "../scripts/figure_distance_matrix.py"

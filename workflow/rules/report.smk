@@ -26,6 +26,7 @@ rule report:
         captions=report_captions,
         pairs=params_figure_pairs,
         members=params_figure_subject_members,
+        view_mean=figure_subject_mean,
         weights=stage_param("run", "distance", "weights"),
         geodesic=stage_param("run", "geodesic"),
         benchmarks=params_benchmark_patterns,

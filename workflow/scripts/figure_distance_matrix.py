@@ -1,4 +1,6 @@
-"""figure: a distance matrix as an image, scans grouped by subject (paper Fig. 13)."""
+"""figure_distance_matrices: each method's distance matrix as an image, scans grouped by
+subject (paper Fig. 13), in one job: params.methods, each from input.<method> (its matrix
+store) to output.<method>_png (and the PDF beside it)."""
 
 from pathlib import Path
 
@@ -10,9 +12,9 @@ smk = snakemake  # noqa: F821
 from facegeo.viz.figures import distance_matrix_figure  # noqa: E402
 from facegeo.io.store import read_matrices  # noqa: E402
 
-method = smk.wildcards.method
-with step("figure", f"distance matrix {method}"):
-    matrices, scans, _ = read_matrices(smk.input.store)
-    distance_matrix_figure(matrices["total"], scans, Path(smk.output.png),
-                           title=f"Distance matrix: {method}",
-                           expression_order=list(smk.params.expressions))
+for method in smk.params.methods:
+    with step("figure", f"distance matrix {method}"):
+        matrices, scans, _ = read_matrices(smk.input[method])
+        distance_matrix_figure(matrices["total"], scans, Path(smk.output[f"{method}_png"]),
+                               title=f"Distance matrix: {method}",
+                               expression_order=list(smk.params.expressions))

@@ -15,11 +15,11 @@ from facegeo.io.store import read_face  # noqa: E402
 
 scans = read_table(smk.input.scans, all_text=True)
 loo = {}  # scan id -> its leave-one-out mean, in its subject's folder
-for folder in smk.input.loo:
+for folder in smk.params.loo:
     for store in sorted(Path(folder).glob("*.zarr")):
         loo[store.name[: -len(".zarr")]] = store
 probes = scans[scans["scan_id"].isin(loo)].reset_index(drop=True)  # subjects with >= 2 scans
-means = [read_face(p) for p in smk.input.means]
+means = [read_face(p) for p in smk.params.means]
 subjects = [m.attrs["subject"] for m in means]
 faces = read_faces(smk.input.faces, probes["scan_id"].tolist())
 loo_means = [read_face(loo[s]) for s in probes["scan_id"]]

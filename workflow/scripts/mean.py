@@ -1,6 +1,7 @@
-"""mean: Karcher mean of a set of faces (a subject, or all subjects' means)."""
+"""mean_all: the Karcher mean of all subjects' means (their stores: params.stores, written by
+the mean_subject batches)."""
 
-from _helpers import geodesic_params, log_to, metric_or_weights, read_faces, step
+from _helpers import geodesic_params, log_to, metric_or_weights, step
 
 log_to(snakemake)  # noqa: F821
 smk = snakemake  # noqa: F821
@@ -11,14 +12,9 @@ from facegeo.io.store import read_face  # noqa: E402
 from facegeo.core.tolerances import CURVE_LOG_TOL  # noqa: E402
 
 label = smk.params.label
-if smk.params.members is None:  # the mean of the subjects' means
-    faces = [read_face(p) for p in smk.input.stores]
-    members = [f.attrs.get("subject", str(p)) for f, p in zip(faces, smk.input.stores)]
-else:
-    members = list(smk.params.members)
-    if not members:
-        raise ValueError(f"{label}: no faces to average")
-    faces = read_faces(smk.input.faces, members)
+stores = list(smk.params.stores)
+faces = [read_face(p) for p in stores]
+members = [f.attrs.get("subject", str(p)) for f, p in zip(faces, stores)]
 k = dict(smk.params.karcher)
 with step("Karcher mean", label):
     result = karcher_mean(faces, metric_or_weights(smk, faces), tol=k["tol"],
@@ -26,7 +22,6 @@ with step("Karcher mean", label):
                           exp_steps=k["exp_steps"],
                           params=geodesic_params(smk.params.geodesic, tol=CURVE_LOG_TOL))
 write_mean({"store": smk.output.store, "mesh": smk.output.mesh,
-            "summary": smk.output.summary}, result, label, members,
-           subject=smk.wildcards.subject if "subject" in smk.wildcards.keys() else None)
+            "summary": smk.output.summary}, result, label, members)
 print(f"{label}: {len(members)} faces, {result.iterations} iterations, converged "
       f"{result.converged}, variance {result.variance[0]:.4g} -> {result.variance[-1]:.4g}")

@@ -79,7 +79,7 @@ with step("report", "3D views"):
                       view3d.geodesic_view([surface(geo.at(float(t))) for t in VIEW_TIMES],
                                            VIEW_TIMES, title=f"{a_id} → {b_id}")))
     members = list(smk.params.members)
-    mean = read_face(smk.input.view_mean)
+    mean = read_face(smk.params.view_mean)
     subject = mean.attrs.get("subject", "")
     views.append((f"Karcher mean of subject {subject}",
                   f"The Karcher mean (blue) of the subject's {len(members)} scans, beside them.",
