@@ -111,3 +111,69 @@ def test_frames_batch_rejects_a_file_past_max_bytes_at_the_read_step(tmp_path):
     assert "MiB" in status[0]["reason"] and os.path.basename(row.path) in status[0]["reason"]
     status = fb.frames_batch(rows, tmp_path / "large", max_bytes=2 * size, **kwargs)
     assert status[0]["status"] == "ok"
+
+
+def test_subject_batches_hold_every_subject_once_in_a_fixed_order():
+    members = {f"s{i:02d}": [f"s{i:02d}_{e}" for e in range(1 + i % 3)] for i in range(11)}
+    shuffled = dict(reversed(list(members.items())))
+    for size in (1, 2, 4, 11, 50):
+        got = fb.subject_batches(members, size)
+        assert got == fb.subject_batches(shuffled, size)      # whatever the table's order
+        flat = [s for b in got for s in b]
+        assert sorted(flat) == sorted(members) and len(flat) == len(set(flat))
+        assert all(b == sorted(b) for b in got) and max(len(b) for b in got) <= size
+        assert len(got) == -(-len(members) // size)
+    loo = fb.subject_batches(members, 3, min_scans=2)
+    assert sorted(s for b in loo for s in b) == sorted(
+        s for s, ids in members.items() if len(ids) >= 2)
+    assert fb.subject_batches(members, 4)[0] == ["s00", "s03", "s06", "s09"]   # round-robin
+    assert fb.subject_batches({}, 4) == [[]]
+    with pytest.raises(ValueError, match="subjects_per_job"):
+        fb.subject_batches(members, 0)
+
+
+def _tree(root):
+    return {p.relative_to(root).as_posix(): p.read_bytes()
+            for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def test_batches_of_subject_means_write_what_each_subject_alone_writes(tmp_path):
+    """A batch writes every subject's mean (and leave-one-out means) byte for byte as a job
+    of that subject alone would, and the mean is `karcher_mean` of the subject's faces."""
+    from helpers import synthetic_face
+
+    from facegeo.geometry.karcher import karcher_mean
+    from facegeo.io.store import write_faces
+
+    faces = []
+    for i, (subject, expr) in enumerate((s, e) for s in ("a", "b") for e in ("n", "x", "y")):
+        face = synthetic_face(30 + i, k_levels=3, n=24, name=f"{subject}_{expr}")
+        face.attrs.update(subject=subject, expression=expr, frame=np.eye(4),
+                          nose_tip=np.zeros(3))
+        faces.append(face)
+    store = tmp_path / "faces.zarr"
+    write_faces(store, faces)
+    subjects = [("a", ["a_n", "a_x", "a_y"]), ("b", ["b_n", "b_x", "b_y"])]
+    karcher = {"tol": 1e-4, "max_iter": 4, "max_halvings": 8, "exp_steps": 10}
+    opts = dict(karcher=karcher, log=lambda *_: None)
+    equal = lambda _faces: (1.0, 1.0, 1.0)  # noqa: E731
+    status = fb.subject_means_batch(store, subjects, tmp_path / "batch", equal, **opts)
+    assert [s["subject"] for s in status] == ["a", "b"]
+    assert [s["n_scans"] for s in status] == [3, 3]
+    loo = fb.leave_one_out_batch(store, subjects, tmp_path / "batch", equal, **opts)
+    assert loo == [{"subject": "a", "n_scans": 3, "n_means": 3},
+                   {"subject": "b", "n_scans": 3, "n_means": 3}]
+    for subject, ids in subjects:
+        fb.subject_means_batch(store, [(subject, ids)], tmp_path / "alone", equal, **opts)
+        fb.leave_one_out_batch(store, [(subject, ids)], tmp_path / "alone", equal, **opts)
+    batch, alone = _tree(tmp_path / "batch"), _tree(tmp_path / "alone")
+    assert batch == alone
+    assert {"means/a.json", "means/b.ply", "means/loo/a/a_x.json",
+            "means/loo/b/b_y.ply"} <= set(batch)
+    mean = read_face(fb.mean_paths(tmp_path / "batch", "b")["store"])
+    direct = karcher_mean(faces[3:], (1.0, 1.0, 1.0), tol=1e-4, max_iter=4, max_halvings=8,
+                          exp_steps=10).mean
+    np.testing.assert_allclose(mean.velocity, direct.velocity, atol=1e-12)
+    assert mean.attrs["subject"] == "b" and mean.attrs["members"] == ["b_n", "b_x", "b_y"]
+    without = read_face(tmp_path / "batch" / "means" / "loo" / "a" / "a_x.zarr")
+    assert without.attrs["members"] == ["a_n", "a_y"]

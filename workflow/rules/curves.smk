@@ -82,9 +82,15 @@ rule gather_faces:
         "../scripts/gather_faces.py"
 
 
-rule figure_scan:
+# The figures drawn from the faces, in one job (early: they need the faces only): the figure
+# scan's curves and pre-processing, the geodesics of a same-person and a different-people pair
+# and a deformation field.
+
+
+rule figure_faces:
     input:
         unpack(input_figure_scan),
+        unpack(input_run_common),
     output:
         curves_png=report(
             "{rr}/figures/curves.png",
@@ -98,9 +104,32 @@ rule figure_scan:
             category="Curves",
         ),
         preprocess_pdf="{rr}/figures/preprocess.pdf",
+        same_png=report(
+            "{rr}/figures/geodesic_same.png",
+            caption="../report/geodesic_same.rst",
+            category="Geodesics",
+        ),
+        same_pdf="{rr}/figures/geodesic_same.pdf",
+        different_png=report(
+            "{rr}/figures/geodesic_different.png",
+            caption="../report/geodesic_different.rst",
+            category="Geodesics",
+        ),
+        different_pdf="{rr}/figures/geodesic_different.pdf",
+        deformation_png=report(
+            "{rr}/figures/deformation.png",
+            caption="../report/deformation.rst",
+            category="Geodesics",
+        ),
+        deformation_pdf="{rr}/figures/deformation.pdf",
     log:
-        "logs/{rr}/figures/scan.log",
+        "logs/{rr}/figures/faces.log",
     benchmark:
-        "benchmarks/{rr}/figures/scan.tsv"
+        "benchmarks/{rr}/figures/faces.tsv"
+    params:
+        pairs=params_figure_pairs,
+        steps=stage_param("run", "figures", "path_steps"),
+        weights=stage_param("run", "distance", "weights"),
+        geodesic=stage_param("run", "geodesic"),
     script:
-        "../scripts/figure_scan.py"
+        "../scripts/figure_faces.py"

@@ -40,41 +40,6 @@ rule distance_gather:
         "../scripts/gather_matrix.py"
 
 
-rule figure_geodesics:
-    input:
-        unpack(input_run_common),
-    output:
-        same_png=report(
-            "{rr}/figures/geodesic_same.png",
-            caption="../report/geodesic_same.rst",
-            category="Geodesics",
-        ),
-        same_pdf="{rr}/figures/geodesic_same.pdf",
-        different_png=report(
-            "{rr}/figures/geodesic_different.png",
-            caption="../report/geodesic_different.rst",
-            category="Geodesics",
-        ),
-        different_pdf="{rr}/figures/geodesic_different.pdf",
-        deformation_png=report(
-            "{rr}/figures/deformation.png",
-            caption="../report/deformation.rst",
-            category="Geodesics",
-        ),
-        deformation_pdf="{rr}/figures/deformation.pdf",
-    log:
-        "logs/{rr}/figures/geodesics.log",
-    benchmark:
-        "benchmarks/{rr}/figures/geodesics.tsv"
-    params:
-        pairs=params_figure_pairs,
-        steps=stage_param("run", "figures", "path_steps"),
-        weights=stage_param("run", "distance", "weights"),
-        geodesic=stage_param("run", "geodesic"),
-    script:
-        "../scripts/figure_geodesics.py"
-
-
 # distance.mode refine (facegeo.workflow.refinement), for {matrix} = distances (the paper's
 # weights) and distances_fitted (the fitted metric): the bounds of every pair in one job, a
 # plan of the pairs to refine (a checkpoint: its chunks of at most distance.refine_pairs

@@ -1,4 +1,6 @@
-"""figure_geodesics: geodesic paths (same person, different people) and a deformation field.
+"""figure_faces: the figures drawn from the faces, in one job: curves on the figure scan
+(paper Fig. 4) and the scan before/after pre-processing (Fig. 2); geodesic paths (same person,
+different people) and a deformation field.
 
 A pair the data set does not have (no person with two scans, one person only) gets a figure
 that says so (`facegeo.viz.selection.pair_notes`); the report shows the same note."""
@@ -13,10 +15,29 @@ smk = snakemake  # noqa: F821
 
 from facegeo.core.tolerances import CURVE_LOG_TOL  # noqa: E402
 from facegeo.geometry.face_space import deformation_field, geodesic  # noqa: E402
-from facegeo.viz.figures import (curve_surface, deformation_figure, face_surface,  # noqa: E402
-                                 note_figure, surfaces_figure)
+from facegeo.io.meshes import read_mesh  # noqa: E402
+from facegeo.io.store import read_face  # noqa: E402
+from facegeo.mesh.base import Mesh  # noqa: E402
+from facegeo.viz.figures import (curve_surface, curves_figure, deformation_figure,  # noqa: E402
+                                 face_surface, note_figure, preprocess_figure, surfaces_figure)
 from facegeo.viz.selection import pair_notes  # noqa: E402
 
+# the figure scan
+face = read_face(smk.input.store)
+scan = face.attrs["scan_id"]
+with np.load(smk.input.arrays) as z:
+    frame = z["frame"]
+with step("figure", f"scan {scan}"):
+    curves_figure(read_mesh(smk.input.canonical), face.points[face.valid],
+                  Path(smk.output.curves_png), title=f"Level curves: {scan}")
+    raw = read_mesh(smk.input.raw)
+    factor = float((face.attrs.get("units") or {}).get("factor", 1.0))  # the raw file's units
+    if factor != 1.0:
+        raw = Mesh(raw.vertices * factor, raw.triangles, name=raw.name)
+    preprocess_figure(raw, read_mesh(smk.input.preprocessed),
+                      Path(smk.output.preprocess_png), view=frame, title=scan)
+
+# the geodesics
 pairs = {kind: tuple(pair) for kind, pair in dict(smk.params.pairs).items()}
 notes = pair_notes(pairs)
 w = weights(smk.params.weights)
