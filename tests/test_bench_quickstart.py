@@ -23,16 +23,16 @@ def test_benchmark_files_go_to_the_most_specific_rule(tmp_path):
     patterns = qs.benchmark_patterns(ROOT)
     assert patterns["mean_all"] == "benchmarks/{rr}/means/_all.tsv"
     head = "s\th:m:s\tmax_rss\tmax_vms\tmax_uss\tmax_pss\tio_in\tio_out\tmean_load\tcpu_time\n"
-    for rel, s in {"means/_all.tsv": 3.0, "means/s01.tsv": 5.0, "means/loo/s01.tsv": 7.0,
-                   "baseline/0_1.tsv": 11.0}.items():
+    for rel, s in {"means/_all.tsv": 3.0, "means/batches/0.tsv": 5.0,
+                   "means/loo/batches/0.tsv": 7.0, "baseline/0_1.tsv": 11.0}.items():
         f = tmp_path / "benchmarks/results" / rel
         f.parent.mkdir(parents=True, exist_ok=True)
         f.write_text(head + f"{s}\t0:00:03\t1\t1\t1\t1\t0\t0\t50\t{s / 2}\n")
     rows = {Path(r["path"]).relative_to("benchmarks/results").as_posix(): r
             for r in qs.read_benchmarks(tmp_path, patterns)}
     assert rows["means/_all.tsv"]["rule"] == "mean_all"
-    assert rows["means/s01.tsv"]["rule"] == "mean_subject"
-    assert rows["means/loo/s01.tsv"]["rule"] == "mean_loo"
+    assert rows["means/batches/0.tsv"]["rule"] == "mean_subject"
+    assert rows["means/loo/batches/0.tsv"]["rule"] == "mean_loo"
     assert rows["baseline/0_1.tsv"]["rule"] == "baseline_block"
     assert rows["baseline/0_1.tsv"]["cpu_time"] == 5.5
 

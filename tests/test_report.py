@@ -467,14 +467,15 @@ def test_every_figure_has_one_caption_file_that_both_reports_read():
     pairs = re.findall(
         r'"\{rr\}/figures/([\w{}]+)\.png",\s*caption="\.\./report/(\w+)\.rst"', rules)
     named = {fig: cap for fig, cap in pairs}
-    assert len(named) == len(pairs) == 11
+    assert len(named) == len(pairs) == 13
     for fig, cap in named.items():
-        # one text per figure, named after it (the distance matrices share theirs by wildcard)
-        assert cap == ("distance_matrix" if fig.startswith("distance_matrix") else fig)
-        text = report.read_caption(root / "workflow" / "report" / f"{cap}.rst",
-                                   {"method": "paper"})
+        # one text per figure, named after it (each distance matrix its own)
+        assert cap == fig
+        text = report.read_caption(root / "workflow" / "report" / f"{cap}.rst")
         assert len(text) > 40
     common = (root / "workflow" / "rules" / "common.smk").read_text()
     listed = re.search(r"FIGURES = \(([^)]*)\)", common).group(1)
     assert set(re.findall(r'"(\w+)"', listed)) | {"metric_weights"} == \
-        {c for c in named.values() if c != "distance_matrix"}
+        {c for c in named.values() if not c.startswith("distance_matrix_")}
+    assert {c for c in named.values() if c.startswith("distance_matrix_")} == {
+        f"distance_matrix_{m}" for m in ("paper", "fitted", "icp")}

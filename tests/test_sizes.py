@@ -40,28 +40,38 @@ def test_sizes_grow_with_the_data_set_and_jobs_stay_bounded():
     cfg = fc.validate({})
     previous = None
     for n in SIZES:
-        sizes = fs.job_sizes(cfg, n)
-        counts = fs.job_counts(cfg, n)
+        sizes = fs.job_sizes(cfg, n, max(1, n // 6))    # six expressions a subject
+        counts = fs.job_counts(cfg, n, max(1, n // 6))
         if previous is not None:   # monotone in n: job counts; sizes past the floor
             p_sizes, p_counts = previous
             for field in ("scans_per_job", "distance_block", "baseline_block",
-                          "register_scans", "refine_pairs"):
+                          "register_scans", "refine_pairs", "mean_subjects", "loo_subjects"):
                 if n >= 4000:    # below, ceil(n / jobs) moves up and down with the jobs
                     assert getattr(sizes, field) >= getattr(p_sizes, field), (n, field)
             for stage in counts:
                 assert counts[stage] >= p_counts[stage], (n, stage)
         assert counts["frames"] <= fs.MAX_BATCHES
+        assert counts["mean_subject"] <= fs.MAX_BATCHES and counts["mean_loo"] <= fs.MAX_BATCHES
         for stage in ("distance_block", "distance_block_fitted", "baseline_block"):
             assert counts[stage] <= fs.MAX_RANGES * (fs.MAX_RANGES + 1) // 2
         previous = sizes, counts
     counts = [fs.job_counts(cfg, n) for n in range(1, 400)]
     for stage in counts[0]:
         assert all(a[stage] <= b[stage] for a, b in itertools.pairwise(counts)), stage
+    for s in range(1, 200):   # 600 scans of 1 to 199 subjects: fewer subjects, fewer jobs
+        a, b = fs.job_counts(cfg, 600, s), fs.job_counts(cfg, 600, s + 1)
+        assert a["mean_subject"] <= b["mean_subject"]
     # the DAG bound: under 2,000 jobs of the sized stages at FRGC size and ten times it
     for n in (4000, 40000):
-        assert sum(fs.job_counts(cfg, n).values()) < 600
+        counts = fs.job_counts(cfg, n, n // 6)
+        means = counts.pop("mean_subject") + counts.pop("mean_loo")
+        assert sum(counts.values()) < 600 and means <= 2 * fs.MAX_BATCHES
+    # the Karcher means of FRGC's size (4,002 scans of 667 subjects): 18 jobs, not 1,334
+    counts = fs.job_counts(cfg, 4002, 667)
+    assert (counts["mean_subject"], counts["mean_loo"]) == (4, 14)
     # a handful of scans: each stage one job
     assert set(fs.job_counts(cfg, 9).values()) == {1}
+    assert set(fs.job_counts(cfg, 9, 3).values()) == {1}
 
 
 def test_a_job_does_about_the_target_work_where_the_caps_allow():
@@ -75,6 +85,15 @@ def test_a_job_does_about_the_target_work_where_the_caps_allow():
     # the ICP matrix hits the cap of 16 row ranges: its blocks are longer than the target
     blocks = fb.blocks(n, sizes.baseline_block)
     assert len(blocks) == fs.MAX_RANGES * (fs.MAX_RANGES + 1) // 2
+    # the Karcher means: a job's faces (each scan once in its subject's mean, m - 1 times in
+    # the leave-one-out means of its subject's other scans) cost about the target
+    n, subjects = 4002, 667
+    sizes = fs.job_sizes(cfg, n, subjects)
+    m = n / subjects
+    mean_work = sizes.mean_subjects * m * fs.KARCHER_FACE_CPU_S
+    assert fs.TARGET_JOB_CPU_S / 2 < mean_work <= fs.TARGET_JOB_CPU_S * 1.1
+    loo_work = sizes.loo_subjects * m * (m - 1) * fs.KARCHER_FACE_CPU_S
+    assert fs.TARGET_JOB_CPU_S / 2 < loo_work <= fs.TARGET_JOB_CPU_S * 1.1
     # a pca start costs more a pair: smaller blocks where the cap allows
     pca = fc.merge(cfg, {"baseline": {"init": "pca"}})
     assert fs.job_sizes(pca, 100).baseline_block < fs.job_sizes(cfg, 100).baseline_block
@@ -82,14 +101,17 @@ def test_a_job_does_about_the_target_work_where_the_caps_allow():
 
 def test_fixed_sizes_are_kept():
     cfg = fc.validate({"scans_per_job": 3, "distance": {"block_size": 7, "refine_pairs": 11},
-                       "baseline": {"block_size": 5, "registered": {"scans_per_job": 2}}})
-    assert fs.job_sizes(cfg, 4000) == fs.JobSizes(3, 7, 5, 2, 11)
+                       "baseline": {"block_size": 5, "registered": {"scans_per_job": 2}},
+                       "karcher": {"subjects_per_job": 2}})
+    assert fs.job_sizes(cfg, 4000) == fs.JobSizes(3, 7, 5, 2, 11, 2, 2)
+    assert fs.job_sizes(cfg, 4000, 667) == fs.JobSizes(3, 7, 5, 2, 11, 2, 2)
     mixed = fc.validate({"distance": {"block_size": 7}})
     assert fs.job_sizes(mixed, 4000).distance_block == 7
     assert fs.job_sizes(mixed, 4000).baseline_block == fs.job_sizes(fc.validate({}), 4000) \
         .baseline_block
-    assert fs.job_counts(cfg, 9) == {"frames": 3, "curves": 3, "distance_block": 3,
-                                     "distance_block_fitted": 3, "baseline_block": 3}
+    assert fs.job_counts(cfg, 9, 3) == {"frames": 3, "curves": 3, "distance_block": 3,
+                                        "distance_block_fitted": 3, "baseline_block": 3,
+                                        "mean_subject": 2, "mean_loo": 2}
 
 
 def test_schema_defaults_to_auto_and_refuses_other_words():
@@ -97,21 +119,26 @@ def test_schema_defaults_to_auto_and_refuses_other_words():
     assert cfg["scans_per_job"] == "auto"
     assert cfg["distance"]["block_size"] == cfg["baseline"]["block_size"] == "auto"
     assert cfg["distance"]["refine_pairs"] == cfg["baseline"]["registered"]["scans_per_job"] \
-        == "auto"
+        == cfg["karcher"]["subjects_per_job"] == "auto"
     for bad in ({"scans_per_job": "big"}, {"distance": {"block_size": 0}},
-                {"baseline": {"block_size": "Auto"}}):
+                {"baseline": {"block_size": "Auto"}}, {"karcher": {"subjects_per_job": 0}}):
         with pytest.raises(ConfigError, match="invalid config"):
             fc.validate(bad)
 
 
 def test_smoke_and_default_configs_get_few_jobs():
     smoke = fc.validate(fc.merge(_load("config.yaml"), _load("smoke.yaml")))
-    n = smoke["dataset"]["subjects"] * len(smoke["dataset"]["expressions"])
-    assert fs.job_counts(smoke, n) == dict.fromkeys(
-        ("frames", "curves", "distance_block", "distance_block_fitted", "baseline_block"), 1)
+    subjects = smoke["dataset"]["subjects"]
+    n = subjects * len(smoke["dataset"]["expressions"])
+    assert fs.job_counts(smoke, n, subjects) == dict.fromkeys(
+        ("frames", "curves", "distance_block", "distance_block_fitted", "baseline_block",
+         "mean_subject", "mean_loo"), 1)
     default = fc.validate(_load("config.yaml"))
-    n = default["dataset"]["subjects"] * len(default["dataset"]["expressions"])
-    counts = fs.job_counts(default, n)
+    subjects = default["dataset"]["subjects"]
+    n = subjects * len(default["dataset"]["expressions"])
+    counts = fs.job_counts(default, n, subjects)
+    # the subjects' means in one job, the leave-one-out means (five times the work) in two
+    assert counts["mean_subject"] == 1 and counts["mean_loo"] == 2
     # the per-scan stages still use the cores of a small machine (they start the critical path)
     assert counts["frames"] == fs.MIN_JOBS
     assert counts["distance_block"] == 1 and counts["baseline_block"] == 3

@@ -31,7 +31,7 @@ set-resources:
   gather_faces: {runtime: 20, mem_mb: 4000}
   distance_block: {runtime: 240, mem_mb: 4000}
   distance_gather: {runtime: 20, mem_mb: 4000}
-  mean_subject: {runtime: 120, mem_mb: 4000}
+  mean_subject: {runtime: 120, mem_mb: 4000}  # a batch of karcher.subjects_per_job subjects
   mean_loo: {runtime: 120, mem_mb: 4000}
   mean_all: {runtime: 120, mem_mb: 4000}
   karcher_distances: {runtime: 120, mem_mb: 4000}
