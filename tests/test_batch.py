@@ -142,6 +142,7 @@ def test_batches_of_subject_means_write_what_each_subject_alone_writes(tmp_path)
     of that subject alone would, and the mean is `karcher_mean` of the subject's faces."""
     from helpers import synthetic_face
 
+    from facegeo.geometry.curve_space import GeodesicParams
     from facegeo.geometry.karcher import karcher_mean
     from facegeo.io.store import write_faces
 
@@ -155,7 +156,8 @@ def test_batches_of_subject_means_write_what_each_subject_alone_writes(tmp_path)
     write_faces(store, faces)
     subjects = [("a", ["a_n", "a_x", "a_y"]), ("b", ["b_n", "b_x", "b_y"])]
     karcher = {"tol": 1e-4, "max_iter": 4, "max_halvings": 8, "exp_steps": 10}
-    opts = dict(karcher=karcher, log=lambda *_: None)
+    quick = GeodesicParams(T=6, max_iter=20)
+    opts = dict(karcher=karcher, params=quick, log=lambda *_: None)
     equal = lambda _faces: (1.0, 1.0, 1.0)  # noqa: E731
     status = fb.subject_means_batch(store, subjects, tmp_path / "batch", equal, **opts)
     assert [s["subject"] for s in status] == ["a", "b"]
@@ -172,7 +174,7 @@ def test_batches_of_subject_means_write_what_each_subject_alone_writes(tmp_path)
             "means/loo/b/b_y.ply"} <= set(batch)
     mean = read_face(fb.mean_paths(tmp_path / "batch", "b")["store"])
     direct = karcher_mean(faces[3:], (1.0, 1.0, 1.0), tol=1e-4, max_iter=4, max_halvings=8,
-                          exp_steps=10).mean
+                          exp_steps=10, params=quick).mean
     np.testing.assert_allclose(mean.velocity, direct.velocity, atol=1e-12)
     assert mean.attrs["subject"] == "b" and mean.attrs["members"] == ["b_n", "b_x", "b_y"]
     without = read_face(tmp_path / "batch" / "means" / "loo" / "a" / "a_x.zarr")

@@ -625,9 +625,7 @@ def input_loo_batches(wildcards):
 
 def params_subject_means(wildcards):
     """Each accepted subject's mean store, in subject order."""
-    return [
-        fgbatch.mean_paths(wildcards.rr, s)["store"] for s in subjects(wildcards)
-    ]
+    return [fgbatch.mean_paths(wildcards.rr, s)["store"] for s in subjects(wildcards)]
 
 
 def params_loo_means(wildcards):
