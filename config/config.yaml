@@ -1,7 +1,7 @@
 # Default run: facegeo's synthetic faces, 6 subjects x the paper's six expressions (36 scans):
 # every method, the Karcher means and the report, in a few minutes on 2 cores.
-# Jobs are sized from the number of scans (scans_per_job, distance.block_size and
-# baseline.block_size are auto by default: facegeo.workflow.sizes).
+# Jobs are sized from the number of scans (scans_per_job, distance.block_size,
+# baseline.block_size and karcher.subjects_per_job are auto by default: facegeo.workflow.sizes).
 # Every key (and its default) is documented in workflow/schemas/config.schema.yaml; a config
 # passed with --configfile is merged over this one, so it names only what it changes.
 

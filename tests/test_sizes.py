@@ -58,9 +58,11 @@ def test_sizes_grow_with_the_data_set_and_jobs_stay_bounded():
     counts = [fs.job_counts(cfg, n) for n in range(1, 400)]
     for stage in counts[0]:
         assert all(a[stage] <= b[stage] for a, b in itertools.pairwise(counts)), stage
-    for s in range(1, 200):   # 600 scans of 1 to 199 subjects: fewer subjects, fewer jobs
-        a, b = fs.job_counts(cfg, 600, s), fs.job_counts(cfg, 600, s + 1)
-        assert a["mean_subject"] <= b["mean_subject"]
+    for s in range(1, 301):   # 600 scans of 1 to 300 subjects: at most the jobs of the work
+        counts = fs.job_counts(cfg, 600, s)
+        work = 600 * fs.KARCHER_FACE_CPU_S
+        assert 1 <= counts["mean_subject"] <= fs.auto_jobs(work, fs.MAX_BATCHES)
+        assert 1 <= counts["mean_loo"] <= fs.auto_jobs(work * (600 / s - 1), fs.MAX_BATCHES)
     # the DAG bound: under 2,000 jobs of the sized stages at FRGC size and ten times it
     for n in (4000, 40000):
         counts = fs.job_counts(cfg, n, n // 6)

@@ -33,6 +33,24 @@ def test_dryrun_smoke_config(tmp_path):
     assert r.returncode == 0, r.stdout + r.stderr
 
 
+def test_smoke_dag_runs_each_mean_stage_and_the_figures_in_few_jobs(tmp_path, monkeypatch):
+    """The whole DAG of the smoke config (bench/dag_size.py: the checkpoints written
+    beforehand): the Karcher means of its 3 subjects in one job per stage, the figures in
+    five jobs (faces; distance matrices; fitted metric; means; recognition)."""
+    import importlib.util
+
+    monkeypatch.syspath_prepend(str(ROOT / "bench"))
+    spec = importlib.util.spec_from_file_location("dag_size", ROOT / "bench" / "dag_size.py")
+    dag = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(dag)
+    jobs = dag.dry_run(None, ROOT / "config" / "smoke.yaml", tmp_path)["jobs"]
+    assert jobs["mean_subject"] == jobs["mean_loo"] == 1
+    figures = {r: n for r, n in jobs.items() if r.startswith("figure_")}
+    assert figures == dict.fromkeys(("figure_faces", "figure_distance_matrices",
+                                     "figure_metric", "figure_means", "figure_recognition"), 1)
+    assert jobs["total"] == 28
+
+
 @pytest.mark.parametrize("override, key", [
     ("dataset: {kind: scanner}", "kind"),
     ("curves: {levels: 0}", "levels"),
