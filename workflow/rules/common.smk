@@ -586,13 +586,13 @@ def loo_subjects(wildcards):
 
 
 def mean_batches(wildcards):
-    """The batches of subjects of rule mean_subject: every accepted subject."""
+    """The batches of subjects of the mean_subject jobs (every accepted subject)."""
     size = job_sizes(run_config(wildcards), wildcards).mean_subjects
     return fgbatch.subject_batches(_accepted_table(wildcards)[3], size)
 
 
 def loo_batches(wildcards):
-    """The batches of subjects of rule mean_loo: the subjects with 2 or more scans."""
+    """The batches of subjects of the mean_loo jobs (the subjects of 2 or more scans)."""
     size = job_sizes(run_config(wildcards), wildcards).loo_subjects
     return fgbatch.subject_batches(_accepted_table(wildcards)[3], size, min_scans=2)
 
