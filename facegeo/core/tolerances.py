@@ -144,3 +144,17 @@ ELASTIC_MIN_LENGTH_REL = 1e-12
 #: (theirs, and that of the exact distance) cannot lift a bound above the distance the code
 #: computes where the two are equal in exact arithmetic (the shifted circle).
 BOUND_RTOL = 1e-10
+
+#: Partial levels (`facegeo.curves.levels`, docs/method.md section 7): a level set that is not
+#: closed but one or more open arcs round the tip is kept, its gaps bridged and the bridge's
+#: samples marked invalid, when at least this fraction of its ``N`` samples is valid (and its
+#: start point is); with less it is missing. The distance of two faces uses a level only where
+#: at least this fraction of its samples is valid in both.
+PARTIAL_MIN_VALID_FRACTION = 0.5
+
+#: The metric of C on a partial level gives the samples that are invalid in either face this
+#: weight relative to their own (the limit 0 of docs/method.md section 7: free samples that
+#: cost nothing, kept positive so that the w-normal space of C stays defined); a distance
+#: changes by a relative amount of this order (bounded by ``PARTIAL_SAMPLE_WEIGHT pi^2`` over
+#: the squared distance per unit weight).
+PARTIAL_SAMPLE_WEIGHT = 1e-8

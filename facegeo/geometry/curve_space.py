@@ -60,6 +60,7 @@ __all__ = [
     "GeodesicParams",
     "check_curves",
     "check_weights",
+    "masked_weights",
     "distance",
     "exp_map",
     "geodesic",
@@ -155,6 +156,52 @@ def check_weights(w, n: int, name: str = "w") -> np.ndarray | None:
         raise GeometryError(f"{name}: weights of the metric of C must be finite and > 0 "
                             f"(entry {bad} is {arr.ravel()[bad]!r})")
     return arr
+
+
+def masked_weights(w, mask, n: int | None = None,
+                   small: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The metric of C on samples valid in both curves (docs/method.md section 7): weights
+    ``w m`` (``m = mask``, 0 at invalid samples) and the factor that renormalises a squared
+    distance as missing levels are renormalised.
+
+    ``w = 0`` at a sample frees it: it moves at no cost, so the closure of C is kept by the
+    invalid samples and the distance is measured on the valid ones only. The w-normal space
+    of C (``b_j / w``) needs ``w > 0``, so the invalid samples get ``small`` times their
+    weight (`facegeo.core.tolerances.PARTIAL_SAMPLE_WEIGHT`) instead of 0: a squared distance
+    changes by at most about ``small pi^2 int (1 - m) w ds``. The renormalised squared
+    distance is ``factor d_{C, w m}^2`` with ``factor = int w ds / int w m ds``; for the
+    shifted circle of docs/method.md section 3 it is ``theta^2 int w ds`` whatever the mask.
+
+    Parameters
+    ----------
+    w : (..., N) float or None
+        The metric's own weights (None: 1).
+    mask : (..., N) bool
+        Samples valid in both curves; each row needs one True.
+    n : int, optional
+        ``N`` (default: the mask's last axis).
+    small : float, optional
+        Relative weight of an invalid sample (default ``PARTIAL_SAMPLE_WEIGHT``).
+
+    Returns
+    -------
+    weights : (..., N) float
+        ``w`` at valid samples, ``small w`` at invalid ones (writable, C order).
+    factor : (...,) float
+        ``int w ds / int w m ds``, >= 1.
+    """
+    from facegeo.core.tolerances import PARTIAL_SAMPLE_WEIGHT
+
+    mask = np.asarray(mask, dtype=bool)
+    n = mask.shape[-1] if n is None else int(n)
+    base = np.ones(mask.shape) if w is None else np.broadcast_to(
+        check_weights(w, n), mask.shape)
+    if not mask.any(axis=-1).all():
+        raise GeometryError("masked weights: a curve pair has no sample valid in both")
+    eps = PARTIAL_SAMPLE_WEIGHT if small is None else float(small)
+    weights = np.array(np.where(mask, base, eps * base), dtype=np.float64, order="C")
+    factor = base.sum(axis=-1) / np.where(mask, base, 0.0).sum(axis=-1)
+    return weights, factor
 
 
 def inner(f, g, w=None) -> np.ndarray:

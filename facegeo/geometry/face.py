@@ -40,6 +40,14 @@ class Face:
         by convention (`fill_missing`) a copy of the nearest valid level below it (or, when
         no level below is valid, the nearest valid level above it). Distances, geodesics
         and means should use only the levels valid in every face involved.
+    sample_valid : (K, N) bool, optional
+        Which samples of each level the scan really has (default: all; docs/method.md section
+        7). A partial level (``valid[k]`` True, some ``sample_valid[k]`` False) is a level set
+        that ended on the mesh boundary in open arcs: its gaps are bridged
+        (`facegeo.curves.levels`) so that the curve is closed, and the bridge's samples are
+        invalid; sample ``i`` stands for the velocity ``v_i`` of the edge from sample ``i``
+        to ``i + 1``. Distances weigh invalid samples (in either face) by 0 and renormalise
+        (`facegeo.geometry.face_space`). Entries at missing levels mean nothing.
     """
 
     levels: np.ndarray
@@ -49,6 +57,7 @@ class Face:
     points: np.ndarray | None = None
     attrs: dict[str, Any] = field(default_factory=dict)
     valid: np.ndarray | None = None
+    sample_valid: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.levels = np.asarray(self.levels, dtype=np.float64)
@@ -77,6 +86,14 @@ class Face:
                 if not np.all(np.isin(valid, (0, 1))):
                     raise GeometryError("valid must hold booleans (or 0/1)")
             self.valid = valid.astype(bool)
+        if self.sample_valid is not None:
+            mask = np.asarray(self.sample_valid)
+            if mask.shape != self.velocity.shape[:2]:
+                raise GeometryError(f"sample_valid must have shape {self.velocity.shape[:2]}, "
+                                    f"got {mask.shape}")
+            if mask.dtype != bool and not np.all(np.isin(mask, (0, 1))):
+                raise GeometryError("sample_valid must hold booleans (or 0/1)")
+            self.sample_valid = mask.astype(bool)
 
     @property
     def n_valid(self) -> int:
@@ -87,6 +104,21 @@ class Face:
     def all_valid(self) -> bool:
         """True when every level is present."""
         return bool(np.all(self.valid))
+
+    def sample_mask(self) -> np.ndarray:
+        """(K, N) bool: the samples the scan has (all True without `sample_valid`; every
+        sample of a missing level False)."""
+        mask = (np.ones(self.velocity.shape[:2], dtype=bool) if self.sample_valid is None
+                else self.sample_valid.copy())
+        mask[~np.asarray(self.valid, dtype=bool)] = False
+        return mask
+
+    @property
+    def partial_levels(self) -> np.ndarray:
+        """(K,) bool: valid levels with some invalid (bridged) samples."""
+        if self.sample_valid is None:
+            return np.zeros(self.n_levels, dtype=bool)
+        return np.asarray(self.valid, dtype=bool) & ~self.sample_valid.all(axis=1)
 
     @property
     def n_levels(self) -> int:

@@ -27,6 +27,16 @@ metric is a product over levels and parts), with each level's curve geodesic tak
 own ``w_k``. The paper's metric is ``FaceMetric.paper(K, N)``: every weight 1, no scale; with it
 every number is the same as without a metric.
 
+Partial levels (``Face.sample_valid``, docs/method.md section 7): at a level valid in both faces
+where a sample is invalid in either, the curve distance is taken under ``w_k m`` (``m = 0``
+where either face's sample is invalid; `curve_space.masked_weights`) and its square
+renormalised by ``int w_k ds / int w_k m ds``, as a missing level's part is renormalised over
+the levels; the start point and length terms are unchanged (the extraction keeps a level
+only when its start point is valid, and its length holds the bridge's, an estimate of the
+missing arc's). A level with fewer than ``PARTIAL_MIN_VALID_FRACTION N`` samples valid in both
+counts as missing for that pair. Faces without invalid samples give exactly the numbers of
+faces without masks (the same calls).
+
 Pure numpy: arrays in, arrays out. No I/O, mesh or workflow code.
 """
 
@@ -44,7 +54,7 @@ from facegeo.geometry.curve_space import CurveGeodesic, GeodesicParams, resolve_
 from facegeo.core.errors import GeometryError
 from facegeo.geometry.face import Face
 from facegeo.core.progress import progress
-from facegeo.core.tolerances import CURVE_LOG_TOL
+from facegeo.core.tolerances import CURVE_LOG_TOL, PARTIAL_MIN_VALID_FRACTION
 
 __all__ = [
     "DEFAULT_WEIGHTS",
@@ -330,23 +340,83 @@ def effective_coefficients(metric: FaceMetric, mask: np.ndarray | None = None) -
     return np.where(mask[..., None, :], coef * factor[..., None], 0.0)
 
 
+def _sample_masks(faces: Sequence[Face]) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """Sample masks (F, K, N) bool and partial-level flags (F, K) bool of `faces`, or
+    ``(None, None)`` when no face has a partial level (the unmasked code path)."""
+    partial = np.stack([f.partial_levels for f in faces])
+    if not partial.any():
+        return None, None
+    return np.stack([f.sample_mask() for f in faces]), partial
+
+
+def _min_common(n_samples: int) -> float:
+    """Fewest samples valid in both faces for a level to count (``PARTIAL_MIN_VALID_FRACTION N``)."""
+    return PARTIAL_MIN_VALID_FRACTION * n_samples
+
+
+def _pair_common(valid: np.ndarray, smask: np.ndarray | None, partial: np.ndarray | None,
+                 pa: np.ndarray, pb: np.ndarray) -> np.ndarray:
+    """Levels valid in both faces of each pair ``(pa[q], pb[q])``, (P, K) bool: with partial
+    levels, also at least `_min_common` samples valid in both."""
+    common = valid[pa] & valid[pb]
+    if partial is None:
+        return common
+    q, k = np.nonzero(common & (partial[pa] | partial[pb]))
+    if len(q):
+        both = (smask[pa[q], k] & smask[pb[q], k]).sum(axis=-1)
+        low = both < _min_common(smask.shape[-1])
+        common[q[low], k[low]] = False
+    return common
+
+
+def _common_samples(a: Face, b: Face, mask: np.ndarray) -> np.ndarray | None:
+    """Samples valid in both faces at the levels in `mask` (K, N) bool (True at the other
+    levels), or None when there is no invalid one."""
+    if not (a.partial_levels[mask].any() or b.partial_levels[mask].any()):
+        return None
+    both = a.sample_mask() & b.sample_mask()
+    both[~mask] = True
+    return both
+
+
+def _masked_curve_distances(va: np.ndarray, vb: np.ndarray, arc: np.ndarray | None,
+                            both: np.ndarray, p: GeodesicParams) -> np.ndarray:
+    """``d_C`` (B,) on the samples valid in both curves (`both` (B, N), all rows with an
+    invalid sample), renormalised (`curve_space.masked_weights`); `arc` (B, N) or None."""
+    w, factor = cs.masked_weights(arc, both, va.shape[-2])
+    return cs.distance(va, vb, params=p, w=w) * np.sqrt(factor)
+
+
 def _common_valid(a: Face, b: Face) -> np.ndarray:
-    """Levels valid in both faces, (K,) bool; GeometryError when there is none."""
+    """Levels valid in both faces, (K,) bool (with partial levels: at least `_min_common`
+    samples valid in both); GeometryError when there is none."""
     mask = np.asarray(a.valid, dtype=bool) & np.asarray(b.valid, dtype=bool)
+    if a.partial_levels.any() or b.partial_levels.any():
+        both = (a.sample_mask() & b.sample_mask()).sum(axis=-1)
+        mask &= both >= _min_common(a.n_samples)
     if not mask.any():
         raise GeometryError(f"{_face_name(a)} and {_face_name(b)} have no level valid in both")
     return mask
 
 
 def _curve_distances(va: np.ndarray, vb: np.ndarray, metric: FaceMetric, p: GeodesicParams,
-                     levels: np.ndarray | None = None) -> np.ndarray:
+                     levels: np.ndarray | None = None, both: np.ndarray | None = None
+                     ) -> np.ndarray:
     """``d_C`` of curve pairs (B, N, 3) at the given levels (B,) (default: one per level)
-    under the metric's weights ``w_k``; NaN (not computed) where ``b_k = 0``."""
+    under the metric's weights ``w_k``; NaN (not computed) where ``b_k = 0``. `both` (B, N)
+    bool: the samples valid in both curves (rows with an invalid one are measured on the
+    valid ones, `_masked_curve_distances`)."""
     k_levels = metric.n_levels
     if levels is None:
         levels = np.arange(k_levels)
     out = np.full(len(levels), np.nan)
     need = metric.level[1][levels] > 0
+    if both is not None:
+        masked = need & ~both.all(axis=-1)
+        need = need & ~masked
+        if masked.any():
+            arc = None if metric.arc is None else metric.arc[levels[masked]]
+            out[masked] = _masked_curve_distances(va[masked], vb[masked], arc, both[masked], p)
     if need.any():
         w = None if metric.arc is None else metric.arc[levels[need]]
         out[need] = cs.distance(va[need], vb[need], params=p, w=w)
@@ -383,9 +453,10 @@ def distance(a: Face, b: Face, weights=DEFAULT_WEIGHTS, *, params=None, T=None, 
     m = resolve_metric(weights, a.n_levels, a.n_samples)
     p = resolve_params(params, GeodesicParams().tol, T=T, tol=tol, max_iter=max_iter)
     mask = _common_valid(a, b)
+    both = _common_samples(a, b, mask)
     dc = np.full(a.n_levels, np.nan)
     dc[mask] = _curve_distances(a.velocity[mask], b.velocity[mask], m, p,
-                                np.flatnonzero(mask))
+                                np.flatnonzero(mask), None if both is None else both[mask])
     dl = level_step(a)
     total, s, v, ln = _combine(dl, np.sum((a.start - b.start) ** 2, axis=-1), dc ** 2,
                                (a.length - b.length) ** 2, m, mask)
@@ -404,15 +475,16 @@ def _pair_values(faces: Sequence[Face], pa: np.ndarray, pb: np.ndarray, metric: 
     length = np.stack([f.length for f in faces])          # (F, K)
     valid = np.stack([np.asarray(f.valid, dtype=bool) for f in faces])   # (F, K)
     k_levels = vel.shape[1]
-    common = valid[pa] & valid[pb]                                   # (P, K)
+    smask, partial = _sample_masks(faces)
+    common = _pair_common(valid, smask, partial, pa, pb)             # (P, K)
     if len(pa) and not common.any(axis=1).all():
         q = int(np.flatnonzero(~common.any(axis=1))[0])
         raise GeometryError(f"{_face_name(faces[pa[q]], int(pa[q]))} and "
                             f"{_face_name(faces[pb[q]], int(pb[q]))} have no level valid in both")
     need = common & (metric.level[1] > 0)[None, :]                   # d_C used
-    pair_i, flat_k = np.nonzero(need)
-    flat_a = pa[pair_i]
-    flat_b = pb[pair_i]
+    pair_i, level_k = np.nonzero(need)
+    all_a, all_b = pa[pair_i], pb[pair_i]
+    flat_a, flat_b, flat_k = all_a, all_b, level_k
     total_pairs = len(flat_a)
     bounds = [(s, min(s + int(chunk), total_pairs)) for s in range(0, total_pairs, int(chunk))]
     arc = metric.arc
@@ -421,6 +493,24 @@ def _pair_values(faces: Sequence[Face], pa: np.ndarray, pb: np.ndarray, metric: 
         s, e = bound
         return cs.distance(vel[flat_a[s:e], flat_k[s:e]], vel[flat_b[s:e], flat_k[s:e]],
                            params=p, w=None if arc is None else arc[flat_k[s:e]])
+
+    masked = None
+    if partial is not None:
+        # curve pairs with a sample invalid in either face: measured on the common samples
+        flagged = np.flatnonzero(partial[all_a, level_k] | partial[all_b, level_k])
+        both = smask[all_a[flagged], level_k[flagged]] & smask[all_b[flagged], level_k[flagged]]
+        partly = ~both.all(axis=-1)
+        masked, both = flagged[partly], both[partly]
+        if len(masked):
+            keep = np.ones(total_pairs, dtype=bool)
+            keep[masked] = False
+            plain = np.flatnonzero(keep)
+            flat_a, flat_b, flat_k = all_a[plain], all_b[plain], level_k[plain]
+            total_pairs = len(plain)
+            bounds = [(s, min(s + int(chunk), total_pairs))
+                      for s in range(0, total_pairs, int(chunk))]
+        else:
+            masked = None
 
     out = np.empty(total_pairs)
     if workers == 1 or len(bounds) <= 1:
@@ -431,8 +521,20 @@ def _pair_values(faces: Sequence[Face], pa: np.ndarray, pb: np.ndarray, metric: 
             for bound, res in zip(bounds, progress(pool.map(run, bounds), desc="curve geodesics",
                                                    total=len(bounds), enabled=show_progress)):
                 out[bound[0]:bound[1]] = res
+    if masked is not None:
+        ma, mb, mk = all_a[masked], all_b[masked], level_k[masked]
+        out_masked = np.empty(len(masked))
+        for s0 in range(0, len(masked), int(chunk)):
+            e0 = min(s0 + int(chunk), len(masked))
+            out_masked[s0:e0] = _masked_curve_distances(
+                vel[ma[s0:e0], mk[s0:e0]], vel[mb[s0:e0], mk[s0:e0]],
+                None if arc is None else arc[mk[s0:e0]], both[s0:e0], p)
+        full_out = np.empty(len(level_k))
+        full_out[plain] = out
+        full_out[masked] = out_masked
+        out = full_out
     dc = np.full((len(pa), k_levels), np.nan)
-    dc[pair_i, flat_k] = out
+    dc[pair_i, level_k] = out
 
     dl = level_step(faces[0])
     tot_u, s_u, v_u, l_u = _combine(
@@ -524,7 +626,9 @@ def pair_distances(faces: Sequence[Face], pairs, weights=DEFAULT_WEIGHTS, *, par
         full[off] = v[inverse.ravel()]
         out.append(full)
     valid = np.stack([np.asarray(f.valid, dtype=bool) for f in faces])
-    used = (valid[pairs[:, 0]] & valid[pairs[:, 1]]).sum(axis=-1).astype(np.int64)
+    smask, partial = _sample_masks(faces)
+    used = _pair_common(valid, smask, partial, pairs[:, 0], pairs[:, 1]).sum(
+        axis=-1).astype(np.int64)
     return PairDistances(pairs, *out, used, metric, p)
 
 
@@ -623,7 +727,9 @@ def pairwise_distances(faces: Sequence[Face], rows=None, cols=None, weights=DEFA
         for name, vals in (("total", tot_u), ("start", s_u), ("velocity", v_u),
                            ("length", l_u)):
             result[name][mask] = vals[index[mask]]
-    used = (valid[rr] & valid[cc]).sum(axis=-1).astype(np.int64)
+    smask, partial = _sample_masks(faces)
+    used = _pair_common(valid, smask, partial, rr.ravel(), cc.ravel()).sum(
+        axis=-1).astype(np.int64).reshape(rr.shape)
     return PairwiseDistances(result["total"], result["start"], result["velocity"],
                              result["length"], rows, cols, w, p, metric, used)
 
@@ -644,12 +750,18 @@ class FaceGeodesic:
         its level's weights ``w_k``.
     metric : FaceMetric or None
         The metric the geodesic was computed under (None: the paper's).
+    sample_factor : (K,) float or None
+        With partial levels: each level's ``int w ds / int w m ds`` (1 where every sample
+        is valid in both; `curve_space.masked_weights`), the factor of its squared curve
+        distance and energy; the curve geodesics are then taken under ``w m``. None: no
+        invalid sample.
     """
 
     a: Face
     b: Face
     curves: CurveGeodesic
     metric: FaceMetric | None = None
+    sample_factor: np.ndarray | None = None
 
     def _metric(self, weights) -> FaceMetric:
         if weights is None:
@@ -703,7 +815,10 @@ class FaceGeodesic:
         m = self._metric(weights)
         mask = _common_valid(self.a, self.b)
         dl = level_step(self.a)
-        dc = np.where(mask, self.curves.length, np.nan)
+        length = self.curves.length
+        if self.sample_factor is not None:
+            length = length * np.sqrt(self.sample_factor)
+        dc = np.where(mask, length, np.nan)
         total, s, v, ln = _combine(dl, np.sum((self.a.start - self.b.start) ** 2, axis=-1),
                                    dc ** 2, (self.a.length - self.b.length) ** 2, m, mask)
         return FaceDistance(float(total), float(s), float(v), float(ln), m.weights, dc, m.name,
@@ -717,6 +832,8 @@ class FaceGeodesic:
         m = self._metric(weights)
         coef = effective_coefficients(m, _common_valid(self.a, self.b))
         e = self.curves.energy.copy()                     # (K, I + 1), NaN after stopping
+        if self.sample_factor is not None:
+            e *= self.sample_factor[:, None]
         for k in range(e.shape[0]):
             last = int(self.curves.iterations[k])
             e[k, last + 1:] = e[k, last]
@@ -744,6 +861,7 @@ def geodesic(a: Face, b: Face, *, params=None, T=None, tol=None, max_iter=None,
     metric : FaceMetric, optional
         Each level's curve geodesic is taken under its weights ``w_k`` (default: the paper's
         metric). Every level is straightened, whatever its weight: the path is wanted.
+        With partial levels, under ``w_k m`` (the samples valid in both; module docstring).
 
     Returns
     -------
@@ -752,10 +870,16 @@ def geodesic(a: Face, b: Face, *, params=None, T=None, tol=None, max_iter=None,
     check_compatible(a, b)
     m = None if metric is None else resolve_metric(metric, a.n_levels, a.n_samples)
     p = resolve_params(params, CURVE_LOG_TOL, T=T, tol=tol, max_iter=max_iter)
+    w = None if m is None else m.arc
+    factor = None
+    both = _common_samples(a, b, _common_valid(a, b)) if (
+        a.partial_levels.any() or b.partial_levels.any()) else None
+    if both is not None:
+        w, factor = cs.masked_weights(w, both, a.n_samples)
     curves = cs.geodesic(a.velocity, b.velocity, params=p,
                          names=(f"{_face_name(a)} velocity", f"{_face_name(b)} velocity"),
-                         w=None if m is None else m.arc)
-    return FaceGeodesic(a, b, curves, m)
+                         w=w)
+    return FaceGeodesic(a, b, curves, m, factor)
 
 
 def face_mesh(face: Face) -> tuple[np.ndarray, np.ndarray]:

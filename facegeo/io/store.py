@@ -9,8 +9,12 @@ Layout (zarr v3 group, consolidated metadata)::
     points    (K, N, 3)  float64  mm, canonical frame (resampled curves)
     valid     (K,)       bool     level present (False: missing, placeholder values);
                                   a store without it reads as all valid
+    sample_valid (K, N)  bool     sample present (False: bridged across a gap of a partial
+                                  level, docs/method.md section 7); only in stores of faces
+                                  with partial levels, a store without it reads as all valid
     attrs: scan_id, subject, expression, source {path, sha256}, nose_tip (3,),
-           frame (4 x 4 scan -> canonical), parameters, preprocessing, facegeo_version
+           frame (4 x 4 scan -> canonical), parameters, preprocessing, facegeo_version,
+           and with ``sample_valid`` ``bridged_samples`` (K,) (the invalid samples per level)
 
 Stores are written to a temporary folder beside the destination and renamed, so
 a store either exists complete or not at all.
@@ -19,8 +23,9 @@ a store either exists complete or not at all.
 stores): one ``(n, n)`` array per matrix, the scan table as attributes.
 
 `write_faces` / `read_faces` handle the gathered store of a whole data set (``faces.zarr``):
-the same arrays stacked along a first scan axis (``valid (n, K)`` bool among them), plus
-``frame (n, 4, 4)`` and ``nose_tip (n, 3)``, with the scan table as attributes.
+the same arrays stacked along a first scan axis (``valid (n, K)`` bool among them, and
+``sample_valid (n, K, N)`` when any face has one), plus ``frame (n, 4, 4)`` and
+``nose_tip (n, 3)``, with the scan table as attributes.
 """
 
 from __future__ import annotations
@@ -45,6 +50,8 @@ if TYPE_CHECKING:
 ARRAYS = ("levels", "start", "velocity", "length", "points")
 #: Optional boolean per-level mask; absent in older stores (read as all True).
 VALID = "valid"
+#: Optional boolean per-sample mask (partial levels); absent when every sample is valid.
+SAMPLE_VALID = "sample_valid"
 REQUIRED_ARRAYS = ("levels", "start", "velocity", "length")
 
 
@@ -104,6 +111,14 @@ def _open_group(path: Path, what: str):
         raise StoreError(f"{path}: cannot read {what} ({type(exc).__name__}: {exc})") from exc
 
 
+def bridged_samples(face: Face) -> np.ndarray:
+    """(K,) int: the invalid (bridged) samples of each valid level (0 at missing levels)."""
+    if face.sample_valid is None:
+        return np.zeros(face.n_levels, dtype=np.int64)
+    count = (~np.asarray(face.sample_valid, dtype=bool)).sum(axis=1)
+    return np.where(np.asarray(face.valid, dtype=bool), count, 0).astype(np.int64)
+
+
 def write_json(path: str | os.PathLike, obj: Any) -> None:
     """Write `obj` as indented JSON (numpy scalars and arrays converted, `jsonable`),
     atomically."""
@@ -145,6 +160,9 @@ def write_face(path: str | os.PathLike, face: Face, overwrite: bool = True) -> P
         arrays["points"] = face.points
     arrays[VALID] = np.asarray(face.valid, dtype=bool)
     attrs = dict(face.attrs)
+    if face.sample_valid is not None:
+        arrays[SAMPLE_VALID] = np.asarray(face.sample_valid, dtype=bool)
+        attrs["bridged_samples"] = bridged_samples(face).tolist()
     attrs["facegeo_version"] = __version__
     with atomic_output(path, directory=True) as tmp:
         _write_group(tmp, arrays, attrs)
@@ -166,7 +184,7 @@ def read_face(path: str | os.PathLike) -> Face:
         missing = [name for name in REQUIRED_ARRAYS if name not in members]
         if missing:
             raise StoreError(f"{path}: not a facegeo curve store, missing arrays {missing}")
-        data = {name: np.asarray(group[name][...]) for name in (*ARRAYS, VALID)
+        data = {name: np.asarray(group[name][...]) for name in (*ARRAYS, VALID, SAMPLE_VALID)
                 if name in members}
         attrs = json.loads(json.dumps(dict(group.attrs)))
     except StoreError:
@@ -176,7 +194,7 @@ def read_face(path: str | os.PathLike) -> Face:
     try:
         return Face(levels=data["levels"], start=data["start"], velocity=data["velocity"],
                     length=data["length"], points=data.get("points"), attrs=attrs,
-                    valid=data.get(VALID))
+                    valid=data.get(VALID), sample_valid=data.get(SAMPLE_VALID))
     except Exception as exc:
         raise StoreError(f"{path}: inconsistent curve store: {exc}") from exc
 
@@ -190,9 +208,10 @@ def write_faces(path: str | os.PathLike, faces: list[Face]) -> Path:
 
     Layout (zarr v3, consolidated): ``levels (n, K)``, ``start (n, K, 3)``,
     ``velocity (n, K, N, 3)``, ``length (n, K)``, ``points (n, K, N, 3)`` (when every face
-    has points), ``valid (n, K)`` bool, ``frame (n, 4, 4)``, ``nose_tip (n, 3)``;
-    attributes ``scan_id``, ``subject``, ``expression`` (lists in stacking order), ``parameters`` (of the first face)
-    and ``facegeo_version``.
+    has points), ``valid (n, K)`` bool, ``sample_valid (n, K, N)`` bool (only when a face has
+    a sample mask; faces without one are all valid), ``frame (n, 4, 4)``, ``nose_tip (n, 3)``;
+    attributes ``scan_id``, ``subject``, ``expression`` (lists in stacking order), ``parameters`` (of the first face),
+    ``facegeo_version`` and, with ``sample_valid``, ``bridged_samples`` (n lists of K counts).
 
     Parameters
     ----------
@@ -215,10 +234,17 @@ def write_faces(path: str | os.PathLike, faces: list[Face]) -> Path:
     arrays = {name: np.stack([getattr(f, name) for f in faces]) for name in ARRAYS
               if all(getattr(f, name) is not None for f in faces)}
     arrays[VALID] = np.stack([np.asarray(f.valid, dtype=bool) for f in faces])
+    partial = any(f.sample_valid is not None for f in faces)
+    if partial:
+        arrays[SAMPLE_VALID] = np.stack(
+            [np.ones(f.velocity.shape[:2], dtype=bool) if f.sample_valid is None
+             else np.asarray(f.sample_valid, dtype=bool) for f in faces])
     for name in STACKED_ATTRS:
         arrays[name] = np.stack([np.asarray(f.attrs[name], dtype=np.float64) for f in faces])
     attrs = {key: [f.attrs[key] for f in faces] for key in ("scan_id", "subject", "expression")}
     attrs["parameters"] = faces[0].attrs.get("parameters", {})
+    if partial:
+        attrs["bridged_samples"] = [bridged_samples(f).tolist() for f in faces]
     attrs["facegeo_version"] = __version__
     with atomic_output(path, directory=True) as tmp:
         _write_group(tmp, arrays, attrs)
@@ -229,7 +255,7 @@ def read_faces(path: str | os.PathLike, ids: list[str] | None = None) -> list[Fa
     """Faces from a store written by `write_faces`: all, or those with `ids`, in that order.
 
     Each face's ``attrs`` holds ``scan_id``, ``subject``, ``expression``, ``frame`` and
-    ``nose_tip``.
+    ``nose_tip``; ``sample_valid`` is read where the store has it (else None: all valid).
     """
     path = Path(path)
     group = _open_group(path, "faces store")
@@ -252,7 +278,9 @@ def read_faces(path: str | os.PathLike, ids: list[str] | None = None) -> list[Fa
         faces.append(Face(levels=data["levels"][j], start=data["start"][j],
                           velocity=data["velocity"][j], length=data["length"][j],
                           points=data["points"][j] if "points" in data else None, attrs=meta,
-                          valid=data[VALID][j] if VALID in data else None))
+                          valid=data[VALID][j] if VALID in data else None,
+                          sample_valid=(data[SAMPLE_VALID][j] if SAMPLE_VALID in data
+                                        else None)))
     return faces
 
 
