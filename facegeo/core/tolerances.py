@@ -152,9 +152,8 @@ BOUND_RTOL = 1e-10
 #: at least this fraction of its samples is valid in both.
 PARTIAL_MIN_VALID_FRACTION = 0.5
 
-#: The metric of C on a partial level gives the samples that are invalid in either face this
-#: weight relative to their own (the limit 0 of docs/method.md section 7: free samples that
-#: cost nothing, kept positive so that the w-normal space of C stays defined); a distance
-#: changes by a relative amount of this order (bounded by ``PARTIAL_SAMPLE_WEIGHT pi^2`` over
-#: the squared distance per unit weight).
-PARTIAL_SAMPLE_WEIGHT = 1e-8
+#: On a partial level the samples invalid in either face carry no weight (docs/method.md
+#: section 7); where the metric of C needs positive weights (the w-normal space ``b_j / w`` in
+#: the projections of a stored geodesic path and its shooting vector), they get this weight
+#: relative to their own.
+PARTIAL_SAMPLE_WEIGHT = 1e-3

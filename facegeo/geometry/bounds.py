@@ -30,6 +30,10 @@ subtracts a worst-case bound of the rounding error of its dot products, and both
 by ``1 - BOUND_RTOL``, so that they stay below the distance the code computes even where the
 two are equal in exact arithmetic.
 
+Partial levels (``Face.sample_valid``, docs/method.md section 7) are refused: the distance then
+measures only the samples valid in both faces and drops levels with too few of them, which
+these per-face features cannot follow; faces whose masks are all valid are bounded as usual.
+
 Pure numpy (the angle bound's loop compiled with numba in `facegeo.geometry._bound_kernels`):
 arrays in, arrays out.
 """
@@ -47,8 +51,8 @@ from facegeo.core.tolerances import BOUND_RTOL
 from facegeo.geometry import curve_space as cs
 from facegeo.geometry.curve_space import GeodesicParams, resolve_params
 from facegeo.geometry.face import Face
-from facegeo.geometry.face_space import (DEFAULT_WEIGHTS, FaceMetric, _check_faces, level_step,
-                                         resolve_metric)
+from facegeo.geometry.face_space import (DEFAULT_WEIGHTS, FaceMetric, _check_faces, _face_name,
+                                         level_step, resolve_metric)
 
 __all__ = ["BoundInputs", "KINDS", "angle_bound_parts", "angle_bounds", "bound_inputs", "chord_bounds",
            "lower_bounds"]
@@ -138,6 +142,14 @@ def bound_inputs(start, velocity, length, valid, level_step: float, metric: Face
 
 def _faces_inputs(faces: Sequence[Face], weights, params) -> BoundInputs:
     faces = _check_faces(faces, "bounds")
+    for i, f in enumerate(faces):
+        if f.partial_levels.any():
+            k = int(np.flatnonzero(f.partial_levels)[0])
+            raise GeometryError(
+                f"bounds: {_face_name(f, i)} has partial levels (level {k + 1} of "
+                f"{f.n_levels} has bridged samples, Face.sample_valid): the lower bounds "
+                f"compare every sample and do not hold for distances on the samples valid in "
+                f"both faces; compute the exact distances (pairwise_distances)")
     metric = resolve_metric(weights, faces[0].n_levels, faces[0].n_samples)
     return bound_inputs(np.stack([f.start for f in faces]), np.stack([f.velocity for f in faces]),
                         np.stack([f.length for f in faces]),

@@ -60,6 +60,8 @@ __all__ = [
     "GeodesicParams",
     "check_curves",
     "check_weights",
+    "masked_distance",
+    "masked_geodesic",
     "masked_weights",
     "distance",
     "exp_map",
@@ -160,17 +162,14 @@ def check_weights(w, n: int, name: str = "w") -> np.ndarray | None:
 
 def masked_weights(w, mask, n: int | None = None,
                    small: float | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """The metric of C on samples valid in both curves (docs/method.md section 7): weights
-    ``w m`` (``m = mask``, 0 at invalid samples) and the factor that renormalises a squared
-    distance as missing levels are renormalised.
+    """Positive weights that stand for ``w m`` (``m = mask``, 0 at invalid samples), and the
+    factor that renormalises a squared distance on the valid samples as missing levels are
+    renormalised (docs/method.md section 7).
 
-    ``w = 0`` at a sample frees it: it moves at no cost, so the closure of C is kept by the
-    invalid samples and the distance is measured on the valid ones only. The w-normal space
-    of C (``b_j / w``) needs ``w > 0``, so the invalid samples get ``small`` times their
-    weight (`facegeo.core.tolerances.PARTIAL_SAMPLE_WEIGHT`) instead of 0: a squared distance
-    changes by at most about ``small pi^2 int (1 - m) w ds``. The renormalised squared
-    distance is ``factor d_{C, w m}^2`` with ``factor = int w ds / int w m ds``; for the
-    shifted circle of docs/method.md section 3 it is ``theta^2 int w ds`` whatever the mask.
+    The w-normal space of C (``b_j / w``) needs ``w > 0``, so the invalid samples get
+    ``small`` times their weight (`facegeo.core.tolerances.PARTIAL_SAMPLE_WEIGHT`): these are
+    the weights `masked_geodesic` reports and projects with, and straightens under where the
+    limit ``small -> 0`` has no closed form. ``factor = int w ds / int w m ds``.
 
     Parameters
     ----------
@@ -202,6 +201,83 @@ def masked_weights(w, mask, n: int | None = None,
     weights = np.array(np.where(mask, base, eps * base), dtype=np.float64, order="C")
     factor = base.sum(axis=-1) / np.where(mask, base, 0.0).sum(axis=-1)
     return weights, factor
+
+
+def close_with_free_samples(v, mask, tol: float = CLOSURE_TOL, max_iter: int = 60
+                            ) -> tuple[np.ndarray, np.ndarray]:
+    """Close curves by moving only their invalid samples (``mask`` False), as little as
+    possible: ``u_i = (v_i + lam) / |v_i + lam|`` at the free samples, with ``lam`` (3,)
+    found by damped Newton so that ``sum_i u_i = 0`` (the free samples' sum must reach
+    ``-sum`` of the fixed ones; it can when that is shorter than their count, which needs
+    two free samples at least).
+
+    Parameters
+    ----------
+    v : (B, N, 3) float
+        Unit samples.
+    mask : (B, N) bool
+        The fixed samples.
+
+    Returns
+    -------
+    closed : (B, N, 3) float
+        The curves, closed to ``|sum v| / N <= tol`` where `ok`.
+    ok : (B,) bool
+        Which curves could be closed.
+    """
+    v = np.array(v, dtype=np.float64)
+    mask = np.asarray(mask, dtype=bool)
+    n = v.shape[-2]
+    free = ~mask
+    target = -np.where(mask[..., None], v, 0.0).sum(axis=-2)         # (B, 3)
+    n_free = free.sum(axis=-1)
+    ok = (n_free >= 2) & (np.linalg.norm(target, axis=-1) < n_free * (1.0 - 1e-6))
+    lam = np.zeros(target.shape)
+
+    def residual(lam_):
+        q = v + lam_[:, None, :]
+        r = np.linalg.norm(q, axis=-1, keepdims=True)
+        u = np.where(free[..., None], q / np.where(r > 1e-300, r, 1.0), 0.0)
+        return u.sum(axis=-2) - target, u, r
+
+    res, u, r = residual(lam)
+    err = np.linalg.norm(res, axis=-1) / n
+    active = ok & (err > tol)
+    for _ in range(max_iter):
+        if not active.any():
+            break
+        idx = np.flatnonzero(active)
+        uu, rr = u[idx], r[idx]
+        # d u_i / d lam = (I - u_i u_i^T) / |v_i + lam| at the free samples
+        inv_r = np.where(free[idx], 1.0 / rr[..., 0], 0.0)
+        jac = (inv_r.sum(axis=-1)[:, None, None] * np.eye(3)
+               - np.einsum("bi,bij,bik->bjk", inv_r, uu, uu))
+        try:
+            step = -np.linalg.solve(jac + 1e-12 * np.eye(3), res[idx][..., None])[..., 0]
+        except np.linalg.LinAlgError:
+            ok[idx] = False
+            break
+        alpha = np.ones(len(idx))
+        done = np.zeros(len(idx), dtype=bool)
+        for _halving in range(30):
+            trial = lam[idx] + alpha[:, None] * step
+            q = v[idx] + trial[:, None, :]
+            rq = np.linalg.norm(q, axis=-1, keepdims=True)
+            uq = np.where(free[idx][..., None], q / np.where(rq > 1e-300, rq, 1.0), 0.0)
+            e_new = np.linalg.norm(uq.sum(axis=-2) - target[idx], axis=-1) / n
+            better = (e_new < err[idx]) & ~done
+            lam[idx[better]] = trial[better]
+            err[idx[better]] = e_new[better]
+            done |= better
+            if done.all():
+                break
+            alpha[~done] *= 0.5
+        ok[idx[~done]] = False
+        res, u, r = residual(lam)
+        active = ok & (err > tol)
+    ok &= err <= tol
+    closed = np.where(free[..., None], u, v)
+    return closed, ok
 
 
 def inner(f, g, w=None) -> np.ndarray:
@@ -821,6 +897,115 @@ def distance(v0, v1, T: int | None = None, step: float | None = None, tol: float
     """
     return geodesic(v0, v1, T=T, step=step, tol=tol, max_iter=max_iter, params=params,
                     store_path=False, w=w).length
+
+
+def masked_geodesic(v0, v1, mask, w=None, *, params: GeodesicParams | dict | None = None,
+                    store_path: bool = True, names=("v0", "v1")) -> CurveGeodesic:
+    """Geodesics between curve pairs compared on the samples valid in both (``mask``; docs/
+    method.md section 7, partial levels): each valid sample follows its own great circle.
+
+    Under the metric ``<f, g>_{w m} = int w m f . g ds`` (``m = 0`` at the samples invalid in
+    either curve) the invalid samples move at no cost, and no path is shorter than the one
+    whose valid samples each turn at constant speed along their great circles, of length
+    ``sqrt(int w m theta^2 ds)`` (``theta``: the angle between the two curves' samples). When
+    the invalid samples can close every curve of that path (`close_with_free_samples`) it lies
+    in C and is the geodesic of C under ``w m``; otherwise the limit of C's geodesics as the
+    invalid samples' weight falls to 0 bends the valid samples a little and is a little longer
+    (0.1% on the pair the tests measure). We take the pointwise path in both cases: on a
+    partial level the seen arcs are open curves, and this is their distance in the space of
+    open curves (``(S^2)^N`` on the valid samples, the same metric; no closure condition binds
+    arcs with a gap between them). It needs no path straightening, is symmetric, is 0 between
+    curves that differ only at invalid samples, and gives the shifted circle of docs/method.md
+    section 3 exactly. The stored path's invalid samples close each curve
+    (`close_with_free_samples`, else `project_to_curves` under `masked_weights`), so the path
+    lies in C.
+
+    Parameters
+    ----------
+    v0, v1 : (B, N, 3) float
+        Curves on C.
+    mask : (B, N) bool
+        Samples valid in both curves (one at least per pair).
+    w : (B, N) or (N,) float, optional
+        The metric's own weights (default 1).
+    params : GeodesicParams or dict, optional
+        ``T`` and the closure tolerance of the stored path.
+    store_path : bool
+        Keep the paths.
+    names : (str, str)
+
+    Returns
+    -------
+    CurveGeodesic
+        ``length``: ``sqrt(int w m theta^2 ds)`` (not renormalised: times
+        ``sqrt(masked_weights(w, mask)[1])`` for that); ``weights``: `masked_weights` (the
+        positive weights that stand for ``w m`` in projections and shooting vectors);
+        ``iterations`` 0, ``status`` 0.
+    """
+    from facegeo.geometry import _curve_kernels as kern
+
+    p = resolve_params(params)
+    a = check_curves(v0, names[0])
+    b = check_curves(v1, names[1])
+    _same_shape(a, b, names[0], names[1])
+    if a.ndim != 3:
+        raise GeometryError(f"masked_geodesic: curves must have shape (B, N, 3), got {a.shape}")
+    count, n = a.shape[0], a.shape[1]
+    mask = np.asarray(mask, dtype=bool)
+    if mask.shape != (count, n):
+        raise GeometryError(f"masked_geodesic: mask must have shape {(count, n)}, "
+                            f"got {mask.shape}")
+    base = np.ones((count, n)) if w is None else np.array(
+        np.broadcast_to(check_weights(w, n, "masked_geodesic weights"), (count, n)))
+    wts, _ = masked_weights(base, mask, n)
+    theta = sphere_angle(a, b)
+    length = np.sqrt(np.sum(base * mask * theta ** 2, axis=-1) * (TWO_PI / n))
+    t_steps = int(p.T)
+    paths = None
+    if store_path:
+        paths = np.empty((count, t_steps + 1, n, 3))
+        paths[:, 0], paths[:, t_steps] = a, b
+        log_ab = sphere_log(a, b)
+        for tau in range(1, t_steps):
+            cur, ok = close_with_free_samples(sphere_exp(a, (tau / t_steps) * log_ab), mask,
+                                              tol=p.projection_tol)
+            if not ok.all():
+                cur[~ok] = project_to_curves(cur[~ok], tol=p.projection_tol,
+                                             name="masked geodesic path", w=wts[~ok])
+            paths[:, tau] = cur
+    energy = (0.5 * length ** 2)[:, None]
+    return CurveGeodesic(length=length, path=paths, energy=energy, gradient=np.zeros((count, 1)),
+                         iterations=np.zeros(count, dtype=np.int64),
+                         status=np.full(count, kern.STOP_GRADIENT, dtype=np.int64),
+                         converged=np.ones(count, dtype=bool), initial_length=length.copy(),
+                         params=p, weights=wts)
+
+
+def masked_distance(v0, v1, mask, w=None) -> np.ndarray:
+    """``d`` (B,) on the samples valid in both curves (`masked_geodesic`), renormalised:
+    ``sqrt(int w ds / int w m ds * int w m theta^2 ds)``. For the shifted circle of
+    docs/method.md section 3 it is ``theta sqrt(int w ds)`` whatever the mask.
+
+    Parameters
+    ----------
+    v0, v1 : (B, N, 3) float
+    mask : (B, N) bool
+        Samples valid in both curves (one at least per pair).
+    w : (B, N) or (N,) float, optional
+    """
+    a = check_curves(v0, "v0")
+    b = check_curves(v1, "v1")
+    _same_shape(a, b, "v0", "v1")
+    mask = np.asarray(mask, dtype=bool)
+    n = a.shape[-2]
+    if mask.shape != a.shape[:-1]:
+        raise GeometryError(f"masked_distance: mask must have shape {a.shape[:-1]}, "
+                            f"got {mask.shape}")
+    base = np.ones(mask.shape) if w is None else np.broadcast_to(
+        check_weights(w, n, "masked_distance weights"), mask.shape)
+    _, factor = masked_weights(base, mask, n)
+    sq = np.sum(base * mask * sphere_angle(a, b) ** 2, axis=-1) * (TWO_PI / n)
+    return np.sqrt(factor * sq)
 
 
 def log_map(v0, v1, T: int | None = None, step: float | None = None, tol: float | None = None,

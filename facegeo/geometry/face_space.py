@@ -29,7 +29,8 @@ every number is the same as without a metric.
 
 Partial levels (``Face.sample_valid``, docs/method.md section 7): at a level valid in both faces
 where a sample is invalid in either, the curve distance is taken under ``w_k m`` (``m = 0``
-where either face's sample is invalid; `curve_space.masked_weights`) and its square
+where either face's sample is invalid): `curve_space.masked_geodesic`, each valid sample along
+its own great circle (the distance of the seen arcs as open curves), and its square
 renormalised by ``int w_k ds / int w_k m ds``, as a missing level's part is renormalised over
 the levels; the start point and length terms are unchanged (the extraction keeps a level
 only when its start point is valid, and its length holds the bridge's, an estimate of the
@@ -381,10 +382,9 @@ def _common_samples(a: Face, b: Face, mask: np.ndarray) -> np.ndarray | None:
 
 def _masked_curve_distances(va: np.ndarray, vb: np.ndarray, arc: np.ndarray | None,
                             both: np.ndarray, p: GeodesicParams) -> np.ndarray:
-    """``d_C`` (B,) on the samples valid in both curves (`both` (B, N), all rows with an
-    invalid sample), renormalised (`curve_space.masked_weights`); `arc` (B, N) or None."""
-    w, factor = cs.masked_weights(arc, both, va.shape[-2])
-    return cs.distance(va, vb, params=p, w=w) * np.sqrt(factor)
+    """``d`` (B,) of curve pairs on the samples valid in both (`both` (B, N)), renormalised
+    (`curve_space.masked_distance`); `arc` (B, N) or None."""
+    return cs.masked_distance(va, vb, both, arc)
 
 
 def _common_valid(a: Face, b: Face) -> np.ndarray:
@@ -871,15 +871,47 @@ def geodesic(a: Face, b: Face, *, params=None, T=None, tol=None, max_iter=None,
     m = None if metric is None else resolve_metric(metric, a.n_levels, a.n_samples)
     p = resolve_params(params, CURVE_LOG_TOL, T=T, tol=tol, max_iter=max_iter)
     w = None if m is None else m.arc
-    factor = None
+    names = (f"{_face_name(a)} velocity", f"{_face_name(b)} velocity")
     both = _common_samples(a, b, _common_valid(a, b)) if (
         a.partial_levels.any() or b.partial_levels.any()) else None
-    if both is not None:
-        w, factor = cs.masked_weights(w, both, a.n_samples)
-    curves = cs.geodesic(a.velocity, b.velocity, params=p,
-                         names=(f"{_face_name(a)} velocity", f"{_face_name(b)} velocity"),
-                         w=w)
+    if both is None:
+        curves = cs.geodesic(a.velocity, b.velocity, params=p, names=names, w=w)
+        return FaceGeodesic(a, b, curves, m)
+    curves, factor = _level_geodesics(a.velocity, b.velocity, w, both, p, names)
     return FaceGeodesic(a, b, curves, m, factor)
+
+
+def _level_geodesics(va: np.ndarray, vb: np.ndarray, arc: np.ndarray | None, both: np.ndarray,
+                     p: GeodesicParams, names) -> tuple[CurveGeodesic, np.ndarray]:
+    """The ``K`` curve geodesics of two faces with partial levels: path straightening at
+    the levels whose samples are all valid in both, `curve_space.masked_geodesic` at the
+    others; and each level's squared-distance factor (K,) (1 at the first kind)."""
+    k_levels, n = both.shape
+    base = np.ones((k_levels, n)) if arc is None else np.array(arc, dtype=np.float64)
+    part = ~both.all(axis=-1)
+    pieces = {}
+    plain = np.flatnonzero(~part)
+    if len(plain):
+        pieces["plain"] = (plain, cs.geodesic(va[plain], vb[plain], params=p, names=names,
+                                              w=None if arc is None else base[plain]))
+    masked = np.flatnonzero(part)
+    pieces["masked"] = (masked, cs.masked_geodesic(va[masked], vb[masked], both[masked],
+                                                   base[masked], params=p, names=names))
+    weights, factor = cs.masked_weights(base, both, n)
+    cols = max(res.energy.shape[-1] for _, res in pieces.values())
+    t_steps = int(p.T)
+    out = {"length": np.empty(k_levels), "path": np.empty((k_levels, t_steps + 1, n, 3)),
+           "energy": np.full((k_levels, cols), np.nan),
+           "gradient": np.full((k_levels, cols), np.nan),
+           "iterations": np.zeros(k_levels, dtype=np.int64),
+           "status": np.zeros(k_levels, dtype=np.int64),
+           "converged": np.zeros(k_levels, dtype=bool), "initial_length": np.empty(k_levels)}
+    for idx, res in pieces.values():
+        for key in ("length", "path", "iterations", "status", "converged", "initial_length"):
+            out[key][idx] = getattr(res, key)
+        out["energy"][idx, :res.energy.shape[-1]] = res.energy
+        out["gradient"][idx, :res.gradient.shape[-1]] = res.gradient
+    return CurveGeodesic(params=p, weights=weights, **out), factor
 
 
 def face_mesh(face: Face) -> tuple[np.ndarray, np.ndarray]:

@@ -14,6 +14,15 @@ whatever the level and part weights (they multiply both the differential and the
 those weights change the stopping rule and ``V`` but not the direction; a part with weight 0
 still moves to its own (unweighted) mean instead of staying where ``mu_0`` put it.
 
+Partial levels (``Face.sample_valid``, docs/method.md section 7): the mean has every sample.
+The curve geodesic from ``mu`` to a face at a partial level is `curve_space.masked_geodesic` on
+the face's valid samples, its squared length renormalised as in
+`facegeo.geometry.face_space.distance`, so ``V`` is the sum of the masked distances. In the
+gradient, a mean sample uses the faces valid there: each face's shooting vector is set to 0
+at its invalid samples, each sample's sum is scaled by ``n`` over the number of faces valid
+at it, and the field is projected back onto ``T_mu C`` (the masks break its closure); a step
+that would raise ``V`` is halved, as always. A sample no face has is invalid in the mean.
+
 Pure numpy: arrays in, arrays out.
 """
 
@@ -82,18 +91,51 @@ def _arc(metric: fs.FaceMetric, n: int):
     return np.broadcast_to(metric.arc, (n,) + metric.arc.shape)
 
 
-def _logs(mu: Face, faces: list[Face], params: GeodesicParams, metric: fs.FaceMetric):
+def _sample_masks(faces: list[Face]) -> np.ndarray | None:
+    """Valid samples (n, K, N) bool at the faces' partial levels (True elsewhere), or None
+    when no face has a partial level."""
+    if not any(f.partial_levels.any() for f in faces):
+        return None
+    return np.stack([np.where(f.partial_levels[:, None], f.sample_mask(), True) for f in faces])
+
+
+def _logs(mu: Face, faces: list[Face], params: GeodesicParams, metric: fs.FaceMetric,
+          mask=None):
     """Shooting data from `mu` to every face: (du (n, K, 3), dv (n, K, N, 3), dl (n, K),
-    curve distances (n, K))."""
+    curve distances (n, K)); `mask` (n, K, N): the faces' valid samples (partial levels go
+    through `curve_space.masked_geodesic`, their distances renormalised)."""
     n = len(faces)
     vel = np.stack([f.velocity for f in faces])
     base = np.broadcast_to(mu.velocity, vel.shape)
-    res = cs.geodesic(base, vel, params=params, names=("mean velocity", "face velocity"),
-                      w=_arc(metric, n))
-    dv = res.shooting_vector()
     du = np.stack([f.start for f in faces]) - mu.start[None]
     dl = np.stack([f.length for f in faces]) - mu.length[None]
-    return du, dv, dl, res.length.reshape(n, -1)
+    if mask is None:
+        res = cs.geodesic(base, vel, params=params, names=("mean velocity", "face velocity"),
+                          w=_arc(metric, n))
+        return du, res.shooting_vector(), dl, res.length.reshape(n, -1)
+    k_levels, n_samples = vel.shape[1], vel.shape[2]
+    flat_mask = mask.reshape(-1, n_samples)
+    part = ~flat_mask.all(axis=-1)
+    flat_vel = vel.reshape(-1, n_samples, 3)
+    flat_base = np.ascontiguousarray(base).reshape(-1, n_samples, 3)
+    arc = None if metric.arc is None else np.broadcast_to(
+        metric.arc, (n,) + metric.arc.shape).reshape(-1, n_samples)
+    dv = np.empty(flat_vel.shape)
+    dc = np.empty(len(flat_vel))
+    plain = np.flatnonzero(~part)
+    if len(plain):
+        res = cs.geodesic(flat_base[plain], flat_vel[plain], params=params,
+                          names=("mean velocity", "face velocity"),
+                          w=None if arc is None else arc[plain])
+        dv[plain], dc[plain] = res.shooting_vector(), res.length
+    masked = np.flatnonzero(part)
+    if len(masked):
+        w = None if arc is None else arc[masked]
+        res = cs.masked_geodesic(flat_base[masked], flat_vel[masked], flat_mask[masked], w,
+                                 params=params, names=("mean velocity", "face velocity"))
+        _, factor = cs.masked_weights(w, flat_mask[masked], n_samples)
+        dv[masked], dc[masked] = res.shooting_vector(), res.length * np.sqrt(factor)
+    return du, dv.reshape(vel.shape), dl, dc.reshape(n, k_levels)
 
 
 def _sq_dist(dlam: float, coef: np.ndarray, du, dc, dl) -> np.ndarray:
@@ -126,8 +168,12 @@ def variance(mu: Face, faces: Sequence[Face], weights=fs.DEFAULT_WEIGHTS, *,
     p = resolve_params(params, GeodesicParams().tol)
     m = fs.resolve_metric(weights, mu.n_levels, mu.n_samples)
     vel = np.stack([f.velocity for f in faces])
-    dc = cs.distance(np.broadcast_to(mu.velocity, vel.shape), vel, params=p,
-                     w=_arc(m, len(faces)))
+    mask = _sample_masks(faces)
+    if mask is None:
+        dc = cs.distance(np.broadcast_to(mu.velocity, vel.shape), vel, params=p,
+                         w=_arc(m, len(faces)))
+    else:
+        dc = _logs(mu, faces, p, m, mask)[3]
     du = np.stack([f.start for f in faces]) - mu.start[None]
     dl = np.stack([f.length for f in faces]) - mu.length[None]
     coef = fs.effective_coefficients(m, _masks(faces) & np.asarray(mu.valid, bool)[None])
@@ -195,10 +241,19 @@ def karcher_mean(faces: Sequence[Face], weights=fs.DEFAULT_WEIGHTS, *, step: flo
     first = faces[0]
     mu = Face(levels=first.levels.copy(), start=first.start.copy(),
               velocity=first.velocity.copy(), length=first.length.copy())
-    du, dv, dl, dc = _logs(mu, faces, p, metric)
+    masked = _sample_masks(faces)                                # (n, K, N) or None
+    if masked is not None:
+        # a mean sample uses the faces valid there (module docstring)
+        count = masked.sum(axis=0)                                  # (K, N)
+        sample_scale = np.where(masked, n / np.maximum(count, 1)[None], 0.0)
+    du, dv, dl, dc = _logs(mu, faces, p, metric, masked)
     d2 = _sq_dist(dlam, coef, du, dc, dl)
     var = float(d2.sum())
     def grad(du, dv, dl):
+        if masked is not None:
+            gv = (rel[:, 1, :, None, None] * sample_scale[..., None] * dv).sum(axis=0)
+            gv = cs.project_tangent(mu.velocity, gv, w=metric.arc)
+            return ((rel[:, 0, :, None] * du).sum(axis=0), gv, (rel[:, 2] * dl).sum(axis=0))
         if all_valid:
             return du.sum(axis=0), dv.sum(axis=0), dl.sum(axis=0)
         return ((rel[:, 0, :, None] * du).sum(axis=0), (rel[:, 1, :, None, None] * dv).sum(axis=0),
@@ -222,7 +277,7 @@ def karcher_mean(faces: Sequence[Face], weights=fs.DEFAULT_WEIGHTS, *, step: flo
                         velocity=cs.exp_map(mu.velocity, eps * g[1], n_steps=exp_steps,
                                             w=metric.arc),
                         length=mu.length + eps * g[2])
-            c_du, c_dv, c_dl, c_dc = _logs(cand, faces, p, metric)
+            c_du, c_dv, c_dl, c_dc = _logs(cand, faces, p, metric, masked)
             c_d2 = _sq_dist(dlam, coef, c_du, c_dc, c_dl)
             c_var = float(c_d2.sum())
             if c_var < var:
@@ -239,6 +294,8 @@ def karcher_mean(faces: Sequence[Face], weights=fs.DEFAULT_WEIGHTS, *, step: flo
         variances.append(var)
         gnorms.append(gnorm)
     mu.valid = valid.any(axis=0)
+    if masked is not None:
+        mu.sample_valid = count > 0
     mu.points = mu.curve_points()
     names = [f.attrs.get("scan_id") for f in faces if f.attrs and "scan_id" in f.attrs]
     mu.attrs = {"karcher_mean": {"n_faces": n, "members": names, "iterations": iterations,

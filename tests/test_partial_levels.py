@@ -1,0 +1,242 @@
+"""Partial levels: per-sample validity masks (docs/method.md section 7), their distances,
+geodesics, means, stores and bounds."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from facegeo.core.errors import GeometryError
+from facegeo.geometry import bounds
+from facegeo.geometry import curve_space as cs
+from facegeo.geometry import face_space as fs
+from facegeo.geometry.karcher import karcher_mean, variance
+from helpers import synthetic_face
+
+TWO_PI = 2.0 * math.pi
+
+
+def circle(n: int, shift: float = 0.0) -> np.ndarray:
+    s = TWO_PI * np.arange(n) / n + shift
+    return np.stack([-np.sin(s), np.cos(s), np.zeros_like(s)], axis=-1)
+
+
+def gap_mask(k_levels: int, n: int, gaps) -> np.ndarray:
+    """(K, N) mask with the samples ``[lo, hi)`` of each ``(k, lo, hi)`` invalid."""
+    mask = np.ones((k_levels, n), dtype=bool)
+    for k, lo, hi in gaps:
+        mask[k, lo:hi] = False
+    return mask
+
+
+def with_gaps(face: fs.Face, gaps, scramble: bool = True) -> fs.Face:
+    """`face` with the samples of `gaps` invalid and, with `scramble`, other velocities
+    there (the gap's samples in reverse order: still unit, still closed)."""
+    vel = face.velocity.copy()
+    if scramble:
+        for k, lo, hi in gaps:
+            vel[k, lo:hi] = vel[k, lo:hi][::-1]
+    return fs.Face(levels=face.levels, start=face.start, velocity=vel, length=face.length,
+                   attrs=dict(face.attrs), valid=face.valid,
+                   sample_valid=gap_mask(face.n_levels, face.n_samples, gaps))
+
+
+@pytest.fixture(scope="module")
+def faces():
+    return [synthetic_face(s) for s in range(4)]
+
+
+# ------------------------------------------------------------------------------ curves
+
+@pytest.mark.parametrize("theta", [0.4, 1.2, 2.2])
+def test_shifted_circle_with_a_mask(theta):
+    """Every sample turns by theta: d = theta sqrt(int w m ds) on the valid samples, and
+    theta sqrt(int w ds) once renormalised, whatever the mask (docs/method.md sections 3, 7)."""
+    n = 100
+    rng = np.random.default_rng(int(theta * 10))
+    w = 0.2 + rng.random(n) * 3.0
+    mask = np.ones(n, dtype=bool)
+    mask[20:45] = False
+    mask[70:74] = False
+    v0, v1 = circle(n)[None], circle(n, theta)[None]
+    geo = cs.masked_geodesic(v0, v1, mask[None], w)
+    assert geo.length[0] == pytest.approx(theta * math.sqrt(TWO_PI / n * w[mask].sum()),
+                                          rel=1e-12)
+    assert cs.masked_distance(v0, v1, mask[None], w)[0] == pytest.approx(
+        theta * math.sqrt(TWO_PI / n * w.sum()), rel=1e-12)
+    # the stored path lies in C and every valid sample moves at constant speed
+    assert np.abs(geo.path.mean(axis=-2)).max() < 1e-9
+    steps = cs.sphere_angle(geo.path[0, :-1], geo.path[0, 1:])[:, mask]
+    np.testing.assert_allclose(steps, theta / geo.params.T, rtol=1e-9)
+
+
+def test_masked_distance_is_the_limit_of_small_weights():
+    """An independent second method: path straightening in C with the invalid samples'
+    weight falling to 0 approaches the masked distance from above."""
+    a, b = synthetic_face(0, n=100), synthetic_face(1, n=100)
+    mask = gap_mask(5, 100, [(k, 10, 30) for k in range(5)])
+    exact = cs.masked_distance(a.velocity, b.velocity, mask)
+    prev = None
+    for small in (1e-1, 1e-2, 1e-3):
+        w, factor = cs.masked_weights(None, mask, small=small)
+        d = cs.distance(a.velocity, b.velocity, w=w) * np.sqrt(factor)
+        assert (d >= exact * (1 - 1e-9)).all()
+        if prev is not None:
+            assert (d <= prev).all()
+        prev = d
+    np.testing.assert_allclose(prev, exact, rtol=3e-3)
+
+
+def test_close_with_free_samples_moves_only_the_free_ones():
+    rng = np.random.default_rng(3)
+    v = circle(60)[None] + 0.2 * rng.normal(size=(1, 60, 3))
+    v /= np.linalg.norm(v, axis=-1, keepdims=True)
+    mask = np.ones((1, 60), dtype=bool)
+    mask[0, 5:25] = False
+    closed, ok = cs.close_with_free_samples(v, mask)
+    assert ok.all()
+    assert np.abs(closed.mean(axis=-2)).max() < 1e-10
+    np.testing.assert_array_equal(closed[mask], v[mask])
+    np.testing.assert_allclose(np.linalg.norm(closed, axis=-1), 1.0, atol=1e-12)
+    one = np.ones((1, 60), dtype=bool)
+    one[0, 7] = False
+    assert not cs.close_with_free_samples(v, one)[1].any()     # one free sample cannot
+
+
+# ------------------------------------------------------------------------------- faces
+
+def test_gap_against_the_same_face_is_zero(faces):
+    a = faces[0]
+    gaps = [(2, 10, 22), (3, 10, 24), (4, 5, 30)]
+    cut = with_gaps(a, gaps)
+    assert (cs.sphere_angle(cut.velocity, a.velocity) > 1e-3).any()   # the gaps differ
+    d = fs.distance(a, cut)
+    assert d.total == 0.0 and d.levels_used == 5
+    np.testing.assert_array_equal(d.curve_distances, 0.0)
+    # and without the mask the scrambled gaps count
+    unmasked = fs.Face(levels=cut.levels, start=cut.start, velocity=cut.velocity,
+                       length=cut.length)
+    assert fs.distance(a, unmasked).total > 0
+
+
+def test_symmetry_with_different_masks(faces):
+    a = with_gaps(faces[0], [(3, 10, 22), (4, 0, 1)], scramble=False)
+    # the start sample invalid is allowed here (the extraction never makes one)
+    b = with_gaps(faces[1], [(3, 18, 30), (1, 40, 50)], scramble=False)
+    ab, ba = fs.distance(a, b), fs.distance(b, a)
+    assert ab.total == pytest.approx(ba.total, rel=1e-9)
+    np.testing.assert_allclose(ab.curve_distances, ba.curve_distances, rtol=1e-9)
+    # the masked levels follow the formula: samples valid in both, renormalised
+    both = a.sample_mask()[3] & b.sample_mask()[3]
+    theta = cs.sphere_angle(a.velocity[3], b.velocity[3])
+    expected = math.sqrt(TWO_PI / 50 * np.sum(theta[both] ** 2) * 50 / both.sum())
+    assert ab.curve_distances[3] == pytest.approx(expected, rel=1e-12)
+    full = fs.distance(faces[0], faces[1]).curve_distances
+    assert ab.curve_distances[0] == full[0] and ab.curve_distances[2] == full[2]
+
+
+def test_all_valid_masks_give_identical_numbers(faces):
+    masked = [fs.Face(levels=f.levels, start=f.start, velocity=f.velocity, length=f.length,
+                      attrs=dict(f.attrs), sample_valid=np.ones((5, 50), dtype=bool))
+              for f in faces]
+    for weights in (fs.DEFAULT_WEIGHTS, fs.FaceMetric(weights=(1, 2, 0.5),
+                                                      level=np.ones((3, 5)),
+                                                      arc=np.linspace(0.5, 2, 50)[None]
+                                                      .repeat(5, 0))):
+        d0, d1 = fs.distance(faces[0], faces[1], weights), fs.distance(masked[0], masked[1],
+                                                                       weights)
+        assert d0.total == d1.total
+        np.testing.assert_array_equal(d0.curve_distances, d1.curve_distances)
+        p0, p1 = fs.pairwise_distances(faces, weights=weights), fs.pairwise_distances(
+            masked, weights=weights)
+        for name in ("total", "start", "velocity", "length", "levels_used"):
+            np.testing.assert_array_equal(getattr(p0, name), getattr(p1, name))
+    g0, g1 = fs.geodesic(faces[0], faces[2]), fs.geodesic(masked[0], masked[2])
+    np.testing.assert_array_equal(g0.curves.path, g1.curves.path)
+    np.testing.assert_array_equal(bounds.lower_bounds(faces), bounds.lower_bounds(masked))
+
+
+def test_pairwise_and_pairs_agree_with_distance(faces):
+    a = with_gaps(faces[0], [(3, 10, 30), (4, 10, 35)])
+    b = with_gaps(faces[1], [(4, 20, 40)])
+    c = with_gaps(faces[2], [(2, 0 + 5, 20)])
+    group = [a, b, c, faces[3]]
+    block = fs.pairwise_distances(group, chunk=3)
+    pairs = fs.pair_distances(group, [[0, 1], [1, 2], [3, 0], [2, 2]])
+    for i in range(4):
+        for j in range(4):
+            if i != j:
+                d = fs.distance(group[i], group[j])
+                # the closed levels are straightened in other batches (sums in another order)
+                assert block.total[i, j] == pytest.approx(d.total, rel=1e-8)
+                assert block.levels_used[i, j] == d.levels_used
+    assert pairs.total[0] == pytest.approx(block.total[0, 1], rel=1e-12)
+    assert pairs.total[2] == pytest.approx(block.total[3, 0], rel=1e-12)
+    assert pairs.total[3] == 0.0
+    # level 4: a keeps 25 of 50 samples, b 30; in common fewer than half: missing for the pair
+    assert block.levels_used[0, 1] == 4 and fs.distance(a, b).levels_used == 4
+    assert np.isnan(fs.distance(a, b).curve_distances[4])
+
+
+def test_geodesic_with_partial_levels(faces):
+    a = with_gaps(faces[0], [(3, 10, 30)])
+    b = faces[1]
+    geo = fs.geodesic(a, b)
+    d = fs.distance(a, b)
+    assert geo.distance().total == pytest.approx(d.total, rel=1e-6)
+    assert np.abs(geo.curves.path.mean(axis=-2)).max() < 1e-9     # every curve closed
+    mid = geo.at(0.37)
+    assert np.abs(mid.velocity.mean(axis=-2)).max() < 1e-8
+    energy = geo.energy()
+    assert energy[-1] <= energy[0] + 1e-12
+
+
+def test_karcher_mean_with_partial_levels(faces):
+    group = [with_gaps(faces[0], [(3, 10, 30), (4, 5, 25)]), with_gaps(faces[1], [(4, 30, 45)]),
+             faces[2]]
+    res = karcher_mean(group, max_iter=8)
+    assert np.all(np.diff(res.variance) <= 1e-12)
+    assert res.variance[-1] < res.variance[0]
+    assert res.mean.sample_valid is not None and res.mean.sample_valid.all()
+    assert np.abs(res.mean.velocity.mean(axis=-2)).max() < 1e-9
+    assert variance(res.mean, group) == pytest.approx(res.variance[-1], rel=1e-6)
+    np.testing.assert_allclose(res.distances ** 2,
+                               [fs.distance(res.mean, f).total ** 2 for f in group], rtol=1e-5)
+
+
+def test_bounds_refuse_partial_levels(faces):
+    group = [with_gaps(faces[0], [(3, 10, 30)]), faces[1]]
+    with pytest.raises(GeometryError, match="partial levels.*level 4 of 5"):
+        bounds.lower_bounds(group)
+
+
+# ------------------------------------------------------------------------------- stores
+
+def test_stores_keep_the_mask(tmp_path, faces):
+    from facegeo.io.store import read_face, read_faces, write_face, write_faces
+
+    cut = with_gaps(faces[0], [(3, 10, 30), (4, 10, 35)])
+    cut.attrs.update(subject="s0", expression="neutral", frame=np.eye(4).tolist(),
+                     nose_tip=[0.0, 0.0, 0.0])
+    write_face(tmp_path / "cut.zarr", cut)
+    back = read_face(tmp_path / "cut.zarr")
+    np.testing.assert_array_equal(back.sample_valid, cut.sample_valid)
+    assert back.attrs["bridged_samples"] == [0, 0, 0, 20, 25]
+    assert fs.distance(back, faces[1]).total == fs.distance(cut, faces[1]).total
+    plain = faces[1]
+    plain.attrs.update(subject="s1", expression="neutral", frame=np.eye(4).tolist(),
+                       nose_tip=[0.0, 0.0, 0.0])
+    write_face(tmp_path / "plain.zarr", plain)
+    old = read_face(tmp_path / "plain.zarr")
+    assert old.sample_valid is None and "bridged_samples" not in old.attrs
+    write_faces(tmp_path / "faces.zarr", [cut, plain])
+    both = read_faces(tmp_path / "faces.zarr")
+    np.testing.assert_array_equal(both[0].sample_valid, cut.sample_valid)
+    assert both[1].sample_valid.all()
+    import zarr
+    attrs = dict(zarr.open_consolidated(str(tmp_path / "faces.zarr"), mode="r").attrs)
+    assert attrs["bridged_samples"] == [[0, 0, 0, 20, 25], [0] * 5]
+    write_faces(tmp_path / "plain_faces.zarr", [plain])
+    assert read_faces(tmp_path / "plain_faces.zarr")[0].sample_valid is None
