@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from facegeo.core.errors import GeometryError
+from facegeo.core.errors import GeometryError, LevelCurveError
 from facegeo.geometry import bounds
 from facegeo.geometry import curve_space as cs
 from facegeo.geometry import face_space as fs
@@ -240,3 +240,108 @@ def test_stores_keep_the_mask(tmp_path, faces):
     assert attrs["bridged_samples"] == [[0, 0, 0, 20, 25], [0] * 5]
     write_faces(tmp_path / "plain_faces.zarr", [plain])
     assert read_faces(tmp_path / "plain_faces.zarr")[0].sample_valid is None
+
+
+# --------------------------------------------------------------------------- extraction
+
+def _disc(n=5000, radius=60.0, seed=2):
+    from scipy.spatial import Delaunay
+
+    from facegeo.mesh.base import Mesh
+
+    rng = np.random.default_rng(seed)
+    r = radius * np.sqrt(rng.uniform(0, 1, n))
+    a = rng.uniform(0, 2 * np.pi, n)
+    r[0] = 0.0
+    rim = np.linspace(0, 2 * np.pi, int(2 * np.pi * radius / 1.5), endpoint=False)
+    xy = np.vstack([np.c_[r * np.cos(a), r * np.sin(a)],
+                    np.c_[radius * np.cos(rim), radius * np.sin(rim)]])
+    return Mesh(np.c_[xy, np.zeros(len(xy))], Delaunay(xy).simplices, name="disc")
+
+
+def _cut(mesh, keep_triangle):
+    """`mesh` without the triangles where ``keep_triangle(centroids)`` is False, its unused
+    vertices dropped."""
+    from facegeo.mesh.base import Mesh
+
+    c = mesh.vertices[mesh.triangles].mean(axis=1)
+    tri = mesh.triangles[keep_triangle(c)]
+    used, inverse = np.unique(tri, return_inverse=True)
+    return Mesh(mesh.vertices[used], inverse.reshape(tri.shape), name=f"{mesh.name}-cut")
+
+
+def test_a_wedge_cut_keeps_the_levels_beyond_as_partial():
+    """A plane disc (distance = radius) with a wedge of 200-250 degrees removed beyond 25 mm:
+    the levels beyond are open arcs; the cylindrical bridge is the missing arc itself, so the
+    samples fall where the uncut disc's do and the invalid ones span the wedge."""
+    from facegeo.curves.levels import extract_curves
+
+    disc = _disc()
+    ang = lambda c: np.degrees(np.arctan2(c[:, 1], c[:, 0])) % 360   # noqa: E731
+    cut = _cut(disc, lambda c: ~((ang(c) > 200) & (ang(c) < 250)
+                                 & (np.hypot(c[:, 0], c[:, 1]) > 25)))
+    dist = lambda m: np.hypot(m.vertices[:, 0], m.vertices[:, 1])    # noqa: E731
+    full = extract_curves(disc, dist(disc), 50.0, n_levels=5, n_samples=120, min_levels=1)
+    old = extract_curves(cut, dist(cut), 50.0, n_levels=5, n_samples=120, min_levels=1)
+    new = extract_curves(cut, dist(cut), 50.0, n_levels=5, n_samples=120, min_levels=1,
+                         partial=True)
+    assert full.all_valid and full.sample_valid is None
+    np.testing.assert_array_equal(old.valid, [True, True, False, False, False])
+    assert new.all_valid and new.attrs["partial_levels"] == 3
+    np.testing.assert_array_equal(new.partial_levels, [False, False, True, True, True])
+    # the closed levels are exactly today's
+    np.testing.assert_array_equal(new.points[:2], old.points[:2])
+    np.testing.assert_array_equal(new.velocity[:2], old.velocity[:2])
+    for k in (2, 3, 4):
+        bad = ~new.sample_valid[k]
+        # the bridged edges lie in the wedge (with one edge's slack at each end)
+        mid = 0.5 * (new.points[k] + np.roll(new.points[k], -1, axis=0))
+        a_bad = np.degrees(np.arctan2(mid[bad, 1], mid[bad, 0])) % 360
+        assert (a_bad > 200 - 4).all() and (a_bad < 250 + 4).all()
+        assert bad.sum() == pytest.approx(120 * 50 / 360, abs=2.5)
+        # correspondence: the samples lie where the uncut disc's do (edges 1.5 to 3 mm)
+        gap = np.linalg.norm(new.points[k] - full.points[k], axis=1)
+        assert gap.max() < 1.0, gap.max()
+        assert new.length[k] == pytest.approx(full.length[k], rel=2e-3)
+    d = fs.distance(full, new)
+    assert d.levels_used == 5 and np.nanmax(d.curve_distances) < 0.05
+    # without partial levels the cut face keeps two levels only
+    assert fs.distance(full, old).levels_used == 2
+
+
+def test_a_chin_cut_and_the_end_of_the_scan():
+    """A disc of 65 mm cut along y = -33: levels above 33 mm are one arc with a gap at the
+    bottom (partial), a level beyond 65 mm is empty (missing, the scan ends), and a level with
+    too little arc is missing; levels after a missing one are still tried."""
+    from facegeo.curves.levels import extract_curves
+
+    cut = _cut(_disc(radius=65.0), lambda c: c[:, 1] > -33)
+    d = np.hypot(cut.vertices[:, 0], cut.vertices[:, 1])
+    f = extract_curves(cut, d, 70.0, n_levels=7, n_samples=100, min_levels=1, partial=True)
+    np.testing.assert_array_equal(f.valid, [True, True, True, True, True, True, False])
+    np.testing.assert_array_equal(f.partial_levels, [False, False, False, True, True, True,
+                                                     False])
+    assert "empty" in f.attrs["missing_levels"][0] and "level 7" in f.attrs["missing_levels"][0]
+    for k, lam in ((3, 40.0), (4, 50.0), (5, 60.0)):
+        missing_angle = 2 * math.acos(33.0 / lam)
+        # the cut's edge is ragged by a triangle (about 2 mm): a few samples either way
+        assert (~f.sample_valid[k]).sum() == pytest.approx(100 * missing_angle / TWO_PI, abs=4)
+        mid = 0.5 * (f.points[k] + np.roll(f.points[k], -1, axis=0))[~f.sample_valid[k]]
+        assert (mid[:, 1] < -33 + 3.0).all()          # the bridged edges span the cut's gap
+    g = extract_curves(cut, d, 70.0, n_levels=7, n_samples=100, min_levels=1, partial=True,
+                       min_valid_fraction=0.75)
+    # seen: 81% of the circle at 40 mm, 73% at 50 mm, 69% at 60 mm
+    np.testing.assert_array_equal(g.valid, [True, True, True, True, False, False, False])
+    assert any("min_valid_fraction" in m for m in g.attrs["missing_levels"])
+    with pytest.raises(LevelCurveError, match="need min_levels"):
+        extract_curves(cut, d, 70.0, n_levels=7, partial=True)
+
+
+def test_the_start_point_in_a_gap_makes_the_level_missing():
+    from facegeo.curves.levels import extract_curves
+
+    cut = _cut(_disc(), lambda c: ~((np.abs(c[:, 0]) < 8) & (c[:, 1] > 25)))
+    d = np.hypot(cut.vertices[:, 0], cut.vertices[:, 1])
+    f = extract_curves(cut, d, 50.0, n_levels=5, n_samples=100, min_levels=1, partial=True)
+    np.testing.assert_array_equal(f.valid, [True, True, False, False, False])
+    assert "start point" in f.attrs["missing_levels"][0]

@@ -55,6 +55,21 @@ Missing levels (the quality filter): with ``min_levels`` set, `extract_curves` d
 at a broken level. Every level at or beyond ``lambda*``, and every level from the first one
 whose extraction fails, is marked missing in ``Face.valid``; the scan keeps the levels below.
 Fewer than ``min_levels`` valid levels raise `LevelCurveError`.
+
+Partial levels (``partial=True``, with ``min_levels``; docs/method.md section 7): one gap in a
+level set (an open mouth, an eye, a cheek the pose hid, the scan's edge under the chin) no
+longer drops that level and every level beyond it. Each level is taken on its own: where the
+level set is one closed loop round the tip, exactly as above; where it is one or more open
+arcs that end on the mesh boundary (`partial_isoline`), the arcs are oriented, taken
+counter-clockwise round the tip, and each gap is bridged by a curve linear in cylindrical
+coordinates round the tip's normal axis (why: `partial_isoline`); the closed polygon is
+started, resampled and projected as a closed curve, and the samples whose edges lie on a
+bridge are invalid (``Face.sample_valid``). A partial level needs its start point on the level
+set (the anchor of the samples' correspondence) and at least ``min_valid_fraction``
+(`facegeo.core.tolerances.PARTIAL_MIN_VALID_FRACTION`) of valid samples, else it is missing;
+a level beyond the end of the scan everywhere (an empty level set) is missing; levels beyond
+a missing one are still tried. The velocity of a partial level is projected onto C with its
+bridge, which moves the valid samples by the closure's share as it does on closed levels.
 """
 
 from __future__ import annotations
@@ -71,6 +86,7 @@ from facegeo.mesh import topology as _topology
 from facegeo.mesh.topology import MeshTopology
 from facegeo.geometry.curve_space import project_to_curves
 from facegeo.core.errors import LevelCurveError
+from facegeo.core.tolerances import PARTIAL_MIN_VALID_FRACTION
 from facegeo.geometry.face import Face, fill_missing
 from facegeo.mesh.base import Mesh
 
@@ -666,6 +682,186 @@ def resample_closed(points: np.ndarray, segment: int, fraction: float, n: int
 
 
 # --------------------------------------------------------------------------------------------
+# partial levels: open arcs round the tip, gaps bridged
+
+def _open_path_order(graph, nodes_in: np.ndarray, deg: np.ndarray) -> np.ndarray:
+    """The nodes of a path component of the crossed-edge graph in order, end to end."""
+    ends = nodes_in[deg[nodes_in] == 1]
+    return depth_first_order(graph, int(ends[0]), directed=False, return_predecessors=False)
+
+
+def partial_isoline(mesh: Mesh, distance: Any, level: float, topology: MeshTopology | None = None,
+                    sign: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The level set round the tip as a closed polygon whose gaps are bridged.
+
+    The front at `level` (the crossed edges between the tip's region and the region beyond
+    it that reaches the rim, as in `isoline`) is one closed loop, or open arcs that end on
+    the mesh boundary (the outer rim, a cut, an unfilled hole). Each arc is oriented
+    intrinsically (`isoline_orientation`: the tip's side on the left seen from outside), the
+    arcs are taken counter-clockwise round the ``z`` axis by the angle of their first point,
+    and each gap, from one arc's end to the next arc's start, is bridged by the curve that is
+    linear in the cylindrical coordinates ``(rho, phi, z)`` round the tip's normal axis
+    (``z`` in the canonical frame), ``phi`` turning counter-clockwise.
+
+    Why this bridge: samples correspond between faces by their arc-length position from the
+    start point (module docstring), so a bridge must be about as long as the arc it stands
+    for, or every valid sample after it slides along the curve. Level curves wind round the
+    nose's axis at a radius that changes slowly with the angle, so the cylindrical bridge
+    follows the missing arc round the face; the straight chord cuts across it and is
+    shorter (by about 4% over a quarter turn of a circle, 10% over a third, 21% over half a
+    turn), which would move the samples after a cheek-sized gap by a few of them. The
+    bridge's own samples are invalid whatever it is.
+
+    Parameters
+    ----------
+    mesh : Mesh
+        In the canonical frame.
+    distance : (n,) float, mm
+    level : float, mm
+    topology : MeshTopology, optional
+    sign : float, optional
+        `outward_sign` of the mesh (computed when not given).
+
+    Returns
+    -------
+    points : (m, 3) float, mm
+        The closed polygon, counter-clockwise seen from ``+z`` (winding number +1 round the
+        ``z`` axis), not repeated.
+    bridge : (m,) bool
+        ``bridge[i]``: the segment ``points[i] -> points[(i + 1) % m]`` lies on a bridge.
+
+    Raises
+    ------
+    LevelCurveError
+        The level set is empty, crosses a non-manifold edge, has no front or more than one
+        closed front loop, or its arcs do not go once round the tip.
+    """
+    d = _check_distance(mesh, distance)
+    topo = topology or MeshTopology.of(mesh)
+    lam = float(level)
+    name = f"{mesh.name}: level {lam:.3f} mm"
+    crossed_tri, nodes, inv, deg, pts = level_set_graph(mesh, topo, d, lam)
+    if len(crossed_tri) == 0:
+        where = "above" if (d >= lam).all() else "below"
+        raise LevelCurveError(f"{name}: the level set is empty (all vertices are {where} it): "
+                              f"the scan ends before this level", level=lam)
+    if (deg > 2).any():
+        j = int(np.flatnonzero(deg > 2)[0])
+        raise LevelCurveError(
+            f"{name}: the level set crosses a non-manifold edge at {_fmt(pts[j])} mm", level=lam)
+    k = len(nodes)
+    graph = sp.coo_matrix((crossed_tri + 1, (inv[:, 0], inv[:, 1])), shape=(k, k)).tocsr()
+    graph = graph + graph.T
+    n_comp, labels = connected_components(graph, directed=False)
+    tip_side, rim_side = _front_sides(mesh, d, lam, topo)
+    ends = topo.edges[nodes]
+    lower_first = d[ends[:, 0]] < d[ends[:, 1]]
+    lower = np.where(lower_first, ends[:, 0], ends[:, 1])
+    upper = np.where(lower_first, ends[:, 1], ends[:, 0])
+    front = tip_side[lower] & rim_side[upper]
+    comps = np.unique(labels[front])
+    if len(comps) == 0:
+        raise LevelCurveError(f"{name}: no part of the level set separates the tip from the "
+                              f"rim", level=lam)
+    closed = [c for c in comps if not (deg[labels == c] == 1).any()]
+    if closed:
+        if len(comps) > 1:
+            raise LevelCurveError(
+                f"{name}: the front holds {len(closed)} closed loops and {len(comps) - len(closed)}"
+                f" open arcs, not one curve round the tip", level=lam)
+        order = depth_first_order(graph, int(np.flatnonzero(labels == closed[0])[0]),
+                                  directed=False, return_predecessors=False)
+        poly = pts[order]
+        w = winding_number(poly)
+        if abs(w) != 1:
+            raise LevelCurveError(f"{name}: the front's loop winds {w} times round the tip",
+                                  level=lam)
+        return (poly if w > 0 else poly[::-1]), np.zeros(len(poly), dtype=bool)
+    sign = outward_sign(mesh) if sign is None else float(sign)
+    V, T = mesh.vertices, mesh.triangles.astype(np.int64)
+    arcs = []
+    for c in comps:
+        order = _open_path_order(graph, np.flatnonzero(labels == c), deg)
+        p = pts[order]
+        if len(p) < 2:
+            continue
+        tri = np.asarray(graph[order[:-1], order[1:]]).ravel() - 1
+        tv = T[tri]
+        normals = _topology.triangle_normals(V, tv) * sign
+        tangent = p[1:] - p[:-1]
+        mid = p[:-1] + 0.5 * tangent
+        low = tv[np.arange(len(tv)), np.argmin(d[tv], axis=1)]
+        score = np.einsum("ij,ij->i", np.cross(normals, tangent), V[low] - mid).sum()
+        arcs.append(p if score >= 0 else p[::-1])
+    if not arcs:
+        raise LevelCurveError(f"{name}: the front's arcs are too short", level=lam)
+    arcs.sort(key=lambda a: float(np.arctan2(a[0, 1], a[0, 0])))
+    spacing = float(np.median(np.concatenate(
+        [np.linalg.norm(np.diff(a, axis=0), axis=1) for a in arcs])))
+    spacing = spacing if spacing > 0 else 1.0
+    pieces, flags = [], []
+    for i, arc in enumerate(arcs):
+        nxt = arcs[(i + 1) % len(arcs)][0]
+        e = arc[-1]
+        rho_e, rho_s = np.hypot(e[0], e[1]), np.hypot(nxt[0], nxt[1])
+        phi_e, phi_s = np.arctan2(e[1], e[0]), np.arctan2(nxt[1], nxt[0])
+        turn = (phi_s - phi_e) % (2.0 * np.pi)
+        est = 0.5 * (rho_e + rho_s) * turn + abs(nxt[2] - e[2]) + abs(rho_s - rho_e)
+        n_b = max(1, int(np.ceil(est / spacing)))
+        f = np.arange(1, n_b) / n_b
+        phi = phi_e + f * turn
+        rho = rho_e + f * (rho_s - rho_e)
+        bridge = np.stack([rho * np.cos(phi), rho * np.sin(phi), e[2] + f * (nxt[2] - e[2])],
+                          axis=-1)
+        pieces += [arc, bridge]
+        flags += [np.zeros(len(arc) - 1, dtype=bool), np.ones(n_b, dtype=bool)]
+    poly = np.concatenate(pieces)
+    bridge_flags = np.concatenate(flags)
+    w = winding_number(poly)
+    if w != 1:
+        raise LevelCurveError(
+            f"{name}: the {len(arcs)} arcs of the level set that end on the mesh boundary do "
+            f"not go once round the tip (winding number {w} with their gaps bridged)", level=lam)
+    return poly, bridge_flags
+
+
+def partial_samples(points: np.ndarray, bridge: np.ndarray, segment: int, fraction: float,
+                    n: int) -> tuple[np.ndarray, np.ndarray]:
+    """`resample_closed` of a bridged polygon, and which samples are valid.
+
+    Sample ``i`` stands for the edge from sample ``i`` to ``i + 1`` (its velocity); it is
+    valid when no part of that edge's stretch of the polygon lies on a bridge.
+
+    Parameters
+    ----------
+    points : (m, 3) float
+    bridge : (m,) bool
+        Bridge segments (`partial_isoline`).
+    segment, fraction, n :
+        As in `resample_closed`.
+
+    Returns
+    -------
+    samples : (n, 3) float
+        Exactly `resample_closed`'s.
+    valid : (n,) bool
+    """
+    samples, _ = resample_closed(points, segment, fraction, n)
+    m = len(points)
+    ring = (segment + 1 + np.arange(m)) % m
+    nxt = np.roll(points, -1, axis=0)
+    start = points[segment] + fraction * (nxt[segment] - points[segment])
+    poly = np.vstack([start[None], points[ring], start[None]])
+    seg_ids = np.r_[segment, ring[:-1], segment]
+    lengths = np.linalg.norm(np.diff(poly, axis=0), axis=1)
+    cum = np.r_[0.0, np.cumsum(lengths)]
+    on_bridge = np.r_[0.0, np.cumsum(lengths * bridge[seg_ids])]
+    t = cum[-1] * np.arange(n + 1) / n
+    covered = np.diff(np.interp(t, cum, on_bridge))
+    return samples, covered <= 1e-9 * cum[-1] / n
+
+
+# --------------------------------------------------------------------------------------------
 # the face
 
 def _resolve_max_level(mesh, d, topo, max_level, n_levels, safety, strict=True
@@ -702,7 +898,9 @@ def extract_curves(mesh: Mesh, distance: Any, max_level: float | str, *,
                    n_levels: int = DEFAULT_N_LEVELS, n_samples: int = DEFAULT_N_SAMPLES,
                    method: str = "isoline", strip_half_width: float | None = None,
                    smoothing_iterations: int = STRIP_SMOOTHING_ITERATIONS,
-                   safety: float = AUTO_LEVEL_SAFETY, min_levels: int | None = None) -> Face:
+                   safety: float = AUTO_LEVEL_SAFETY, min_levels: int | None = None,
+                   partial: bool = False,
+                   min_valid_fraction: float = PARTIAL_MIN_VALID_FRACTION) -> Face:
     """Facial curves ``(p, v, l)`` at ``K`` levels up to ``L`` (docs/method.md section 2, steps 4-7).
 
     Parameters
@@ -733,6 +931,14 @@ def extract_curves(mesh: Mesh, distance: Any, max_level: float | str, *,
         marked missing (``valid[k] = False``, placeholder values from
         `facegeo.geometry.face.fill_missing`); fewer than `min_levels` valid levels raise
         `LevelCurveError`.
+    partial : bool
+        Partial levels (needs `min_levels`, extraction ``"isoline"``; module docstring): a
+        level whose level set is open arcs ending on the mesh boundary is kept, its gaps
+        bridged (`partial_isoline`) and their samples invalid (``Face.sample_valid``), when
+        at least `min_valid_fraction` of its samples and its start point are valid; every
+        level is tried on its own (a level with gaps is not the end).
+    min_valid_fraction : float in (0, 1]
+        With `partial`: the least fraction of valid samples of a partial level.
 
     Returns
     -------
@@ -742,7 +948,10 @@ def extract_curves(mesh: Mesh, distance: Any, max_level: float | str, *,
         ``attrs`` records the parameters (``extraction``, ``max_level``, ``max_level_auto``,
         ``critical_level``, ``critical_kind``, ``n_levels``, ``n_samples``, ``valid_levels``
         (count), ``min_levels``, ``missing_reason`` (why the first missing level is missing,
-        or None), and for the strip ``strip_half_width``, ``smoothing_iterations``).
+        or None), and for the strip ``strip_half_width``, ``smoothing_iterations``; with
+        `partial` ``partial_levels`` (count), ``min_valid_fraction`` and
+        ``missing_levels`` (each missing level and why), and ``sample_valid (K, N)`` on the
+        face when a level is partial).
 
     Raises
     ------
@@ -760,6 +969,11 @@ def extract_curves(mesh: Mesh, distance: Any, max_level: float | str, *,
     if not 0 < safety <= 1:
         raise LevelCurveError(f"safety must lie in (0, 1], got {safety!r}")
     strict = min_levels is None
+    if partial and (strict or method != "isoline"):
+        raise LevelCurveError("partial levels need min_levels (missing levels) and extraction "
+                              f"'isoline', got min_levels={min_levels!r}, method {method!r}")
+    if partial and not 0 < min_valid_fraction <= 1:
+        raise LevelCurveError(f"min_valid_fraction must lie in (0, 1], got {min_valid_fraction!r}")
     if not strict and (not isinstance(min_levels, (int, np.integer)) or isinstance(min_levels, bool)
                        or not 1 <= min_levels <= n_levels):
         raise LevelCurveError(f"min_levels must be an integer in [1, n_levels = {n_levels}], "
@@ -790,8 +1004,20 @@ def extract_curves(mesh: Mesh, distance: Any, max_level: float | str, *,
     valid = np.zeros(n_levels, dtype=bool) if not strict else np.ones(n_levels, dtype=bool)
     sign = outward_sign(mesh) if method == "isoline" else None    # once per mesh
     missing_reason = None
+    sample_valid = np.ones((n_levels, n_samples), dtype=bool)
+    missing: list[str] = []
     for k, lam in enumerate(levels):
         name = f"{mesh.name}: level {k + 1} of {n_levels} ({lam:.3f} mm)"
+        if partial:
+            try:
+                samples[k], sample_valid[k] = _level_samples(
+                    mesh, d, float(lam), topo, sign, n_samples, name, min_valid_fraction,
+                    beyond=lam >= crit.level)
+            except LevelCurveError as exc:
+                missing.append(f"level {k + 1} ({lam:.3f} mm): {exc}")
+                continue
+            valid[k] = True
+            continue
         if not strict and lam >= crit.level:
             missing_reason = f"level {k + 1} ({lam:.3f} mm) and beyond: {crit.describe()}"
             break
@@ -817,13 +1043,21 @@ def extract_curves(mesh: Mesh, distance: Any, max_level: float | str, *,
             break
         valid[k] = True
     n_valid = int(valid.sum())
+    if partial:
+        missing_reason = missing[0] if missing else None
     attrs.update(valid_levels=n_valid, min_levels=None if strict else int(min_levels),
                  missing_reason=missing_reason)
+    is_partial = valid & ~sample_valid.all(axis=1)
+    if partial:
+        attrs.update(partial_levels=int(is_partial.sum()),
+                     min_valid_fraction=float(min_valid_fraction), missing_levels=missing)
     if not strict and n_valid < min_levels:
+        first = int(np.flatnonzero(~valid)[0]) if partial else n_valid
         raise LevelCurveError(
             f"{mesh.name}: only {n_valid} of {n_levels} levels up to {lam_max:.3f} mm are "
-            f"closed curves, fewer than min_levels = {min_levels} ({missing_reason})",
-            level=float(levels[n_valid]), suggested_max_level=float(safety * crit.level))
+            f"{'closed or partial' if partial else 'closed'} curves, fewer than min_levels = "
+            f"{min_levels} ({missing_reason})",
+            level=float(levels[first]), suggested_max_level=float(safety * crit.level))
     if not valid.all():
         (samples,) = fill_missing(valid, samples)
     edges = np.roll(samples, -1, axis=1) - samples
@@ -836,7 +1070,42 @@ def extract_curves(mesh: Mesh, distance: Any, max_level: float | str, *,
     length = edge_len.sum(axis=1)
     velocity = project_to_curves(edges / edge_len[..., None], name="velocity")
     return Face(levels=levels, start=samples[:, 0].copy(), velocity=velocity, length=length,
-                points=samples, attrs=attrs, valid=valid)
+                points=samples, attrs=attrs, valid=valid,
+                sample_valid=np.where(valid[:, None], sample_valid, True)
+                if is_partial.any() else None)
+
+
+def _level_samples(mesh: Mesh, d: np.ndarray, lam: float, topo: MeshTopology, sign: float,
+                   n_samples: int, name: str, min_valid_fraction: float, beyond: bool
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """One level with `extract_curves(partial=True)`: the closed isoline where the level set
+    is one loop (exactly as without `partial`), else `partial_isoline`; the resampled curve
+    (N, 3) and its valid samples (N,). `beyond`: the level is at or beyond the critical
+    level (the closed isoline is still tried: the level set may have left the boundary)."""
+    try:
+        poly, tris = isoline(mesh, d, lam, topo)
+        orientation = isoline_orientation(mesh, d, poly, tris, sign)
+        bridge = None
+    except LevelCurveError:
+        poly, bridge = partial_isoline(mesh, d, lam, topo, sign)
+        orientation = 1
+    poly, seg, frac = orient_and_start(poly, name, lam, orientation)
+    if bridge is None:
+        samples, _ = resample_closed(poly, seg, frac, n_samples)
+        ok = np.ones(n_samples, dtype=bool)
+    else:
+        if bridge[seg]:
+            raise LevelCurveError(f"{name}: the start point (symmetry plane, forehead side) "
+                                  f"lies in a gap of the level set", level=lam)
+        samples, ok = partial_samples(poly, bridge, seg, frac, n_samples)
+        if ok.mean() < min_valid_fraction:
+            raise LevelCurveError(
+                f"{name}: only {int(ok.sum())} of {n_samples} samples lie on the level set "
+                f"(the rest bridge its gaps), fewer than min_valid_fraction = "
+                f"{min_valid_fraction:g}", level=lam)
+    if not (np.linalg.norm(np.roll(samples, -1, axis=0) - samples, axis=1) > 0).all():
+        raise LevelCurveError(f"{name}: too short to resample to {n_samples} points", level=lam)
+    return samples, ok
 
 
 def isoline_samples(mesh: Mesh, distance: Any, level: float, n_samples: int,

@@ -116,6 +116,12 @@ class CurveOptions:
         `LevelCurveError`. An integer: levels beyond where the scan's curves break (an
         unfillable hole, a scan cut short) are missing (``Face.valid``), and a scan with
         fewer valid levels raises `LevelCurveError`.
+    partial_levels : bool
+        Keep levels whose level set ends on the mesh boundary in open arcs, their gaps
+        bridged and the bridges' samples invalid (``Face.sample_valid``; needs `min_levels`
+        and extraction ``"isoline"``; `facegeo.curves.levels.extract_curves` ``partial``).
+        Off by default; when off it is left out of the stored parameters, so stores written
+        without it are unchanged.
     """
 
     n_levels: int = DEFAULT_N_LEVELS
@@ -125,6 +131,7 @@ class CurveOptions:
     extraction: str = "isoline"
     strip_half_width: float | None = None
     min_levels: int | None = None
+    partial_levels: bool = False
 
     def validate(self, name: str = "curve options") -> None:
         """Raise `ConfigError` naming the offending option."""
@@ -143,6 +150,12 @@ class CurveOptions:
                 or not 1 <= self.min_levels <= self.n_levels):
             raise ConfigError(f"{name}: min_levels must be null or an integer in [1, n_levels = "
                               f"{self.n_levels}], got {self.min_levels!r}")
+        if not isinstance(self.partial_levels, (bool, np.bool_)):
+            raise ConfigError(f"{name}: partial_levels must be true or false, "
+                              f"got {self.partial_levels!r}")
+        if self.partial_levels and (self.min_levels is None or self.extraction != "isoline"):
+            raise ConfigError(f"{name}: partial_levels needs min_levels (missing levels) and "
+                              f"extraction 'isoline'")
         if self.distance not in METHODS:
             raise ConfigError(f"{name}: distance must be one of {', '.join(METHODS)}, "
                               f"got {self.distance!r}")
@@ -274,20 +287,30 @@ def face_from_canonical(scan: CanonicalScan, options: CurveOptions,
         face = extract_curves(scan.mesh, scan.distance, level, n_levels=options.n_levels,
                               n_samples=options.n_samples, method=options.extraction,
                               strip_half_width=options.strip_half_width,
-                              min_levels=options.min_levels)
+                              min_levels=options.min_levels,
+                              partial=bool(options.partial_levels))
     except FacegeoError as exc:
         raise _step(scan.mesh.name, "curves", exc) from exc
     face.attrs = {
         "nose_tip": scan.nose_tip.tolist(),
         "frame": scan.frame.tolist(),
         "landmarks": dict(scan.landmarks),
-        "parameters": {"curves": dataclasses.asdict(options),
+        "parameters": {"curves": _curve_parameters(options),
                        "preprocess": (dataclasses.asdict(preprocess_options)
                                       if preprocess_options is not None else None),
                        "extraction": dict(face.attrs)},
         "preprocessing": preprocessing,
     }
     return face
+
+
+def _curve_parameters(options: CurveOptions) -> dict[str, Any]:
+    """The curve options as stored: every field, ``partial_levels`` only when on (stores
+    written without partial levels keep their parameters as they were)."""
+    params = dataclasses.asdict(options)
+    if not options.partial_levels:
+        params.pop("partial_levels")
+    return params
 
 
 def scan_attrs(source: str | os.PathLike, scan_id: str | None = None,
