@@ -112,6 +112,8 @@ def test_gap_against_the_same_face_is_zero(faces):
     gaps = [(2, 10, 22), (3, 10, 24), (4, 5, 30)]
     cut = with_gaps(a, gaps)
     assert (cs.sphere_angle(cut.velocity, a.velocity) > 1e-3).any()   # the gaps differ
+    # a partial level's length holds its bridge's: the length term skips it
+    cut.length[3] += 7.0
     d = fs.distance(a, cut)
     assert d.total == 0.0 and d.levels_used == 5
     np.testing.assert_array_equal(d.curve_distances, 0.0)

@@ -691,7 +691,8 @@ def _open_path_order(graph, nodes_in: np.ndarray, deg: np.ndarray) -> np.ndarray
 
 
 def partial_isoline(mesh: Mesh, distance: Any, level: float, topology: MeshTopology | None = None,
-                    sign: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+                    sign: float | None = None, bridges: list[str] | None = None
+                    ) -> tuple[np.ndarray, np.ndarray]:
     """The level set round the tip as a closed polygon whose gaps are bridged.
 
     The front at `level` (the crossed edges between the tip's region and the region beyond
@@ -699,18 +700,27 @@ def partial_isoline(mesh: Mesh, distance: Any, level: float, topology: MeshTopol
     the mesh boundary (the outer rim, a cut, an unfilled hole). Each arc is oriented
     intrinsically (`isoline_orientation`: the tip's side on the left seen from outside), the
     arcs are taken counter-clockwise round the ``z`` axis by the angle of their first point,
-    and each gap, from one arc's end to the next arc's start, is bridged by the curve that is
-    linear in the cylindrical coordinates ``(rho, phi, z)`` round the tip's normal axis
-    (``z`` in the canonical frame), ``phi`` turning counter-clockwise.
+    and each gap, from one arc's end to the next arc's start, is bridged by
 
-    Why this bridge: samples correspond between faces by their arc-length position from the
-    start point (module docstring), so a bridge must be about as long as the arc it stands
-    for, or every valid sample after it slides along the curve. Level curves wind round the
-    nose's axis at a radius that changes slowly with the angle, so the cylindrical bridge
-    follows the missing arc round the face; the straight chord cuts across it and is
-    shorter (by about 4% over a quarter turn of a circle, 10% over a third, 21% over half a
-    turn), which would move the samples after a cheek-sized gap by a few of them. The
-    bridge's own samples are invalid whatever it is.
+    - ``"mirror"``: the mirror image (``x -> -x``) of the level curve's arc on the other side
+      of the symmetry plane, where an arc of the level set covers the gap's mirrored angles,
+      its ends moved onto the gap's ends (a shift that grows linearly along it);
+    - ``"cylinder"`` otherwise (a gap across the symmetry plane, such as the chin's, or both
+      sides missing): the curve linear in the cylindrical coordinates ``(rho, phi, z)`` round
+      the tip's normal axis (``z`` in the canonical frame), ``phi`` turning
+      counter-clockwise.
+
+    Why these bridges: samples correspond between faces by their arc-length position from
+    the start point (module docstring), so a bridge must be about as long as the arc it
+    stands for, or every valid sample after it slides along the curve (and on facial curves,
+    which bend sharply round the eyes and the jaw, a slide of a sample or two turns the
+    velocities by tens of degrees). The face is nearly mirror-symmetric in the canonical
+    frame (the frame is fitted to that symmetry), so the mirrored arc has about the missing
+    arc's length and bumps: a cheek the pose hid is bridged by the cheek that was seen. A
+    smooth bridge is shorter than a bumpy arc; of the smooth ones the cylindrical curve
+    follows the face round its axis, where the straight chord cuts across (shorter by 4%
+    over a quarter turn of a circle, 10% over a third, 21% over half a turn). The bridge's
+    own samples are invalid whatever it is.
 
     Parameters
     ----------
@@ -721,6 +731,8 @@ def partial_isoline(mesh: Mesh, distance: Any, level: float, topology: MeshTopol
     topology : MeshTopology, optional
     sign : float, optional
         `outward_sign` of the mesh (computed when not given).
+    bridges : list, optional
+        Receives the kind of each bridge (``"mirror"``, ``"cylinder"``).
 
     Returns
     -------
@@ -799,22 +811,13 @@ def partial_isoline(mesh: Mesh, distance: Any, level: float, topology: MeshTopol
     spacing = float(np.median(np.concatenate(
         [np.linalg.norm(np.diff(a, axis=0), axis=1) for a in arcs])))
     spacing = spacing if spacing > 0 else 1.0
-    pieces, flags = [], []
+    pieces, flags, kinds = [], [], []
     for i, arc in enumerate(arcs):
         nxt = arcs[(i + 1) % len(arcs)][0]
-        e = arc[-1]
-        rho_e, rho_s = np.hypot(e[0], e[1]), np.hypot(nxt[0], nxt[1])
-        phi_e, phi_s = np.arctan2(e[1], e[0]), np.arctan2(nxt[1], nxt[0])
-        turn = (phi_s - phi_e) % (2.0 * np.pi)
-        est = 0.5 * (rho_e + rho_s) * turn + abs(nxt[2] - e[2]) + abs(rho_s - rho_e)
-        n_b = max(1, int(np.ceil(est / spacing)))
-        f = np.arange(1, n_b) / n_b
-        phi = phi_e + f * turn
-        rho = rho_e + f * (rho_s - rho_e)
-        bridge = np.stack([rho * np.cos(phi), rho * np.sin(phi), e[2] + f * (nxt[2] - e[2])],
-                          axis=-1)
+        bridge, kind = _bridge(arc[-1], nxt, arcs, spacing)
         pieces += [arc, bridge]
-        flags += [np.zeros(len(arc) - 1, dtype=bool), np.ones(n_b, dtype=bool)]
+        flags += [np.zeros(len(arc) - 1, dtype=bool), np.ones(len(bridge) + 1, dtype=bool)]
+        kinds.append(kind)
     poly = np.concatenate(pieces)
     bridge_flags = np.concatenate(flags)
     w = winding_number(poly)
@@ -822,7 +825,46 @@ def partial_isoline(mesh: Mesh, distance: Any, level: float, topology: MeshTopol
         raise LevelCurveError(
             f"{name}: the {len(arcs)} arcs of the level set that end on the mesh boundary do "
             f"not go once round the tip (winding number {w} with their gaps bridged)", level=lam)
+    if bridges is not None:
+        bridges.extend(kinds)
     return poly, bridge_flags
+
+
+def _bridge(e: np.ndarray, s: np.ndarray, arcs: list[np.ndarray], spacing: float
+            ) -> tuple[np.ndarray, str]:
+    """The interior points (b, 3) of the bridge from an arc's end `e` to the next arc's start
+    `s`, counter-clockwise round the ``z`` axis, and its kind (``"mirror"`` or
+    ``"cylinder"``; `partial_isoline`)."""
+    two_pi = 2.0 * np.pi
+    phi_e, phi_s = np.arctan2(e[1], e[0]), np.arctan2(s[1], s[0])
+    turn = (phi_s - phi_e) % two_pi
+    # the gap's mirror image about x = 0 runs from angle pi - phi_s to pi - phi_e
+    start = (np.pi - phi_s) % two_pi
+    for arc in arcs:
+        theta = np.unwrap(np.arctan2(arc[:, 1], arc[:, 0]))
+        shift = np.ceil((theta[0] - start) / two_pi) * two_pi
+        lo = start + shift                         # the first such angle at or after theta[0]
+        if theta.max() < lo + turn:
+            continue
+        i1 = int(np.argmax(theta >= lo))
+        after = np.flatnonzero(theta[i1:] >= lo + turn)
+        if not len(after) or (theta[i1:i1 + after[0] + 1] < lo - 0.5 * turn).any():
+            continue
+        piece = arc[i1:i1 + after[0] + 1][::-1] * [-1.0, 1.0, 1.0]     # mirrored, reversed
+        if len(piece) < 2:
+            continue
+        seg = np.linalg.norm(np.diff(piece, axis=0), axis=1)
+        f = np.r_[0.0, np.cumsum(seg)] / max(seg.sum(), 1e-300)
+        moved = piece + (1.0 - f)[:, None] * (e - piece[0]) + f[:, None] * (s - piece[-1])
+        return moved[1:-1], "mirror"
+    rho_e, rho_s = np.hypot(e[0], e[1]), np.hypot(s[0], s[1])
+    est = 0.5 * (rho_e + rho_s) * turn + abs(s[2] - e[2]) + abs(rho_s - rho_e)
+    n_b = max(1, int(np.ceil(est / spacing)))
+    f = np.arange(1, n_b) / n_b
+    phi = phi_e + f * turn
+    rho = rho_e + f * (rho_s - rho_e)
+    return np.stack([rho * np.cos(phi), rho * np.sin(phi), e[2] + f * (s[2] - e[2])],
+                    axis=-1), "cylinder"
 
 
 def partial_samples(points: np.ndarray, bridge: np.ndarray, segment: int, fraction: float,

@@ -32,9 +32,10 @@ where a sample is invalid in either, the curve distance is taken under ``w_k m``
 where either face's sample is invalid): `curve_space.masked_geodesic`, each valid sample along
 its own great circle (the distance of the seen arcs as open curves), and its square
 renormalised by ``int w_k ds / int w_k m ds``, as a missing level's part is renormalised over
-the levels; the start point and length terms are unchanged (the extraction keeps a level
-only when its start point is valid, and its length holds the bridge's, an estimate of the
-missing arc's). A level with fewer than ``PARTIAL_MIN_VALID_FRACTION N`` samples valid in both
+the levels. The start point term is unchanged (the extraction keeps a level only when its
+start point is valid); the length term skips the levels partial in either face (their
+length holds the bridge's, an estimate of the missing arc's) and is renormalised over the
+others as over missing levels. A level with fewer than ``PARTIAL_MIN_VALID_FRACTION N`` samples valid in both
 counts as missing for that pair. Faces without invalid samples give exactly the numbers of
 faces without masks (the same calls).
 
@@ -294,13 +295,15 @@ class FaceDistance:
 
 
 def _combine(dl: float, dp2: np.ndarray, dc2: np.ndarray, dlen2: np.ndarray,
-             metric: FaceMetric, mask: np.ndarray | None = None):
+             metric: FaceMetric, mask: np.ndarray | None = None,
+             length_mask: np.ndarray | None = None):
     """Sum over the last (level) axis; returns total, start, velocity, length parts.
 
     `mask` (..., K) bool: the levels valid in both faces. Each part sums over them only and
     is rescaled by (its total level weight) / (its level weight over the valid levels), so
     that with every level valid the numbers are exactly the unmasked ones; a part with no
-    weight on any valid level contributes 0.
+    weight on any valid level contributes 0. `length_mask` (..., K): the levels the length
+    part uses instead (the levels closed in both faces, when some are partial).
     """
     lv = metric.level
     wp, wv, wl = metric.weights
@@ -308,8 +311,10 @@ def _combine(dl: float, dp2: np.ndarray, dc2: np.ndarray, dlen2: np.ndarray,
     if mask is None:
         mask = np.ones(dp2.shape[-1], dtype=bool)
     mask = np.asarray(mask, dtype=bool)
+    masks = (mask, mask, mask if length_mask is None else np.asarray(length_mask, dtype=bool))
     parts = []
     for i, term in enumerate((dp2, np.where(lv[1] > 0, dc2, 0.0), dlen2)):
+        mask = masks[i]
         use = mask & (lv[i] > 0)
         sq = dl * np.where(use, lv[i] * np.where(use, term, 0.0), 0.0).sum(axis=-1)
         if not mask.all():
@@ -323,14 +328,21 @@ def _combine(dl: float, dp2: np.ndarray, dc2: np.ndarray, dlen2: np.ndarray,
     return total, np.sqrt(s2), np.sqrt(v2), np.sqrt(l2)
 
 
-def effective_coefficients(metric: FaceMetric, mask: np.ndarray | None = None) -> np.ndarray:
+def effective_coefficients(metric: FaceMetric, mask: np.ndarray | None = None,
+                           length_mask: np.ndarray | None = None) -> np.ndarray:
     """Per-level factors of ``dlambda * term`` in ``d_H^2`` under `metric` when only the
-    levels in `mask` (..., K) are used: ``coefficients() * mask * full / valid`` per part
-    (see `_combine`), shape (..., 3, K). All valid: exactly ``metric.coefficients()``."""
+    levels in `mask` (..., K) are used (the length part: those in `length_mask`, when
+    given): ``coefficients() * mask * full / valid`` per part (see `_combine`), shape
+    (..., 3, K). All valid: exactly ``metric.coefficients()``."""
     coef = metric.coefficients()
     if mask is None:
         return coef
     mask = np.asarray(mask, dtype=bool)
+    if length_mask is not None:
+        length_mask = np.broadcast_to(np.asarray(length_mask, dtype=bool), mask.shape)
+        if not np.array_equal(length_mask, mask):
+            per_part = np.stack([mask, mask, length_mask], axis=-2)         # (..., 3, K)
+            return _part_coefficients(metric, per_part)
     if mask.all():
         return np.broadcast_to(coef, mask.shape[:-1] + coef.shape).copy()
     lv = metric.level
@@ -339,6 +351,26 @@ def effective_coefficients(metric: FaceMetric, mask: np.ndarray | None = None) -
     with np.errstate(invalid="ignore", divide="ignore"):
         factor = np.where(valid > 0, full / np.where(valid > 0, valid, 1.0), 0.0)
     return np.where(mask[..., None, :], coef * factor[..., None], 0.0)
+
+
+def _part_coefficients(metric: FaceMetric, masks: np.ndarray) -> np.ndarray:
+    """`effective_coefficients` with one level mask per part, masks (..., 3, K)."""
+    coef = metric.coefficients()
+    lv = metric.level
+    full = lv.sum(axis=-1)                                            # (3,)
+    valid = np.where(masks, lv, 0.0).sum(axis=-1)                     # (..., 3)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        factor = np.where(valid > 0, full / np.where(valid > 0, valid, 1.0), 0.0)
+    return np.where(masks, coef * factor[..., None], 0.0)
+
+
+def _closed_in_both(a: Face, b: Face, mask: np.ndarray) -> np.ndarray | None:
+    """The levels of `mask` that neither face has partial (the length part's levels), or
+    None when that is all of them."""
+    partial = a.partial_levels | b.partial_levels
+    if not (partial & mask).any():
+        return None
+    return mask & ~partial
 
 
 def _sample_masks(faces: Sequence[Face]) -> tuple[np.ndarray | None, np.ndarray | None]:
@@ -459,7 +491,7 @@ def distance(a: Face, b: Face, weights=DEFAULT_WEIGHTS, *, params=None, T=None, 
                                 np.flatnonzero(mask), None if both is None else both[mask])
     dl = level_step(a)
     total, s, v, ln = _combine(dl, np.sum((a.start - b.start) ** 2, axis=-1), dc ** 2,
-                               (a.length - b.length) ** 2, m, mask)
+                               (a.length - b.length) ** 2, m, mask, _closed_in_both(a, b, mask))
     return FaceDistance(float(total), float(s), float(v), float(ln), m.weights, dc, m.name,
                         int(mask.sum()))
 
@@ -539,7 +571,8 @@ def _pair_values(faces: Sequence[Face], pa: np.ndarray, pb: np.ndarray, metric: 
     dl = level_step(faces[0])
     tot_u, s_u, v_u, l_u = _combine(
         dl, np.sum((start[pa] - start[pb]) ** 2, axis=-1), dc ** 2,
-        (length[pa] - length[pb]) ** 2, metric, common)
+        (length[pa] - length[pb]) ** 2, metric, common,
+        None if partial is None else common & ~(partial[pa] | partial[pb]))
     return tot_u, s_u, v_u, l_u, common
 
 
@@ -820,7 +853,8 @@ class FaceGeodesic:
             length = length * np.sqrt(self.sample_factor)
         dc = np.where(mask, length, np.nan)
         total, s, v, ln = _combine(dl, np.sum((self.a.start - self.b.start) ** 2, axis=-1),
-                                   dc ** 2, (self.a.length - self.b.length) ** 2, m, mask)
+                                   dc ** 2, (self.a.length - self.b.length) ** 2, m, mask,
+                                   _closed_in_both(self.a, self.b, mask))
         return FaceDistance(float(total), float(s), float(v), float(ln), m.weights, dc, m.name,
                             int(mask.sum()))
 
@@ -830,7 +864,8 @@ class FaceGeodesic:
         metric's coefficients, ``W`` for the paper's), where a level that stopped keeps its
         final curve energy ``E_C,k``."""
         m = self._metric(weights)
-        coef = effective_coefficients(m, _common_valid(self.a, self.b))
+        mask = _common_valid(self.a, self.b)
+        coef = effective_coefficients(m, mask, _closed_in_both(self.a, self.b, mask))
         e = self.curves.energy.copy()                     # (K, I + 1), NaN after stopping
         if self.sample_factor is not None:
             e *= self.sample_factor[:, None]

@@ -21,7 +21,8 @@ the face's valid samples, its squared length renormalised as in
 gradient, a mean sample uses the faces valid there: each face's shooting vector is set to 0
 at its invalid samples, each sample's sum is scaled by ``n`` over the number of faces valid
 at it, and the field is projected back onto ``T_mu C`` (the masks break its closure); a step
-that would raise ``V`` is halved, as always. A sample no face has is invalid in the mean.
+that would raise ``V`` is halved, as always. A face's length at its partial levels does not
+count (as in the distance), so the mean's length there is the mean of the others'. A sample no face has is invalid in the mean.
 
 Pure numpy: arrays in, arrays out.
 """
@@ -153,6 +154,13 @@ def _masks(faces: list[Face]) -> np.ndarray:
     return np.stack([np.asarray(f.valid, dtype=bool) for f in faces])
 
 
+def _length_masks(faces: list[Face], use: np.ndarray) -> np.ndarray | None:
+    """(n, K) the levels whose length term counts: `use` less the faces' partial levels
+    (their length holds a bridge's), or None without partial levels."""
+    partial = np.stack([f.partial_levels for f in faces])
+    return use & ~partial if partial.any() else None
+
+
 def _norm2(dlam: float, coef: np.ndarray, arc, du, dv, dl) -> np.ndarray:
     """Squared H norm of tangent vectors (m, K, ...) -> (m,) under the metric."""
     return dlam * (np.sum(coef[0] * np.sum(du ** 2, axis=-1), axis=-1)
@@ -176,7 +184,8 @@ def variance(mu: Face, faces: Sequence[Face], weights=fs.DEFAULT_WEIGHTS, *,
         dc = _logs(mu, faces, p, m, mask)[3]
     du = np.stack([f.start for f in faces]) - mu.start[None]
     dl = np.stack([f.length for f in faces]) - mu.length[None]
-    coef = fs.effective_coefficients(m, _masks(faces) & np.asarray(mu.valid, bool)[None])
+    use = _masks(faces) & np.asarray(mu.valid, bool)[None]
+    coef = fs.effective_coefficients(m, use, _length_masks(faces, use))
     return float(_sq_dist(fs.level_step(mu), coef, du, dc, dl).sum())
 
 
@@ -224,7 +233,7 @@ def karcher_mean(faces: Sequence[Face], weights=fs.DEFAULT_WEIGHTS, *, step: flo
     # per face: its levels' factors in d^2 (0 where it misses a level, the others rescaled);
     # the gradient of V in each part at level k sums f_i weighted by the face's factor over
     # the metric's own (1 when every level is valid)
-    coef = fs.effective_coefficients(metric, valid)                 # (n, 3, K)
+    coef = fs.effective_coefficients(metric, valid, _length_masks(faces, valid))  # (n, 3, K)
     base = metric.coefficients()
     with np.errstate(invalid="ignore", divide="ignore"):
         rel = np.where(base > 0, coef / np.where(base > 0, base, 1.0),

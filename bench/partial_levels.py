@@ -1,0 +1,191 @@
+"""Partial levels against all-or-nothing levels on scans with a cheek hidden or the chin cut.
+
+Each subject's neutral face (ICT-FaceKit through `facegeo.data.morphable`, or the synthetic
+faces of `facegeo.data.synthetic` with ``--data synth``; no scanner effects) is pre-processed
+and put in its canonical frame once. Its curves up to ``L`` are the uncut scan. A cut scan
+removes, in the canonical frame, the triangles of a wedge of the cheek beyond a radius (the
+side a yaw of the head hides from a single viewpoint: ``--cut wedge``), or below a height (the
+scan's edge under the chin: ``--cut chin``), or both; the surface distance is computed again
+on what is left, and its curves are extracted twice: all-or-nothing (``before``: a level that
+reaches the boundary and every level beyond it are missing) and with partial levels
+(``after``: `facegeo.curves.levels.extract_curves` ``partial=True``).
+
+Reported, per cut: levels kept (valid, of ``K``) by the cut scans, min / median / max; the
+partial levels and the share of their samples bridged; how far the valid samples of the cut
+scans' partial levels lie from the uncut scan's samples of the same index (mm: sample
+correspondence); and, with the paper's distance, the genuine distance (a cut scan against
+the uncut scan of its own face) against the impostor distances (against the other faces'
+uncut scans): their medians, the share of impostor pairs closer than the subject's genuine
+pair, and rank-1 identification of the cut scans against the uncut ones.
+
+Usage::
+
+    python bench/partial_levels.py                      # 8 ICT subjects, both cuts
+    python bench/partial_levels.py --markdown           # the table of docs/benchmarks.md
+    python bench/partial_levels.py --data synth --subjects 6
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+from _markdown import provenance, table
+
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_MODEL = ROOT.parent / "shared" / "data" / "ict-facekit" / "ict_face_region.npz"
+
+
+def cut_mesh(mesh, cut: str, wedge=(-75.0, 0.0), wedge_radius=30.0, chin_y=-50.0):
+    """The canonical `mesh` without the triangles of the cut, unused vertices dropped.
+
+    ``wedge``: centroids whose angle round the tip's axis (degrees, from ``+x``, ``+y`` up)
+    lies in `wedge` and whose distance from that axis exceeds `wedge_radius` mm (one cheek,
+    down to the jaw). ``chin``: centroids below ``y = chin_y`` mm. ``both``: either.
+    """
+    from facegeo.mesh.base import Mesh
+
+    c = mesh.vertices[mesh.triangles].mean(axis=1)
+    angle = np.degrees(np.arctan2(c[:, 1], c[:, 0]))
+    drop = np.zeros(len(c), dtype=bool)
+    if cut in ("wedge", "both"):
+        drop |= (angle > wedge[0]) & (angle < wedge[1]) & (np.hypot(c[:, 0], c[:, 1])
+                                                          > wedge_radius)
+    if cut in ("chin", "both"):
+        drop |= c[:, 1] < chin_y
+    tri = mesh.triangles[~drop]
+    used, inverse = np.unique(tri, return_inverse=True)
+    return Mesh(mesh.vertices[used], inverse.reshape(tri.shape).astype(np.int32),
+                name=f"{mesh.name}-{cut}")
+
+
+def canonical_scans(data: str, subjects: int, seed: int, model_path: Path):
+    from facegeo.curves.pipeline import canonicalise
+    from facegeo.data.scanner import ScannerSettings
+    from facegeo.mesh.preprocess import preprocess
+
+    out = []
+    if data == "ict":
+        from facegeo.data.morphable import load_model, morph_scan
+
+        model = load_model(model_path)
+    for s in range(1, subjects + 1):
+        if data == "ict":
+            scan, _ = morph_scan(model, seed, s, "neutral", scanner=ScannerSettings.none(),
+                                 name=f"S{s}")
+        else:
+            from facegeo.data.synthetic import synth_scan
+
+            scan, _ = synth_scan(seed, s, "neutral", n_vertices=8000,
+                                 scanner=ScannerSettings.none(), name=f"S{s}")
+        mesh, _ = preprocess(scan.mesh)
+        out.append(canonicalise(mesh))
+    return out
+
+
+def faces_of(canonical, cut: str | None, max_level: float, n_levels: int, n_samples: int):
+    """(uncut or cut face before, after) of one canonical scan."""
+    from facegeo.curves.levels import critical_level
+    from facegeo.curves.pipeline import CanonicalScan, CurveOptions, face_from_canonical
+    from facegeo.mesh.surface_distance import SurfaceDistance
+
+    scan = canonical
+    if cut is not None:
+        mesh = cut_mesh(canonical.mesh, cut)
+        dist = SurfaceDistance(mesh, method="heat").from_point(np.zeros(3))
+        scan = CanonicalScan(mesh, dist, canonical.frame, canonical.nose_tip,
+                             canonical.landmarks, critical_level(mesh, dist))
+    out = []
+    for partial in (False, True):
+        options = CurveOptions(n_levels=n_levels, n_samples=n_samples, max_level=max_level,
+                               min_levels=1, partial_levels=partial)
+        face = face_from_canonical(scan, options)
+        face.attrs["scan_id"] = f"{scan.mesh.name}-{'after' if partial else 'before'}"
+        out.append(face)
+    return out
+
+
+def separation(uncut, cut) -> dict:
+    """Genuine (cut i, uncut i) against impostor (cut i, uncut j != i) paper distances."""
+    from facegeo.geometry.face_space import pairwise_distances
+
+    n = len(uncut)
+    faces = list(uncut) + list(cut)
+    block = pairwise_distances(faces, rows=np.arange(n, 2 * n), cols=np.arange(n)).total
+    genuine = np.diag(block)
+    impostor = block[~np.eye(n, dtype=bool)].reshape(n, n - 1)
+    closer = (impostor < genuine[:, None]).mean()
+    rank1 = float((np.argmin(block, axis=1) == np.arange(n)).mean())
+    return {"genuine": float(np.median(genuine)), "impostor": float(np.median(impostor)),
+            "closer": float(closer), "rank1": rank1}
+
+
+def correspondence(uncut, after) -> float:
+    """Median distance (mm) between the valid samples of the cut scans' partial levels and
+    the uncut scan's samples of the same index; NaN without partial levels."""
+    gaps = []
+    for u, a in zip(uncut, after):
+        for k in np.flatnonzero(a.partial_levels & u.valid):
+            ok = a.sample_valid[k]
+            gaps.append(np.linalg.norm(a.points[k][ok] - u.points[k][ok], axis=1))
+    return float(np.median(np.concatenate(gaps))) if gaps else float("nan")
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--data", choices=("ict", "synth"), default="ict")
+    parser.add_argument("--model", type=Path, default=DEFAULT_MODEL)
+    parser.add_argument("--subjects", type=int, default=8)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--max-level", type=float, default=80.0)
+    parser.add_argument("--levels", type=int, default=20)
+    parser.add_argument("--points", type=int, default=100)
+    parser.add_argument("--cuts", default="wedge,chin,both")
+    parser.add_argument("--markdown", action="store_true")
+    args = parser.parse_args(argv)
+
+    t0 = time.process_time()
+    scans = canonical_scans(args.data, args.subjects, args.seed, args.model)
+    crit = [s.critical.level for s in scans]
+    uncut = [faces_of(s, None, args.max_level, args.levels, args.points)[0] for s in scans]
+    rows = []
+    for cut in args.cuts.split(","):
+        pairs = [faces_of(s, cut, args.max_level, args.levels, args.points) for s in scans]
+        for label, faces in (("before", [p[0] for p in pairs]), ("after", [p[1] for p in pairs])):
+            kept = np.array([f.n_valid for f in faces])
+            partial = np.array([int(f.partial_levels.sum()) for f in faces])
+            bridged = [(~f.sample_valid[f.partial_levels]).mean() for f in faces
+                       if f.partial_levels.any()]
+            sep = separation(uncut, faces)
+            rows.append([
+                cut, label, f"{kept.min()} / {int(np.median(kept))} / {kept.max()}",
+                f"{int(np.median(partial))}",
+                f"{100 * np.mean(bridged):.0f}%" if bridged else "-",
+                f"{correspondence(uncut, faces):.2f}" if label == "after" else "-",
+                f"{sep['genuine']:.2f}", f"{sep['impostor']:.2f}",
+                f"{100 * sep['closer']:.0f}%", f"{100 * sep['rank1']:.0f}%"])
+    cpu = time.process_time() - t0
+    uncut_sep = separation(uncut, uncut)
+    header = ["cut", "levels", f"kept of {args.levels} (min / median / max)",
+              "partial (median)", "bridged samples", "sample offset (mm)",
+              "genuine d (median)", "impostor d (median)", "impostors closer",
+              "rank-1"]
+    title = (f"{args.subjects} {'ICT-FaceKit' if args.data == 'ict' else 'synthetic'} neutral "
+             f"faces, L = {args.max_level:g} mm, K = {args.levels}, N = {args.points}; uncut "
+             f"scans keep {min(f.n_valid for f in uncut)} to {max(f.n_valid for f in uncut)} "
+             f"levels (critical levels {min(crit):.0f} to {max(crit):.0f} mm), impostor d "
+             f"(median) {uncut_sep['impostor']:.2f}; CPU {cpu:.0f} s")
+    if args.markdown:
+        print(provenance(argv))
+        print()
+    print(title)
+    print()
+    print(table(header, rows, "ll" + "r" * (len(header) - 2)))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
