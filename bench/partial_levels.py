@@ -2,8 +2,9 @@
 
 Each subject's neutral face (ICT-FaceKit through `facegeo.data.morphable`, or the synthetic
 faces of `facegeo.data.synthetic` with ``--data synth``; no scanner effects) is pre-processed
-and put in its canonical frame once. Its curves up to ``L`` are the uncut scan. A cut scan
-removes, in the canonical frame, the triangles of a wedge of the cheek beyond a radius (the
+and put in its canonical frame: its curves up to ``L`` are the gallery. The probes are the
+same subjects' scans of ``--probe`` (an expression; ``neutral``: the gallery's own scans),
+uncut (the reference row) and cut. A cut scan removes, in the canonical frame, the triangles of a wedge of the cheek beyond a radius (the
 side a yaw of the head hides from a single viewpoint: ``--cut wedge``), or below a height (the
 scan's edge under the chin: ``--cut chin``), or both; the surface distance is computed again
 on what is left, and its curves are extracted twice: all-or-nothing (``before``: a level that
@@ -12,16 +13,16 @@ reaches the boundary and every level beyond it are missing) and with partial lev
 
 Reported, per cut: levels kept (valid, of ``K``) by the cut scans, min / median / max; the
 partial levels and the share of their samples bridged; how far the valid samples of the cut
-scans' partial levels lie from the uncut scan's samples of the same index (mm: sample
-correspondence); and, with the paper's distance, the genuine distance (a cut scan against
-the uncut scan of its own face) against the impostor distances (against the other faces'
-uncut scans): their medians, the share of impostor pairs closer than the subject's genuine
-pair, and rank-1 identification of the cut scans against the uncut ones.
+probes' partial levels lie from the uncut probe's samples of the same index (mm: sample
+correspondence); and, with the paper's distance, the genuine distance (a probe against the
+gallery scan of its own subject) against the impostor distances (against the other
+subjects' gallery scans): their medians, the share of impostor pairs closer than the
+subject's genuine pair, and rank-1 identification of the probes in the gallery.
 
 Usage::
 
-    python bench/partial_levels.py                      # 8 ICT subjects, both cuts
-    python bench/partial_levels.py --markdown           # the table of docs/benchmarks.md
+    python bench/partial_levels.py                      # 8 ICT subjects, neutral probes
+    python bench/partial_levels.py --probe smile --subjects 12 --markdown   # docs/benchmarks.md
     python bench/partial_levels.py --data synth --subjects 6
 """
 
@@ -62,7 +63,8 @@ def cut_mesh(mesh, cut: str, wedge=(-75.0, 0.0), wedge_radius=30.0, chin_y=-50.0
                 name=f"{mesh.name}-{cut}")
 
 
-def canonical_scans(data: str, subjects: int, seed: int, model_path: Path):
+def canonical_scans(data: str, subjects: int, seed: int, model_path: Path,
+                    expression: str = "neutral"):
     from facegeo.curves.pipeline import canonicalise
     from facegeo.data.scanner import ScannerSettings
     from facegeo.mesh.preprocess import preprocess
@@ -74,13 +76,13 @@ def canonical_scans(data: str, subjects: int, seed: int, model_path: Path):
         model = load_model(model_path)
     for s in range(1, subjects + 1):
         if data == "ict":
-            scan, _ = morph_scan(model, seed, s, "neutral", scanner=ScannerSettings.none(),
-                                 name=f"S{s}")
+            scan, _ = morph_scan(model, seed, s, expression, scanner=ScannerSettings.none(),
+                                 name=f"S{s}-{expression}")
         else:
             from facegeo.data.synthetic import synth_scan
 
-            scan, _ = synth_scan(seed, s, "neutral", n_vertices=8000,
-                                 scanner=ScannerSettings.none(), name=f"S{s}")
+            scan, _ = synth_scan(seed, s, expression, n_vertices=8000,
+                                 scanner=ScannerSettings.none(), name=f"S{s}-{expression}")
         mesh, _ = preprocess(scan.mesh)
         out.append(canonicalise(mesh))
     return out
@@ -108,12 +110,13 @@ def faces_of(canonical, cut: str | None, max_level: float, n_levels: int, n_samp
     return out
 
 
-def separation(uncut, cut) -> dict:
-    """Genuine (cut i, uncut i) against impostor (cut i, uncut j != i) paper distances."""
+def separation(gallery, probes) -> dict:
+    """Genuine (probe i, gallery i) against impostor (probe i, gallery j != i) paper
+    distances."""
     from facegeo.geometry.face_space import pairwise_distances
 
-    n = len(uncut)
-    faces = list(uncut) + list(cut)
+    n = len(gallery)
+    faces = list(gallery) + list(probes)
     block = pairwise_distances(faces, rows=np.arange(n, 2 * n), cols=np.arange(n)).total
     genuine = np.diag(block)
     impostor = block[~np.eye(n, dtype=bool)].reshape(n, n - 1)
@@ -144,40 +147,48 @@ def main(argv=None) -> int:
     parser.add_argument("--levels", type=int, default=20)
     parser.add_argument("--points", type=int, default=100)
     parser.add_argument("--cuts", default="wedge,chin,both")
+    parser.add_argument("--probe", default="neutral", help="the probes' expression")
     parser.add_argument("--markdown", action="store_true")
     args = parser.parse_args(argv)
 
     t0 = time.process_time()
-    scans = canonical_scans(args.data, args.subjects, args.seed, args.model)
-    crit = [s.critical.level for s in scans]
-    uncut = [faces_of(s, None, args.max_level, args.levels, args.points)[0] for s in scans]
+    gallery_scans = canonical_scans(args.data, args.subjects, args.seed, args.model)
+    probe_scans = (gallery_scans if args.probe == "neutral" else
+                   canonical_scans(args.data, args.subjects, args.seed, args.model, args.probe))
+    crit = [s.critical.level for s in gallery_scans + probe_scans]
+    gallery = [faces_of(s, None, args.max_level, args.levels, args.points)[0]
+               for s in gallery_scans]
+    uncut = [faces_of(s, None, args.max_level, args.levels, args.points)[0]
+             for s in probe_scans]
     rows = []
+
+    def row(cut, label, faces):
+        kept = np.array([f.n_valid for f in faces])
+        partial = np.array([int(f.partial_levels.sum()) for f in faces])
+        bridged = [(~f.sample_valid[f.partial_levels]).mean() for f in faces
+                   if f.partial_levels.any()]
+        sep = separation(gallery, faces)
+        rows.append([
+            cut, label, f"{kept.min()} / {int(np.median(kept))} / {kept.max()}",
+            f"{int(np.median(partial))}", f"{100 * np.mean(bridged):.0f}%" if bridged else "-",
+            f"{correspondence(uncut, faces):.2f}" if bridged else "-",
+            f"{sep['genuine']:.2f}", f"{sep['impostor']:.2f}", f"{100 * sep['closer']:.1f}%",
+            f"{100 * sep['rank1']:.0f}%"])
+
+    row("none", "-", uncut)
     for cut in args.cuts.split(","):
-        pairs = [faces_of(s, cut, args.max_level, args.levels, args.points) for s in scans]
-        for label, faces in (("before", [p[0] for p in pairs]), ("after", [p[1] for p in pairs])):
-            kept = np.array([f.n_valid for f in faces])
-            partial = np.array([int(f.partial_levels.sum()) for f in faces])
-            bridged = [(~f.sample_valid[f.partial_levels]).mean() for f in faces
-                       if f.partial_levels.any()]
-            sep = separation(uncut, faces)
-            rows.append([
-                cut, label, f"{kept.min()} / {int(np.median(kept))} / {kept.max()}",
-                f"{int(np.median(partial))}",
-                f"{100 * np.mean(bridged):.0f}%" if bridged else "-",
-                f"{correspondence(uncut, faces):.2f}" if label == "after" else "-",
-                f"{sep['genuine']:.2f}", f"{sep['impostor']:.2f}",
-                f"{100 * sep['closer']:.0f}%", f"{100 * sep['rank1']:.0f}%"])
+        pairs = [faces_of(s, cut, args.max_level, args.levels, args.points) for s in probe_scans]
+        row(cut, "before", [p[0] for p in pairs])
+        row(cut, "after", [p[1] for p in pairs])
     cpu = time.process_time() - t0
-    uncut_sep = separation(uncut, uncut)
     header = ["cut", "levels", f"kept of {args.levels} (min / median / max)",
               "partial (median)", "bridged samples", "sample offset (mm)",
               "genuine d (median)", "impostor d (median)", "impostors closer",
               "rank-1"]
-    title = (f"{args.subjects} {'ICT-FaceKit' if args.data == 'ict' else 'synthetic'} neutral "
-             f"faces, L = {args.max_level:g} mm, K = {args.levels}, N = {args.points}; uncut "
-             f"scans keep {min(f.n_valid for f in uncut)} to {max(f.n_valid for f in uncut)} "
-             f"levels (critical levels {min(crit):.0f} to {max(crit):.0f} mm), impostor d "
-             f"(median) {uncut_sep['impostor']:.2f}; CPU {cpu:.0f} s")
+    title = (f"{args.subjects} {'ICT-FaceKit' if args.data == 'ict' else 'synthetic'} "
+             f"subjects, gallery neutral, probes {args.probe}; L = {args.max_level:g} mm, "
+             f"K = {args.levels}, N = {args.points}; critical levels of the uncut scans "
+             f"{min(crit):.0f} to {max(crit):.0f} mm; CPU {cpu:.0f} s")
     if args.markdown:
         print(provenance(argv))
         print()
