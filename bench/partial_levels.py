@@ -9,7 +9,9 @@ side a yaw of the head hides from a single viewpoint: ``--cut wedge``), or below
 scan's edge under the chin: ``--cut chin``), or both; the surface distance is computed again
 on what is left, and its curves are extracted twice: all-or-nothing (``before``: a level that
 reaches the boundary and every level beyond it are missing) and with partial levels
-(``after``: `facegeo.curves.levels.extract_curves` ``partial=True``).
+(``after``: `facegeo.curves.levels.extract_curves` ``partial=True``, with each bridge of
+``--bridges``: the default mirrored arc, and for comparison the cylindrical curve or the
+straight chord everywhere).
 
 Reported, per cut: levels kept (valid, of ``K``) by the cut scans, min / median / max; the
 partial levels and the share of their samples bridged; how far the valid samples of the cut
@@ -88,25 +90,24 @@ def canonical_scans(data: str, subjects: int, seed: int, model_path: Path,
     return out
 
 
-def faces_of(canonical, cut: str | None, max_level: float, n_levels: int, n_samples: int):
-    """(uncut or cut face before, after) of one canonical scan."""
-    from facegeo.curves.levels import critical_level
-    from facegeo.curves.pipeline import CanonicalScan, CurveOptions, face_from_canonical
+def faces_of(canonical, cut: str | None, max_level: float, n_levels: int, n_samples: int,
+             bridges=("mirror",)):
+    """{"before": all-or-nothing face, <bridge>: partial-level face} of one canonical scan,
+    uncut or cut."""
+    from facegeo.curves.levels import extract_curves
     from facegeo.mesh.surface_distance import SurfaceDistance
 
-    scan = canonical
+    mesh, dist = canonical.mesh, canonical.distance
     if cut is not None:
         mesh = cut_mesh(canonical.mesh, cut)
         dist = SurfaceDistance(mesh, method="heat").from_point(np.zeros(3))
-        scan = CanonicalScan(mesh, dist, canonical.frame, canonical.nose_tip,
-                             canonical.landmarks, critical_level(mesh, dist))
-    out = []
-    for partial in (False, True):
-        options = CurveOptions(n_levels=n_levels, n_samples=n_samples, max_level=max_level,
-                               min_levels=1, partial_levels=partial)
-        face = face_from_canonical(scan, options)
-        face.attrs["scan_id"] = f"{scan.mesh.name}-{'after' if partial else 'before'}"
-        out.append(face)
+    out = {}
+    for label in ("before", *bridges):
+        face = extract_curves(mesh, dist, max_level, n_levels=n_levels, n_samples=n_samples,
+                              min_levels=1, partial=label != "before",
+                              bridge=label if label != "before" else "mirror")
+        face.attrs["scan_id"] = f"{mesh.name}-{label}"
+        out[label] = face
     return out
 
 
@@ -148,6 +149,8 @@ def main(argv=None) -> int:
     parser.add_argument("--points", type=int, default=100)
     parser.add_argument("--cuts", default="wedge,chin,both")
     parser.add_argument("--probe", default="neutral", help="the probes' expression")
+    parser.add_argument("--bridges", default="mirror,cylinder,chord",
+                        help="bridges of the partial levels to compare (the first: the default)")
     parser.add_argument("--markdown", action="store_true")
     args = parser.parse_args(argv)
 
@@ -156,9 +159,9 @@ def main(argv=None) -> int:
     probe_scans = (gallery_scans if args.probe == "neutral" else
                    canonical_scans(args.data, args.subjects, args.seed, args.model, args.probe))
     crit = [s.critical.level for s in gallery_scans + probe_scans]
-    gallery = [faces_of(s, None, args.max_level, args.levels, args.points)[0]
+    gallery = [faces_of(s, None, args.max_level, args.levels, args.points)["before"]
                for s in gallery_scans]
-    uncut = [faces_of(s, None, args.max_level, args.levels, args.points)[0]
+    uncut = [faces_of(s, None, args.max_level, args.levels, args.points)["before"]
              for s in probe_scans]
     rows = []
 
@@ -176,10 +179,13 @@ def main(argv=None) -> int:
             f"{100 * sep['rank1']:.0f}%"])
 
     row("none", "-", uncut)
+    bridges = tuple(args.bridges.split(","))
     for cut in args.cuts.split(","):
-        pairs = [faces_of(s, cut, args.max_level, args.levels, args.points) for s in probe_scans]
-        row(cut, "before", [p[0] for p in pairs])
-        row(cut, "after", [p[1] for p in pairs])
+        faces = [faces_of(s, cut, args.max_level, args.levels, args.points, bridges)
+                 for s in probe_scans]
+        row(cut, "before", [f["before"] for f in faces])
+        for bridge in bridges:
+            row(cut, f"after ({bridge})", [f[bridge] for f in faces])
     cpu = time.process_time() - t0
     header = ["cut", "levels", f"kept of {args.levels} (min / median / max)",
               "partial (median)", "bridged samples", "sample offset (mm)",

@@ -290,6 +290,7 @@ def test_a_wedge_cut_keeps_the_levels_beyond_as_partial():
     assert full.all_valid and full.sample_valid is None
     np.testing.assert_array_equal(old.valid, [True, True, False, False, False])
     assert new.all_valid and new.attrs["partial_levels"] == 3
+    assert new.attrs["bridges"] == {"mirror": 3, "cylinder": 0, "chord": 0}
     np.testing.assert_array_equal(new.partial_levels, [False, False, True, True, True])
     # the closed levels are exactly today's
     np.testing.assert_array_equal(new.points[:2], old.points[:2])
@@ -307,6 +308,21 @@ def test_a_wedge_cut_keeps_the_levels_beyond_as_partial():
         assert new.length[k] == pytest.approx(full.length[k], rel=2e-3)
     d = fs.distance(full, new)
     assert d.levels_used == 5 and np.nanmax(d.curve_distances) < 0.05
+    # on a disc the cylindrical bridge is the missing arc too; the chord is shorter, and
+    # the samples after it slide
+    for bridge, offset in (("cylinder", 1.0), ("chord", None)):
+        other = extract_curves(cut, dist(cut), 50.0, n_levels=5, n_samples=120, min_levels=1,
+                               partial=True, bridge=bridge)
+        assert other.attrs["bridges"][bridge] == 3
+        gap = np.linalg.norm(other.points[4] - full.points[4], axis=1)
+        if offset is not None:
+            assert gap.max() < offset
+        else:
+            # a 50-degree chord is 3.2% shorter than its arc: 1.6 mm over the curve's 314 mm,
+            # which the samples after the gap carry
+            assert other.length[4] == pytest.approx(full.length[4] - 50 * (
+                math.radians(50) - 2 * math.sin(math.radians(25))), rel=2e-3)
+            assert gap.max() > 1.0
     # without partial levels the cut face keeps two levels only
     assert fs.distance(full, old).levels_used == 2
 
@@ -324,6 +340,9 @@ def test_a_chin_cut_and_the_end_of_the_scan():
     np.testing.assert_array_equal(f.partial_levels, [False, False, False, True, True, True,
                                                      False])
     assert "empty" in f.attrs["missing_levels"][0] and "level 7" in f.attrs["missing_levels"][0]
+    # the gap under the chin crosses x = 0: cylindrical (the ragged cut also splits off
+    # small gaps, some of them mirrored)
+    assert f.attrs["bridges"]["cylinder"] >= 3 and f.attrs["bridges"]["chord"] == 0
     for k, lam in ((3, 40.0), (4, 50.0), (5, 60.0)):
         missing_angle = 2 * math.acos(33.0 / lam)
         # the cut's edge is ragged by a triangle (about 2 mm): a few samples either way

@@ -690,9 +690,13 @@ def _open_path_order(graph, nodes_in: np.ndarray, deg: np.ndarray) -> np.ndarray
     return depth_first_order(graph, int(ends[0]), directed=False, return_predecessors=False)
 
 
+#: Bridges of `partial_isoline`, the default first.
+BRIDGES = ("mirror", "cylinder", "chord")
+
+
 def partial_isoline(mesh: Mesh, distance: Any, level: float, topology: MeshTopology | None = None,
-                    sign: float | None = None, bridges: list[str] | None = None
-                    ) -> tuple[np.ndarray, np.ndarray]:
+                    sign: float | None = None, bridges: list[str] | None = None,
+                    bridge: str = "mirror") -> tuple[np.ndarray, np.ndarray]:
     """The level set round the tip as a closed polygon whose gaps are bridged.
 
     The front at `level` (the crossed edges between the tip's region and the region beyond
@@ -732,7 +736,11 @@ def partial_isoline(mesh: Mesh, distance: Any, level: float, topology: MeshTopol
     sign : float, optional
         `outward_sign` of the mesh (computed when not given).
     bridges : list, optional
-        Receives the kind of each bridge (``"mirror"``, ``"cylinder"``).
+        Receives the kind of each bridge (``"mirror"``, ``"cylinder"``, ``"chord"``).
+    bridge : {"mirror", "cylinder", "chord"}
+        ``"mirror"`` (the default): the mirrored arc where there is one, else the cylinder;
+        ``"cylinder"`` or ``"chord"`` (the straight segment): always that (for comparisons,
+        `bench/partial_levels.py`).
 
     Returns
     -------
@@ -814,9 +822,9 @@ def partial_isoline(mesh: Mesh, distance: Any, level: float, topology: MeshTopol
     pieces, flags, kinds = [], [], []
     for i, arc in enumerate(arcs):
         nxt = arcs[(i + 1) % len(arcs)][0]
-        bridge, kind = _bridge(arc[-1], nxt, arcs, spacing)
-        pieces += [arc, bridge]
-        flags += [np.zeros(len(arc) - 1, dtype=bool), np.ones(len(bridge) + 1, dtype=bool)]
+        points, kind = _bridge(arc[-1], nxt, arcs, spacing, bridge)
+        pieces += [arc, points]
+        flags += [np.zeros(len(arc) - 1, dtype=bool), np.ones(len(points) + 1, dtype=bool)]
         kinds.append(kind)
     poly = np.concatenate(pieces)
     bridge_flags = np.concatenate(flags)
@@ -830,17 +838,21 @@ def partial_isoline(mesh: Mesh, distance: Any, level: float, topology: MeshTopol
     return poly, bridge_flags
 
 
-def _bridge(e: np.ndarray, s: np.ndarray, arcs: list[np.ndarray], spacing: float
-            ) -> tuple[np.ndarray, str]:
+def _bridge(e: np.ndarray, s: np.ndarray, arcs: list[np.ndarray], spacing: float,
+            bridge: str = "mirror") -> tuple[np.ndarray, str]:
     """The interior points (b, 3) of the bridge from an arc's end `e` to the next arc's start
-    `s`, counter-clockwise round the ``z`` axis, and its kind (``"mirror"`` or
-    ``"cylinder"``; `partial_isoline`)."""
+    `s`, counter-clockwise round the ``z`` axis, and its kind (``"mirror"``, ``"cylinder"``
+    or ``"chord"``; `partial_isoline`)."""
     two_pi = 2.0 * np.pi
+    if bridge == "chord":
+        n_b = max(1, int(np.ceil(np.linalg.norm(s - e) / spacing)))
+        f = np.arange(1, n_b) / n_b
+        return e + f[:, None] * (s - e), "chord"
     phi_e, phi_s = np.arctan2(e[1], e[0]), np.arctan2(s[1], s[0])
     turn = (phi_s - phi_e) % two_pi
     # the gap's mirror image about x = 0 runs from angle pi - phi_s to pi - phi_e
     start = (np.pi - phi_s) % two_pi
-    for arc in arcs:
+    for arc in (arcs if bridge == "mirror" else []):
         theta = np.unwrap(np.arctan2(arc[:, 1], arc[:, 0]))
         shift = np.ceil((theta[0] - start) / two_pi) * two_pi
         lo = start + shift                         # the first such angle at or after theta[0]
@@ -942,7 +954,8 @@ def extract_curves(mesh: Mesh, distance: Any, max_level: float | str, *,
                    smoothing_iterations: int = STRIP_SMOOTHING_ITERATIONS,
                    safety: float = AUTO_LEVEL_SAFETY, min_levels: int | None = None,
                    partial: bool = False,
-                   min_valid_fraction: float = PARTIAL_MIN_VALID_FRACTION) -> Face:
+                   min_valid_fraction: float = PARTIAL_MIN_VALID_FRACTION,
+                   bridge: str = "mirror") -> Face:
     """Facial curves ``(p, v, l)`` at ``K`` levels up to ``L`` (docs/method.md section 2, steps 4-7).
 
     Parameters
@@ -981,6 +994,8 @@ def extract_curves(mesh: Mesh, distance: Any, max_level: float | str, *,
         level is tried on its own (a level with gaps is not the end).
     min_valid_fraction : float in (0, 1]
         With `partial`: the least fraction of valid samples of a partial level.
+    bridge : {"mirror", "cylinder", "chord"}
+        With `partial`: how gaps are bridged (`partial_isoline`).
 
     Returns
     -------
@@ -991,9 +1006,10 @@ def extract_curves(mesh: Mesh, distance: Any, max_level: float | str, *,
         ``critical_level``, ``critical_kind``, ``n_levels``, ``n_samples``, ``valid_levels``
         (count), ``min_levels``, ``missing_reason`` (why the first missing level is missing,
         or None), and for the strip ``strip_half_width``, ``smoothing_iterations``; with
-        `partial` ``partial_levels`` (count), ``min_valid_fraction`` and
-        ``missing_levels`` (each missing level and why), and ``sample_valid (K, N)`` on the
-        face when a level is partial).
+        `partial` ``partial_levels`` (count), ``min_valid_fraction``,
+        ``missing_levels`` (each missing level and why) and ``bridges`` (the count of each
+        kind, `partial_isoline`), and ``sample_valid (K, N)`` on the face when a level is
+        partial).
 
     Raises
     ------
@@ -1014,6 +1030,8 @@ def extract_curves(mesh: Mesh, distance: Any, max_level: float | str, *,
     if partial and (strict or method != "isoline"):
         raise LevelCurveError("partial levels need min_levels (missing levels) and extraction "
                               f"'isoline', got min_levels={min_levels!r}, method {method!r}")
+    if partial and bridge not in BRIDGES:
+        raise LevelCurveError(f"unknown bridge {bridge!r}; choose one of {', '.join(BRIDGES)}")
     if partial and not 0 < min_valid_fraction <= 1:
         raise LevelCurveError(f"min_valid_fraction must lie in (0, 1], got {min_valid_fraction!r}")
     if not strict and (not isinstance(min_levels, (int, np.integer)) or isinstance(min_levels, bool)
@@ -1048,13 +1066,14 @@ def extract_curves(mesh: Mesh, distance: Any, max_level: float | str, *,
     missing_reason = None
     sample_valid = np.ones((n_levels, n_samples), dtype=bool)
     missing: list[str] = []
+    kinds: list[str] = []
     for k, lam in enumerate(levels):
         name = f"{mesh.name}: level {k + 1} of {n_levels} ({lam:.3f} mm)"
         if partial:
             try:
                 samples[k], sample_valid[k] = _level_samples(
                     mesh, d, float(lam), topo, sign, n_samples, name, min_valid_fraction,
-                    beyond=lam >= crit.level)
+                    bridge, kinds)
             except LevelCurveError as exc:
                 missing.append(f"level {k + 1} ({lam:.3f} mm): {exc}")
                 continue
@@ -1092,7 +1111,8 @@ def extract_curves(mesh: Mesh, distance: Any, max_level: float | str, *,
     is_partial = valid & ~sample_valid.all(axis=1)
     if partial:
         attrs.update(partial_levels=int(is_partial.sum()),
-                     min_valid_fraction=float(min_valid_fraction), missing_levels=missing)
+                     min_valid_fraction=float(min_valid_fraction), missing_levels=missing,
+                     bridges={kind: kinds.count(kind) for kind in BRIDGES})
     if not strict and n_valid < min_levels:
         first = int(np.flatnonzero(~valid)[0]) if partial else n_valid
         raise LevelCurveError(
@@ -1118,18 +1138,19 @@ def extract_curves(mesh: Mesh, distance: Any, max_level: float | str, *,
 
 
 def _level_samples(mesh: Mesh, d: np.ndarray, lam: float, topo: MeshTopology, sign: float,
-                   n_samples: int, name: str, min_valid_fraction: float, beyond: bool
-                   ) -> tuple[np.ndarray, np.ndarray]:
+                   n_samples: int, name: str, min_valid_fraction: float, kind: str,
+                   kinds: list[str]) -> tuple[np.ndarray, np.ndarray]:
     """One level with `extract_curves(partial=True)`: the closed isoline where the level set
-    is one loop (exactly as without `partial`), else `partial_isoline`; the resampled curve
-    (N, 3) and its valid samples (N,). `beyond`: the level is at or beyond the critical
-    level (the closed isoline is still tried: the level set may have left the boundary)."""
+    is one loop (exactly as without `partial`), else `partial_isoline` (bridges of `kind`,
+    the kinds used appended to `kinds` when the level is kept); the resampled curve (N, 3)
+    and its valid samples (N,)."""
+    used: list[str] = []
     try:
         poly, tris = isoline(mesh, d, lam, topo)
         orientation = isoline_orientation(mesh, d, poly, tris, sign)
         bridge = None
     except LevelCurveError:
-        poly, bridge = partial_isoline(mesh, d, lam, topo, sign)
+        poly, bridge = partial_isoline(mesh, d, lam, topo, sign, used, kind)
         orientation = 1
     poly, seg, frac = orient_and_start(poly, name, lam, orientation)
     if bridge is None:
@@ -1147,6 +1168,7 @@ def _level_samples(mesh: Mesh, d: np.ndarray, lam: float, topo: MeshTopology, si
                 f"{min_valid_fraction:g}", level=lam)
     if not (np.linalg.norm(np.roll(samples, -1, axis=0) - samples, axis=1) > 0).all():
         raise LevelCurveError(f"{name}: too short to resample to {n_samples} points", level=lam)
+    kinds.extend(used)
     return samples, ok
 
 

@@ -60,6 +60,7 @@ __all__ = [
     "GeodesicParams",
     "check_curves",
     "check_weights",
+    "close_with_free_samples",
     "masked_distance",
     "masked_geodesic",
     "masked_weights",
@@ -901,8 +902,8 @@ def distance(v0, v1, T: int | None = None, step: float | None = None, tol: float
 
 def masked_geodesic(v0, v1, mask, w=None, *, params: GeodesicParams | dict | None = None,
                     store_path: bool = True, names=("v0", "v1")) -> CurveGeodesic:
-    """Geodesics between curve pairs compared on the samples valid in both (``mask``; docs/
-    method.md section 7, partial levels): each valid sample follows its own great circle.
+    """Geodesics between curve pairs compared on the samples valid in both (``mask``;
+    docs/method.md section 7, partial levels): each valid sample follows its own great circle.
 
     Under the metric ``<f, g>_{w m} = int w m f . g ds`` (``m = 0`` at the samples invalid in
     either curve) the invalid samples move at no cost, and no path is shorter than the one
