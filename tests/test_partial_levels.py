@@ -160,7 +160,7 @@ def test_all_valid_masks_give_identical_numbers(faces):
     np.testing.assert_array_equal(bounds.lower_bounds(faces), bounds.lower_bounds(masked))
 
 
-def test_pairwise_and_pairs_agree_with_distance(faces):
+def test_pairwise_and_pairs_agree_with_distance(faces, monkeypatch):
     a = with_gaps(faces[0], [(3, 10, 30), (4, 10, 35)])
     b = with_gaps(faces[1], [(4, 20, 40)])
     c = with_gaps(faces[2], [(2, 0 + 5, 20)])
@@ -174,6 +174,10 @@ def test_pairwise_and_pairs_agree_with_distance(faces):
                 # the closed levels are straightened in other batches (sums in another order)
                 assert block.total[i, j] == pytest.approx(d.total, rel=1e-8)
                 assert block.levels_used[i, j] == d.levels_used
+    monkeypatch.setattr(fs, "_MASK_CHUNK", 2)          # masks formed two curve pairs at a time
+    small = fs.pairwise_distances(group, chunk=3)
+    np.testing.assert_array_equal(small.total, block.total)
+    np.testing.assert_array_equal(small.levels_used, block.levels_used)
     assert pairs.total[0] == pytest.approx(block.total[0, 1], rel=1e-12)
     assert pairs.total[2] == pytest.approx(block.total[3, 0], rel=1e-12)
     assert pairs.total[3] == 0.0

@@ -340,8 +340,9 @@ def _fit_metric(faces, subjects, expressions, *, n_arcs, lambdas, n_folds, seed,
     subjects = np.asarray([str(s) for s in subjects])
     if len(subjects) != len(faces):
         raise MetricError(f"fit: {len(faces)} faces but {len(subjects)} subject labels")
-    # a training face with missing levels has no features there: it is left out of the fit
-    full = np.array([bool(np.all(f.valid)) for f in faces])
+    # a training face with missing levels has no features there, and one with partial levels
+    # (bridged samples, Face.sample_valid) none on its bridges: it is left out of the fit
+    full = np.array([bool(np.all(f.valid)) and not f.partial_levels.any() for f in faces])
     partial = [str(f.attrs.get("scan_id", i)) for i, f in enumerate(faces) if not full[i]]
     faces = [f for f, ok in zip(faces, full) if ok]
     subjects = subjects[full]

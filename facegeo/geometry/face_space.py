@@ -382,6 +382,10 @@ def _sample_masks(faces: Sequence[Face]) -> tuple[np.ndarray | None, np.ndarray 
     return np.stack([f.sample_mask() for f in faces]), partial
 
 
+#: Curve pairs whose common sample masks are formed at once (memory: this times N bytes).
+_MASK_CHUNK = 65536
+
+
 def _min_common(n_samples: int) -> float:
     """Fewest samples valid in both faces for a level to count (``PARTIAL_MIN_VALID_FRACTION N``)."""
     return PARTIAL_MIN_VALID_FRACTION * n_samples
@@ -395,10 +399,11 @@ def _pair_common(valid: np.ndarray, smask: np.ndarray | None, partial: np.ndarra
     if partial is None:
         return common
     q, k = np.nonzero(common & (partial[pa] | partial[pb]))
-    if len(q):
-        both = (smask[pa[q], k] & smask[pb[q], k]).sum(axis=-1)
+    for s0 in range(0, len(q), _MASK_CHUNK):                  # (chunk, N) masks at a time
+        qq, kk = q[s0:s0 + _MASK_CHUNK], k[s0:s0 + _MASK_CHUNK]
+        both = (smask[pa[qq], kk] & smask[pb[qq], kk]).sum(axis=-1)
         low = both < _min_common(smask.shape[-1])
-        common[q[low], k[low]] = False
+        common[qq[low], kk[low]] = False
     return common
 
 
@@ -410,13 +415,6 @@ def _common_samples(a: Face, b: Face, mask: np.ndarray) -> np.ndarray | None:
     both = a.sample_mask() & b.sample_mask()
     both[~mask] = True
     return both
-
-
-def _masked_curve_distances(va: np.ndarray, vb: np.ndarray, arc: np.ndarray | None,
-                            both: np.ndarray, p: GeodesicParams) -> np.ndarray:
-    """``d`` (B,) of curve pairs on the samples valid in both (`both` (B, N)), renormalised
-    (`curve_space.masked_distance`); `arc` (B, N) or None."""
-    return cs.masked_distance(va, vb, both, arc)
 
 
 def _common_valid(a: Face, b: Face) -> np.ndarray:
@@ -437,7 +435,7 @@ def _curve_distances(va: np.ndarray, vb: np.ndarray, metric: FaceMetric, p: Geod
     """``d_C`` of curve pairs (B, N, 3) at the given levels (B,) (default: one per level)
     under the metric's weights ``w_k``; NaN (not computed) where ``b_k = 0``. `both` (B, N)
     bool: the samples valid in both curves (rows with an invalid one are measured on the
-    valid ones, `_masked_curve_distances`)."""
+    valid ones, `curve_space.masked_distance`)."""
     k_levels = metric.n_levels
     if levels is None:
         levels = np.arange(k_levels)
@@ -448,7 +446,7 @@ def _curve_distances(va: np.ndarray, vb: np.ndarray, metric: FaceMetric, p: Geod
         need = need & ~masked
         if masked.any():
             arc = None if metric.arc is None else metric.arc[levels[masked]]
-            out[masked] = _masked_curve_distances(va[masked], vb[masked], arc, both[masked], p)
+            out[masked] = cs.masked_distance(va[masked], vb[masked], both[masked], arc)
     if need.any():
         w = None if metric.arc is None else metric.arc[levels[need]]
         out[need] = cs.distance(va[need], vb[need], params=p, w=w)
@@ -529,11 +527,21 @@ def _pair_values(faces: Sequence[Face], pa: np.ndarray, pb: np.ndarray, metric: 
     masked = None
     if partial is not None:
         # curve pairs with a sample invalid in either face: measured on the common samples
+        # (`curve_space.masked_distance`, no path straightening), the others as always
         flagged = np.flatnonzero(partial[all_a, level_k] | partial[all_b, level_k])
-        both = smask[all_a[flagged], level_k[flagged]] & smask[all_b[flagged], level_k[flagged]]
-        partly = ~both.all(axis=-1)
-        masked, both = flagged[partly], both[partly]
-        if len(masked):
+        found, values = [], []
+        for s0 in range(0, len(flagged), _MASK_CHUNK):
+            idx = flagged[s0:s0 + _MASK_CHUNK]
+            both = smask[all_a[idx], level_k[idx]] & smask[all_b[idx], level_k[idx]]
+            partly = ~both.all(axis=-1)
+            if partly.any():
+                sel = idx[partly]
+                found.append(sel)
+                values.append(cs.masked_distance(
+                    vel[all_a[sel], level_k[sel]], vel[all_b[sel], level_k[sel]],
+                    both[partly], None if arc is None else arc[level_k[sel]]))
+        if found:
+            masked, out_masked = np.concatenate(found), np.concatenate(values)
             keep = np.ones(total_pairs, dtype=bool)
             keep[masked] = False
             plain = np.flatnonzero(keep)
@@ -541,8 +549,6 @@ def _pair_values(faces: Sequence[Face], pa: np.ndarray, pb: np.ndarray, metric: 
             total_pairs = len(plain)
             bounds = [(s, min(s + int(chunk), total_pairs))
                       for s in range(0, total_pairs, int(chunk))]
-        else:
-            masked = None
 
     out = np.empty(total_pairs)
     if workers == 1 or len(bounds) <= 1:
@@ -554,13 +560,6 @@ def _pair_values(faces: Sequence[Face], pa: np.ndarray, pb: np.ndarray, metric: 
                                                    total=len(bounds), enabled=show_progress)):
                 out[bound[0]:bound[1]] = res
     if masked is not None:
-        ma, mb, mk = all_a[masked], all_b[masked], level_k[masked]
-        out_masked = np.empty(len(masked))
-        for s0 in range(0, len(masked), int(chunk)):
-            e0 = min(s0 + int(chunk), len(masked))
-            out_masked[s0:e0] = _masked_curve_distances(
-                vel[ma[s0:e0], mk[s0:e0]], vel[mb[s0:e0], mk[s0:e0]],
-                None if arc is None else arc[mk[s0:e0]], both[s0:e0], p)
         full_out = np.empty(len(level_k))
         full_out[plain] = out
         full_out[masked] = out_masked
