@@ -137,6 +137,25 @@ def test_symmetry_with_different_masks(faces):
     assert ab.curve_distances[3] == pytest.approx(expected, rel=1e-12)
     full = fs.distance(faces[0], faces[1]).curve_distances
     assert ab.curve_distances[0] == full[0] and ab.curve_distances[2] == full[2]
+    # under a fitted metric (arc weights w_k): int w m theta^2 ds * int w ds / int w m ds
+    rng = np.random.default_rng(5)
+    arc = 0.3 + 2.0 * rng.random((5, 50))
+    metric = fs.FaceMetric(weights=(1.0, 2.0, 0.5), level=0.5 + rng.random((3, 5)), arc=arc,
+                           scale=(3.0, 0.5, 2.0), name="fitted")
+    mab, mba = fs.distance(a, b, metric), fs.distance(b, a, metric)
+    # the closed levels are straightened from either end, each stopping at its tolerance
+    assert mab.total == pytest.approx(mba.total, rel=1e-8)
+    assert mab.curve_distances[3] == mba.curve_distances[3]       # the masked level: exactly
+    w = arc[3]
+    expected = math.sqrt(TWO_PI / 50 * np.sum(w[both] * theta[both] ** 2) * w.sum()
+                         / w[both].sum())
+    assert mab.curve_distances[3] == pytest.approx(expected, rel=1e-12)
+    # the length part skips level 3 (partial in both) and renormalises over the others
+    lv = metric.level[2]
+    keep = np.array([0, 2])                       # level 1 (b) and 4 (a) are partial too
+    l2 = (a.max_level / 5) * lv.sum() / lv[keep].sum() * np.sum(
+        lv[keep] * (a.length - b.length)[keep] ** 2)
+    assert mab.length == pytest.approx(math.sqrt(l2), rel=1e-12)
 
 
 def test_all_valid_masks_give_identical_numbers(faces):
@@ -370,3 +389,46 @@ def test_the_start_point_in_a_gap_makes_the_level_missing():
     f = extract_curves(cut, d, 50.0, n_levels=5, n_samples=100, min_levels=1, partial=True)
     np.testing.assert_array_equal(f.valid, [True, True, False, False, False])
     assert "start point" in f.attrs["missing_levels"][0]
+
+
+def test_a_synthetic_face_with_a_cheek_hidden():
+    """A synthetic scan, one cheek removed in the canonical frame (a yaw occlusion): today's
+    levels stop at the cut; partial levels keep the levels beyond it, bridged by the mirrored
+    cheek, their valid samples where the uncut face has them; the options are stored only
+    when on."""
+    from facegeo.curves.levels import critical_level
+    from facegeo.curves.pipeline import CanonicalScan, CurveOptions, canonicalise, \
+        face_from_canonical
+    from facegeo.data.scanner import ScannerSettings
+    from facegeo.data.synthetic import synth_scan
+    from facegeo.mesh.preprocess import preprocess
+    from facegeo.mesh.surface_distance import SurfaceDistance
+
+    scan, _ = synth_scan(0, 1, "neutral", n_vertices=4000, scanner=ScannerSettings.none())
+    canonical = canonicalise(preprocess(scan.mesh)[0])
+    angle = lambda c: np.degrees(np.arctan2(c[:, 1], c[:, 0]))        # noqa: E731
+    mesh = _cut(canonical.mesh, lambda c: ~((angle(c) > -60) & (angle(c) < 10)
+                                           & (np.hypot(c[:, 0], c[:, 1]) > 30)))
+    dist = SurfaceDistance(mesh).from_point(np.zeros(3))
+    cut = CanonicalScan(mesh, dist, canonical.frame, canonical.nose_tip, canonical.landmarks,
+                        critical_level(mesh, dist))
+    options = dict(n_levels=10, n_samples=60, max_level=60.0, min_levels=1)
+    full = face_from_canonical(canonical, CurveOptions(**options))
+    before = face_from_canonical(cut, CurveOptions(**options))
+    after = face_from_canonical(cut, CurveOptions(**options, partial_levels=True))
+    assert full.all_valid and "partial_levels" not in full.attrs["parameters"]["curves"]
+    assert after.attrs["parameters"]["curves"]["partial_levels"] is True
+    kept = before.n_valid
+    assert kept < 10 and after.all_valid
+    np.testing.assert_array_equal(after.partial_levels[kept:], True)
+    assert after.attrs["parameters"]["extraction"]["bridges"]["mirror"] >= 10 - kept
+    for k in range(kept, 10):
+        ok = after.sample_valid[k]
+        assert 0.6 < ok.mean() < 0.95
+        gap = np.linalg.norm(after.points[k][ok] - full.points[k][ok], axis=1)
+        assert np.median(gap) < 1.0, (k, np.median(gap))   # mm (measured 0.3 to 0.8; edges 3 to 6)
+    d_after, d_before = fs.distance(full, after), fs.distance(full, before)
+    assert d_after.levels_used == 10 and d_before.levels_used == kept
+    assert CurveOptions(**options).partial_levels is False
+    with pytest.raises(Exception, match="partial_levels needs min_levels"):
+        CurveOptions(n_levels=10, partial_levels=True).validate()
