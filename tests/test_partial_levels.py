@@ -412,7 +412,7 @@ def test_a_synthetic_face_with_a_cheek_hidden():
     dist = SurfaceDistance(mesh).from_point(np.zeros(3))
     cut = CanonicalScan(mesh, dist, canonical.frame, canonical.nose_tip, canonical.landmarks,
                         critical_level(mesh, dist))
-    options = dict(n_levels=10, n_samples=60, max_level=60.0, min_levels=1)
+    options = {"n_levels": 10, "n_samples": 60, "max_level": 60.0, "min_levels": 1}
     full = face_from_canonical(canonical, CurveOptions(**options))
     before = face_from_canonical(cut, CurveOptions(**options))
     after = face_from_canonical(cut, CurveOptions(**options, partial_levels=True))

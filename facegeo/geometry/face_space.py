@@ -35,9 +35,9 @@ renormalised by ``int w_k ds / int w_k m ds``, as a missing level's part is reno
 the levels. The start point term is unchanged (the extraction keeps a level only when its
 start point is valid); the length term skips the levels partial in either face (their
 length holds the bridge's, an estimate of the missing arc's) and is renormalised over the
-others as over missing levels. A level with fewer than ``PARTIAL_MIN_VALID_FRACTION N`` samples valid in both
-counts as missing for that pair. Faces without invalid samples give exactly the numbers of
-faces without masks (the same calls).
+others as over missing levels. A level with fewer than ``PARTIAL_MIN_VALID_FRACTION N``
+samples valid in both counts as missing for that pair. Faces without invalid samples give
+exactly the numbers of faces without masks (the same calls).
 
 Pure numpy: arrays in, arrays out. No I/O, mesh or workflow code.
 """
@@ -387,7 +387,8 @@ _MASK_CHUNK = 65536
 
 
 def _min_common(n_samples: int) -> float:
-    """Fewest samples valid in both faces for a level to count (``PARTIAL_MIN_VALID_FRACTION N``)."""
+    """Fewest samples valid in both faces for a level to count
+    (``PARTIAL_MIN_VALID_FRACTION N``)."""
     return PARTIAL_MIN_VALID_FRACTION * n_samples
 
 

@@ -22,7 +22,8 @@ gradient, a mean sample uses the faces valid there: each face's shooting vector 
 at its invalid samples, each sample's sum is scaled by ``n`` over the number of faces valid
 at it, and the field is projected back onto ``T_mu C`` (the masks break its closure); a step
 that would raise ``V`` is halved, as always. A face's length at its partial levels does not
-count (as in the distance), so the mean's length there is the mean of the others'. A sample no face has is invalid in the mean.
+count (as in the distance), so the mean's length there is the mean of the others'. A sample
+no face has is invalid in the mean.
 
 Pure numpy: arrays in, arrays out.
 """

@@ -210,8 +210,9 @@ def write_faces(path: str | os.PathLike, faces: list[Face]) -> Path:
     ``velocity (n, K, N, 3)``, ``length (n, K)``, ``points (n, K, N, 3)`` (when every face
     has points), ``valid (n, K)`` bool, ``sample_valid (n, K, N)`` bool (only when a face has
     a sample mask; faces without one are all valid), ``frame (n, 4, 4)``, ``nose_tip (n, 3)``;
-    attributes ``scan_id``, ``subject``, ``expression`` (lists in stacking order), ``parameters`` (of the first face),
-    ``facegeo_version`` and, with ``sample_valid``, ``bridged_samples`` (n lists of K counts).
+    attributes ``scan_id``, ``subject``, ``expression`` (lists in stacking order),
+    ``parameters`` (of the first face), ``facegeo_version`` and, with ``sample_valid``,
+    ``bridged_samples`` (n lists of K counts).
 
     Parameters
     ----------
