@@ -144,3 +144,16 @@ ELASTIC_MIN_LENGTH_REL = 1e-12
 #: (theirs, and that of the exact distance) cannot lift a bound above the distance the code
 #: computes where the two are equal in exact arithmetic (the shifted circle).
 BOUND_RTOL = 1e-10
+
+#: Partial levels (`facegeo.curves.levels`, docs/method.md section 7): a level set that is not
+#: closed but one or more open arcs round the tip is kept, its gaps bridged and the bridge's
+#: samples marked invalid, when at least this fraction of its ``N`` samples is valid (and its
+#: start point is); with less it is missing. The distance of two faces uses a level only where
+#: at least this fraction of its samples is valid in both.
+PARTIAL_MIN_VALID_FRACTION = 0.5
+
+#: On a partial level the samples invalid in either face carry no weight (docs/method.md
+#: section 7); where the metric of C needs positive weights (the w-normal space ``b_j / w`` in
+#: the projections of a stored geodesic path and its shooting vector), they get this weight
+#: relative to their own.
+PARTIAL_SAMPLE_WEIGHT = 1e-3

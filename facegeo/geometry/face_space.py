@@ -27,6 +27,18 @@ metric is a product over levels and parts), with each level's curve geodesic tak
 own ``w_k``. The paper's metric is ``FaceMetric.paper(K, N)``: every weight 1, no scale; with it
 every number is the same as without a metric.
 
+Partial levels (``Face.sample_valid``, docs/method.md section 7): at a level valid in both faces
+where a sample is invalid in either, the curve distance is taken under ``w_k m`` (``m = 0``
+where either face's sample is invalid): `curve_space.masked_geodesic`, each valid sample along
+its own great circle (the distance of the seen arcs as open curves), and its square
+renormalised by ``int w_k ds / int w_k m ds``, as a missing level's part is renormalised over
+the levels. The start point term is unchanged (the extraction keeps a level only when its
+start point is valid); the length term skips the levels partial in either face (their
+length holds the bridge's, an estimate of the missing arc's) and is renormalised over the
+others as over missing levels. A level with fewer than ``PARTIAL_MIN_VALID_FRACTION N``
+samples valid in both counts as missing for that pair. Faces without invalid samples give
+exactly the numbers of faces without masks (the same calls).
+
 Pure numpy: arrays in, arrays out. No I/O, mesh or workflow code.
 """
 
@@ -44,7 +56,7 @@ from facegeo.geometry.curve_space import CurveGeodesic, GeodesicParams, resolve_
 from facegeo.core.errors import GeometryError
 from facegeo.geometry.face import Face
 from facegeo.core.progress import progress
-from facegeo.core.tolerances import CURVE_LOG_TOL
+from facegeo.core.tolerances import CURVE_LOG_TOL, PARTIAL_MIN_VALID_FRACTION
 
 __all__ = [
     "DEFAULT_WEIGHTS",
@@ -283,13 +295,15 @@ class FaceDistance:
 
 
 def _combine(dl: float, dp2: np.ndarray, dc2: np.ndarray, dlen2: np.ndarray,
-             metric: FaceMetric, mask: np.ndarray | None = None):
+             metric: FaceMetric, mask: np.ndarray | None = None,
+             length_mask: np.ndarray | None = None):
     """Sum over the last (level) axis; returns total, start, velocity, length parts.
 
     `mask` (..., K) bool: the levels valid in both faces. Each part sums over them only and
     is rescaled by (its total level weight) / (its level weight over the valid levels), so
     that with every level valid the numbers are exactly the unmasked ones; a part with no
-    weight on any valid level contributes 0.
+    weight on any valid level contributes 0. `length_mask` (..., K): the levels the length
+    part uses instead (the levels closed in both faces, when some are partial).
     """
     lv = metric.level
     wp, wv, wl = metric.weights
@@ -297,8 +311,10 @@ def _combine(dl: float, dp2: np.ndarray, dc2: np.ndarray, dlen2: np.ndarray,
     if mask is None:
         mask = np.ones(dp2.shape[-1], dtype=bool)
     mask = np.asarray(mask, dtype=bool)
+    masks = (mask, mask, mask if length_mask is None else np.asarray(length_mask, dtype=bool))
     parts = []
     for i, term in enumerate((dp2, np.where(lv[1] > 0, dc2, 0.0), dlen2)):
+        mask = masks[i]
         use = mask & (lv[i] > 0)
         sq = dl * np.where(use, lv[i] * np.where(use, term, 0.0), 0.0).sum(axis=-1)
         if not mask.all():
@@ -312,14 +328,21 @@ def _combine(dl: float, dp2: np.ndarray, dc2: np.ndarray, dlen2: np.ndarray,
     return total, np.sqrt(s2), np.sqrt(v2), np.sqrt(l2)
 
 
-def effective_coefficients(metric: FaceMetric, mask: np.ndarray | None = None) -> np.ndarray:
+def effective_coefficients(metric: FaceMetric, mask: np.ndarray | None = None,
+                           length_mask: np.ndarray | None = None) -> np.ndarray:
     """Per-level factors of ``dlambda * term`` in ``d_H^2`` under `metric` when only the
-    levels in `mask` (..., K) are used: ``coefficients() * mask * full / valid`` per part
-    (see `_combine`), shape (..., 3, K). All valid: exactly ``metric.coefficients()``."""
+    levels in `mask` (..., K) are used (the length part: those in `length_mask`, when
+    given): ``coefficients() * mask * full / valid`` per part (see `_combine`), shape
+    (..., 3, K). All valid: exactly ``metric.coefficients()``."""
     coef = metric.coefficients()
     if mask is None:
         return coef
     mask = np.asarray(mask, dtype=bool)
+    if length_mask is not None:
+        length_mask = np.broadcast_to(np.asarray(length_mask, dtype=bool), mask.shape)
+        if not np.array_equal(length_mask, mask):
+            per_part = np.stack([mask, mask, length_mask], axis=-2)         # (..., 3, K)
+            return _part_coefficients(metric, per_part)
     if mask.all():
         return np.broadcast_to(coef, mask.shape[:-1] + coef.shape).copy()
     lv = metric.level
@@ -330,23 +353,101 @@ def effective_coefficients(metric: FaceMetric, mask: np.ndarray | None = None) -
     return np.where(mask[..., None, :], coef * factor[..., None], 0.0)
 
 
+def _part_coefficients(metric: FaceMetric, masks: np.ndarray) -> np.ndarray:
+    """`effective_coefficients` with one level mask per part, masks (..., 3, K)."""
+    coef = metric.coefficients()
+    lv = metric.level
+    full = lv.sum(axis=-1)                                            # (3,)
+    valid = np.where(masks, lv, 0.0).sum(axis=-1)                     # (..., 3)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        factor = np.where(valid > 0, full / np.where(valid > 0, valid, 1.0), 0.0)
+    return np.where(masks, coef * factor[..., None], 0.0)
+
+
+def _closed_in_both(a: Face, b: Face, mask: np.ndarray) -> np.ndarray | None:
+    """The levels of `mask` that neither face has partial (the length part's levels), or
+    None when that is all of them."""
+    partial = a.partial_levels | b.partial_levels
+    if not (partial & mask).any():
+        return None
+    return mask & ~partial
+
+
+def _sample_masks(faces: Sequence[Face]) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """Sample masks (F, K, N) bool and partial-level flags (F, K) bool of `faces`, or
+    ``(None, None)`` when no face has a partial level (the unmasked code path)."""
+    partial = np.stack([f.partial_levels for f in faces])
+    if not partial.any():
+        return None, None
+    return np.stack([f.sample_mask() for f in faces]), partial
+
+
+#: Curve pairs whose common sample masks are formed at once (memory: this times N bytes).
+_MASK_CHUNK = 65536
+
+
+def _min_common(n_samples: int) -> float:
+    """Fewest samples valid in both faces for a level to count
+    (``PARTIAL_MIN_VALID_FRACTION N``)."""
+    return PARTIAL_MIN_VALID_FRACTION * n_samples
+
+
+def _pair_common(valid: np.ndarray, smask: np.ndarray | None, partial: np.ndarray | None,
+                 pa: np.ndarray, pb: np.ndarray) -> np.ndarray:
+    """Levels valid in both faces of each pair ``(pa[q], pb[q])``, (P, K) bool: with partial
+    levels, also at least `_min_common` samples valid in both."""
+    common = valid[pa] & valid[pb]
+    if partial is None:
+        return common
+    q, k = np.nonzero(common & (partial[pa] | partial[pb]))
+    for s0 in range(0, len(q), _MASK_CHUNK):                  # (chunk, N) masks at a time
+        qq, kk = q[s0:s0 + _MASK_CHUNK], k[s0:s0 + _MASK_CHUNK]
+        both = (smask[pa[qq], kk] & smask[pb[qq], kk]).sum(axis=-1)
+        low = both < _min_common(smask.shape[-1])
+        common[qq[low], kk[low]] = False
+    return common
+
+
+def _common_samples(a: Face, b: Face, mask: np.ndarray) -> np.ndarray | None:
+    """Samples valid in both faces at the levels in `mask` (K, N) bool (True at the other
+    levels), or None when there is no invalid one."""
+    if not (a.partial_levels[mask].any() or b.partial_levels[mask].any()):
+        return None
+    both = a.sample_mask() & b.sample_mask()
+    both[~mask] = True
+    return both
+
+
 def _common_valid(a: Face, b: Face) -> np.ndarray:
-    """Levels valid in both faces, (K,) bool; GeometryError when there is none."""
+    """Levels valid in both faces, (K,) bool (with partial levels: at least `_min_common`
+    samples valid in both); GeometryError when there is none."""
     mask = np.asarray(a.valid, dtype=bool) & np.asarray(b.valid, dtype=bool)
+    if a.partial_levels.any() or b.partial_levels.any():
+        both = (a.sample_mask() & b.sample_mask()).sum(axis=-1)
+        mask &= both >= _min_common(a.n_samples)
     if not mask.any():
         raise GeometryError(f"{_face_name(a)} and {_face_name(b)} have no level valid in both")
     return mask
 
 
 def _curve_distances(va: np.ndarray, vb: np.ndarray, metric: FaceMetric, p: GeodesicParams,
-                     levels: np.ndarray | None = None) -> np.ndarray:
+                     levels: np.ndarray | None = None, both: np.ndarray | None = None
+                     ) -> np.ndarray:
     """``d_C`` of curve pairs (B, N, 3) at the given levels (B,) (default: one per level)
-    under the metric's weights ``w_k``; NaN (not computed) where ``b_k = 0``."""
+    under the metric's weights ``w_k``; NaN (not computed) where ``b_k = 0``. `both` (B, N)
+    bool: the samples valid in both curves (rows with an invalid one are measured on the
+    valid ones, `curve_space.masked_distance`)."""
     k_levels = metric.n_levels
     if levels is None:
         levels = np.arange(k_levels)
     out = np.full(len(levels), np.nan)
     need = metric.level[1][levels] > 0
+    if both is not None:
+        masked = need & ~both.all(axis=-1)
+        need = need & ~masked
+        if masked.any():
+            arc = None if metric.arc is None else metric.arc[levels[masked]]
+            out[masked] = cs.masked_distance(va[masked], vb[masked], both[masked], arc)
     if need.any():
         w = None if metric.arc is None else metric.arc[levels[need]]
         out[need] = cs.distance(va[need], vb[need], params=p, w=w)
@@ -383,12 +484,13 @@ def distance(a: Face, b: Face, weights=DEFAULT_WEIGHTS, *, params=None, T=None, 
     m = resolve_metric(weights, a.n_levels, a.n_samples)
     p = resolve_params(params, GeodesicParams().tol, T=T, tol=tol, max_iter=max_iter)
     mask = _common_valid(a, b)
+    both = _common_samples(a, b, mask)
     dc = np.full(a.n_levels, np.nan)
     dc[mask] = _curve_distances(a.velocity[mask], b.velocity[mask], m, p,
-                                np.flatnonzero(mask))
+                                np.flatnonzero(mask), None if both is None else both[mask])
     dl = level_step(a)
     total, s, v, ln = _combine(dl, np.sum((a.start - b.start) ** 2, axis=-1), dc ** 2,
-                               (a.length - b.length) ** 2, m, mask)
+                               (a.length - b.length) ** 2, m, mask, _closed_in_both(a, b, mask))
     return FaceDistance(float(total), float(s), float(v), float(ln), m.weights, dc, m.name,
                         int(mask.sum()))
 
@@ -404,15 +506,16 @@ def _pair_values(faces: Sequence[Face], pa: np.ndarray, pb: np.ndarray, metric: 
     length = np.stack([f.length for f in faces])          # (F, K)
     valid = np.stack([np.asarray(f.valid, dtype=bool) for f in faces])   # (F, K)
     k_levels = vel.shape[1]
-    common = valid[pa] & valid[pb]                                   # (P, K)
+    smask, partial = _sample_masks(faces)
+    common = _pair_common(valid, smask, partial, pa, pb)             # (P, K)
     if len(pa) and not common.any(axis=1).all():
         q = int(np.flatnonzero(~common.any(axis=1))[0])
         raise GeometryError(f"{_face_name(faces[pa[q]], int(pa[q]))} and "
                             f"{_face_name(faces[pb[q]], int(pb[q]))} have no level valid in both")
     need = common & (metric.level[1] > 0)[None, :]                   # d_C used
-    pair_i, flat_k = np.nonzero(need)
-    flat_a = pa[pair_i]
-    flat_b = pb[pair_i]
+    pair_i, level_k = np.nonzero(need)
+    all_a, all_b = pa[pair_i], pb[pair_i]
+    flat_a, flat_b, flat_k = all_a, all_b, level_k
     total_pairs = len(flat_a)
     bounds = [(s, min(s + int(chunk), total_pairs)) for s in range(0, total_pairs, int(chunk))]
     arc = metric.arc
@@ -421,6 +524,32 @@ def _pair_values(faces: Sequence[Face], pa: np.ndarray, pb: np.ndarray, metric: 
         s, e = bound
         return cs.distance(vel[flat_a[s:e], flat_k[s:e]], vel[flat_b[s:e], flat_k[s:e]],
                            params=p, w=None if arc is None else arc[flat_k[s:e]])
+
+    masked = None
+    if partial is not None:
+        # curve pairs with a sample invalid in either face: measured on the common samples
+        # (`curve_space.masked_distance`, no path straightening), the others as always
+        flagged = np.flatnonzero(partial[all_a, level_k] | partial[all_b, level_k])
+        found, values = [], []
+        for s0 in range(0, len(flagged), _MASK_CHUNK):
+            idx = flagged[s0:s0 + _MASK_CHUNK]
+            both = smask[all_a[idx], level_k[idx]] & smask[all_b[idx], level_k[idx]]
+            partly = ~both.all(axis=-1)
+            if partly.any():
+                sel = idx[partly]
+                found.append(sel)
+                values.append(cs.masked_distance(
+                    vel[all_a[sel], level_k[sel]], vel[all_b[sel], level_k[sel]],
+                    both[partly], None if arc is None else arc[level_k[sel]]))
+        if found:
+            masked, out_masked = np.concatenate(found), np.concatenate(values)
+            keep = np.ones(total_pairs, dtype=bool)
+            keep[masked] = False
+            plain = np.flatnonzero(keep)
+            flat_a, flat_b, flat_k = all_a[plain], all_b[plain], level_k[plain]
+            total_pairs = len(plain)
+            bounds = [(s, min(s + int(chunk), total_pairs))
+                      for s in range(0, total_pairs, int(chunk))]
 
     out = np.empty(total_pairs)
     if workers == 1 or len(bounds) <= 1:
@@ -431,13 +560,19 @@ def _pair_values(faces: Sequence[Face], pa: np.ndarray, pb: np.ndarray, metric: 
             for bound, res in zip(bounds, progress(pool.map(run, bounds), desc="curve geodesics",
                                                    total=len(bounds), enabled=show_progress)):
                 out[bound[0]:bound[1]] = res
+    if masked is not None:
+        full_out = np.empty(len(level_k))
+        full_out[plain] = out
+        full_out[masked] = out_masked
+        out = full_out
     dc = np.full((len(pa), k_levels), np.nan)
-    dc[pair_i, flat_k] = out
+    dc[pair_i, level_k] = out
 
     dl = level_step(faces[0])
     tot_u, s_u, v_u, l_u = _combine(
         dl, np.sum((start[pa] - start[pb]) ** 2, axis=-1), dc ** 2,
-        (length[pa] - length[pb]) ** 2, metric, common)
+        (length[pa] - length[pb]) ** 2, metric, common,
+        None if partial is None else common & ~(partial[pa] | partial[pb]))
     return tot_u, s_u, v_u, l_u, common
 
 
@@ -524,7 +659,9 @@ def pair_distances(faces: Sequence[Face], pairs, weights=DEFAULT_WEIGHTS, *, par
         full[off] = v[inverse.ravel()]
         out.append(full)
     valid = np.stack([np.asarray(f.valid, dtype=bool) for f in faces])
-    used = (valid[pairs[:, 0]] & valid[pairs[:, 1]]).sum(axis=-1).astype(np.int64)
+    smask, partial = _sample_masks(faces)
+    used = _pair_common(valid, smask, partial, pairs[:, 0], pairs[:, 1]).sum(
+        axis=-1).astype(np.int64)
     return PairDistances(pairs, *out, used, metric, p)
 
 
@@ -623,7 +760,9 @@ def pairwise_distances(faces: Sequence[Face], rows=None, cols=None, weights=DEFA
         for name, vals in (("total", tot_u), ("start", s_u), ("velocity", v_u),
                            ("length", l_u)):
             result[name][mask] = vals[index[mask]]
-    used = (valid[rr] & valid[cc]).sum(axis=-1).astype(np.int64)
+    smask, partial = _sample_masks(faces)
+    used = _pair_common(valid, smask, partial, rr.ravel(), cc.ravel()).sum(
+        axis=-1).astype(np.int64).reshape(rr.shape)
     return PairwiseDistances(result["total"], result["start"], result["velocity"],
                              result["length"], rows, cols, w, p, metric, used)
 
@@ -644,12 +783,18 @@ class FaceGeodesic:
         its level's weights ``w_k``.
     metric : FaceMetric or None
         The metric the geodesic was computed under (None: the paper's).
+    sample_factor : (K,) float or None
+        With partial levels: each level's ``int w ds / int w m ds`` (1 where every sample
+        is valid in both; `curve_space.masked_weights`), the factor of its squared curve
+        distance and energy; the curve geodesics are then taken under ``w m``. None: no
+        invalid sample.
     """
 
     a: Face
     b: Face
     curves: CurveGeodesic
     metric: FaceMetric | None = None
+    sample_factor: np.ndarray | None = None
 
     def _metric(self, weights) -> FaceMetric:
         if weights is None:
@@ -703,9 +848,13 @@ class FaceGeodesic:
         m = self._metric(weights)
         mask = _common_valid(self.a, self.b)
         dl = level_step(self.a)
-        dc = np.where(mask, self.curves.length, np.nan)
+        length = self.curves.length
+        if self.sample_factor is not None:
+            length = length * np.sqrt(self.sample_factor)
+        dc = np.where(mask, length, np.nan)
         total, s, v, ln = _combine(dl, np.sum((self.a.start - self.b.start) ** 2, axis=-1),
-                                   dc ** 2, (self.a.length - self.b.length) ** 2, m, mask)
+                                   dc ** 2, (self.a.length - self.b.length) ** 2, m, mask,
+                                   _closed_in_both(self.a, self.b, mask))
         return FaceDistance(float(total), float(s), float(v), float(ln), m.weights, dc, m.name,
                             int(mask.sum()))
 
@@ -715,8 +864,11 @@ class FaceGeodesic:
         metric's coefficients, ``W`` for the paper's), where a level that stopped keeps its
         final curve energy ``E_C,k``."""
         m = self._metric(weights)
-        coef = effective_coefficients(m, _common_valid(self.a, self.b))
+        mask = _common_valid(self.a, self.b)
+        coef = effective_coefficients(m, mask, _closed_in_both(self.a, self.b, mask))
         e = self.curves.energy.copy()                     # (K, I + 1), NaN after stopping
+        if self.sample_factor is not None:
+            e *= self.sample_factor[:, None]
         for k in range(e.shape[0]):
             last = int(self.curves.iterations[k])
             e[k, last + 1:] = e[k, last]
@@ -744,6 +896,7 @@ def geodesic(a: Face, b: Face, *, params=None, T=None, tol=None, max_iter=None,
     metric : FaceMetric, optional
         Each level's curve geodesic is taken under its weights ``w_k`` (default: the paper's
         metric). Every level is straightened, whatever its weight: the path is wanted.
+        With partial levels, under ``w_k m`` (the samples valid in both; module docstring).
 
     Returns
     -------
@@ -752,10 +905,48 @@ def geodesic(a: Face, b: Face, *, params=None, T=None, tol=None, max_iter=None,
     check_compatible(a, b)
     m = None if metric is None else resolve_metric(metric, a.n_levels, a.n_samples)
     p = resolve_params(params, CURVE_LOG_TOL, T=T, tol=tol, max_iter=max_iter)
-    curves = cs.geodesic(a.velocity, b.velocity, params=p,
-                         names=(f"{_face_name(a)} velocity", f"{_face_name(b)} velocity"),
-                         w=None if m is None else m.arc)
-    return FaceGeodesic(a, b, curves, m)
+    w = None if m is None else m.arc
+    names = (f"{_face_name(a)} velocity", f"{_face_name(b)} velocity")
+    both = _common_samples(a, b, _common_valid(a, b)) if (
+        a.partial_levels.any() or b.partial_levels.any()) else None
+    if both is None:
+        curves = cs.geodesic(a.velocity, b.velocity, params=p, names=names, w=w)
+        return FaceGeodesic(a, b, curves, m)
+    curves, factor = _level_geodesics(a.velocity, b.velocity, w, both, p, names)
+    return FaceGeodesic(a, b, curves, m, factor)
+
+
+def _level_geodesics(va: np.ndarray, vb: np.ndarray, arc: np.ndarray | None, both: np.ndarray,
+                     p: GeodesicParams, names) -> tuple[CurveGeodesic, np.ndarray]:
+    """The ``K`` curve geodesics of two faces with partial levels: path straightening at
+    the levels whose samples are all valid in both, `curve_space.masked_geodesic` at the
+    others; and each level's squared-distance factor (K,) (1 at the first kind)."""
+    k_levels, n = both.shape
+    base = np.ones((k_levels, n)) if arc is None else np.array(arc, dtype=np.float64)
+    part = ~both.all(axis=-1)
+    pieces = {}
+    plain = np.flatnonzero(~part)
+    if len(plain):
+        pieces["plain"] = (plain, cs.geodesic(va[plain], vb[plain], params=p, names=names,
+                                              w=None if arc is None else base[plain]))
+    masked = np.flatnonzero(part)
+    pieces["masked"] = (masked, cs.masked_geodesic(va[masked], vb[masked], both[masked],
+                                                   base[masked], params=p, names=names))
+    weights, factor = cs.masked_weights(base, both, n)
+    cols = max(res.energy.shape[-1] for _, res in pieces.values())
+    t_steps = int(p.T)
+    out = {"length": np.empty(k_levels), "path": np.empty((k_levels, t_steps + 1, n, 3)),
+           "energy": np.full((k_levels, cols), np.nan),
+           "gradient": np.full((k_levels, cols), np.nan),
+           "iterations": np.zeros(k_levels, dtype=np.int64),
+           "status": np.zeros(k_levels, dtype=np.int64),
+           "converged": np.zeros(k_levels, dtype=bool), "initial_length": np.empty(k_levels)}
+    for idx, res in pieces.values():
+        for key in ("length", "path", "iterations", "status", "converged", "initial_length"):
+            out[key][idx] = getattr(res, key)
+        out["energy"][idx, :res.energy.shape[-1]] = res.energy
+        out["gradient"][idx, :res.gradient.shape[-1]] = res.gradient
+    return CurveGeodesic(params=p, weights=weights, **out), factor
 
 
 def face_mesh(face: Face) -> tuple[np.ndarray, np.ndarray]:
