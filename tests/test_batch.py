@@ -179,3 +179,43 @@ def test_batches_of_subject_means_write_what_each_subject_alone_writes(tmp_path)
     assert mean.attrs["subject"] == "b" and mean.attrs["members"] == ["b_n", "b_x", "b_y"]
     without = read_face(tmp_path / "batch" / "means" / "loo" / "a" / "a_x.zarr")
     assert without.attrs["members"] == ["a_n", "a_y"]
+
+
+def test_curves_batch_keeps_partial_levels_when_the_config_asks(tmp_path):
+    """``curves.partial_levels`` reaches the extraction: on a scan cut off beside the nose
+    (the far cheek missing, as at a strong yaw), the levels that cross the cut are missing
+    without it and kept with their bridged samples marked invalid with it."""
+    from facegeo.data.synthetic import synth_scan
+    from facegeo.data.scanner import ScannerSettings
+    from facegeo.io.meshes import write_mesh
+    from facegeo.mesh.base import Mesh
+
+    scan = synth_scan(3, 1, "neutral", n_vertices=4000, scanner=ScannerSettings.none())[0]
+    mesh, tip = scan.mesh, scan.nose_tip                     # generator frame: +x across
+    keep = (mesh.vertices[mesh.triangles][:, :, 0] < tip[0] + 30.0).all(axis=1)
+    path = tmp_path / "cut.ply"
+    write_mesh(path, Mesh(mesh.vertices, mesh.triangles[keep]))
+    rows = [{"scan_id": "cut", "path": str(path), "units": "mm", "nose_tip": None}]
+    quiet = dict(log=lambda *_: None)
+    fb.frames_batch(rows, tmp_path / "fr", preprocess=dataclasses.asdict(PreprocessOptions()),
+                    distance="heat", safety=0.95, **quiet)
+    curve_rows = [{"scan_id": "cut", "subject": "x", "expression": "y", "path": str(path)}]
+    cfg = {"levels": 6, "points": 40, "max_level": 50.0, "distance": "heat",
+           "extraction": "isoline", "min_levels": 2}
+    faces = {}
+    for partial in (False, True):
+        out = tmp_path / f"cr{int(partial)}"
+        status = fb.curves_batch(curve_rows, tmp_path / "fr", out, max_level=50.0,
+                                 curves={**cfg, "partial_levels": partial}, **quiet)
+        assert status[0]["status"] == "ok", status
+        faces[partial] = read_face(fb.curve_path(out, "cut"))
+    off, on = faces[False], faces[True]
+    assert off.n_valid < 6 and off.sample_valid is None
+    assert on.n_valid > off.n_valid
+    mask = on.sample_valid
+    assert mask is not None and mask.shape == (6, 40)
+    partial_levels = np.flatnonzero(on.valid & ~mask.all(axis=1))
+    assert len(partial_levels) >= 1
+    # the closed levels are the same levels, every sample valid
+    assert (on.valid >= off.valid).all() and mask[off.valid].all()
+    assert (mask[on.valid].mean(axis=1) >= 0.5).all()

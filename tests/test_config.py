@@ -138,6 +138,22 @@ def test_stage_hash_depends_on_the_stage_keys_only():
     assert fc.stage_hash(cfg, "curves") == fc.stage_hash(icp, "curves")
 
 
+
+def test_partial_levels_key_hash_and_what_it_cannot_go_with():
+    cfg = fc.validate(_load("config.yaml"))
+    assert "partial_levels" not in cfg["curves"]          # absent: off, as before the key
+    off = fc.validate(fc.merge(cfg, {"curves": {"partial_levels": False}}))
+    on = fc.validate(fc.merge(cfg, {"curves": {"partial_levels": True}}))
+    assert fc.stage_hash(off, "curves") == fc.stage_hash(cfg, "curves")
+    assert fc.stage_hash(on, "curves") != fc.stage_hash(cfg, "curves")
+    assert fc.stage_hash(on, "frames") == fc.stage_hash(cfg, "frames")
+    with pytest.raises(ConfigError, match=r"curves\.partial_levels: .*distance\.mode exact"):
+        fc.validate(fc.merge(on, {"distance": {"mode": "refine"}}))
+    with pytest.raises(ConfigError, match=r"curves\.partial_levels: .*isoline, not 'strip'"):
+        fc.validate(fc.merge(on, {"curves": {"extraction": "strip"}}))
+    with pytest.raises(ConfigError, match="partial_levels"):
+        fc.validate(fc.merge(cfg, {"curves": {"partial_levels": "yes"}}))
+
 def test_baseline_options_are_those_of_the_mode():
     cfg = fc.validate(_load("config.yaml"))
     section = cfg["baseline"]

@@ -152,7 +152,16 @@ def validate(config: dict, schema: dict | None = None, name: str = "config") -> 
         data = _fill_and_check(config, schema)
     except jsonschema.ValidationError as exc:
         raise ConfigError(f"{name}: invalid config at {_where(exc)}: {exc.message}") from None
-    return with_defaults(data)
+    data = with_defaults(data)
+    curves, distance = data.get("curves") or {}, data.get("distance") or {}
+    if curves.get("partial_levels") and distance.get("mode") == "refine":
+        raise ConfigError(f"{name}: invalid config at curves.partial_levels: partial levels "
+                          "need distance.mode exact (the lower bounds of refine mode do not "
+                          "take partial levels)")
+    if curves.get("partial_levels") and curves.get("extraction") != "isoline":
+        raise ConfigError(f"{name}: invalid config at curves.partial_levels: partial levels "
+                          f"need curves.extraction isoline, not {curves.get('extraction')!r}")
+    return data
 
 
 def check_finite(config: Any, name: str = "config", _path: str = "") -> None:
@@ -309,6 +318,10 @@ def stage_values(config: dict, stage: str) -> dict:
             out[section] = baseline_options(config)
         elif section == "dataset" and key is None and isinstance(config[section], dict):
             out[section] = dataset_options(config[section])
+        elif section == "curves" and key is None and isinstance(config[section], dict):
+            # partial levels off is what every run did before the key existed
+            out[section] = {k: _copy(v) for k, v in config[section].items()
+                            if not (k == "partial_levels" and not v)}
         elif key is None:
             out[section] = _copy(config[section])
         elif isinstance(config[section], dict) and key in config[section]:

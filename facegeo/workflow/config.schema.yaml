@@ -252,6 +252,17 @@ properties:
         type: number
         exclusiveMinimum: 0
         maximum: 1
+      partial_levels:
+        description: >
+          Keep a level whose level set ends on the scan's boundary (an opening that was not
+          filled, a cheek hidden by the pose, the scan's edge under the chin): its gaps are
+          bridged (by the mirror image of the other side's arc where there is one) and the
+          bridged samples are invalid; distances, geodesics and means use the samples valid
+          in both faces (facegeo.curves.levels.partial_isoline, docs/method.md section 7).
+          Off (absent or false): a level with a gap is missing, as are the levels beyond it.
+          Needs extraction isoline; not with distance.mode refine (the lower bounds do not
+          take partial levels); the metric fit leaves out training faces with partial levels.
+        type: boolean
       min_levels:
         description: >
           A scan with fewer valid levels (closed curves up to L) is rejected; null: half of

@@ -350,7 +350,8 @@ def curves_batch(rows: Sequence[Mapping[str, Any]], frames_root: str | os.PathLi
         min_levels = default_min_levels(int(cfg["levels"]))
     options = CurveOptions(n_levels=int(cfg["levels"]), n_samples=int(cfg["points"]),
                            max_level=cfg["max_level"], distance=cfg["distance"],
-                           extraction=cfg["extraction"], min_levels=int(min_levels))
+                           extraction=cfg["extraction"], min_levels=int(min_levels),
+                           partial_levels=bool(cfg.get("partial_levels", False)))
     statuses = []
     for row in rows:
         scan = str(row["scan_id"])
