@@ -262,6 +262,8 @@ properties:
           Off (absent or false): a level with a gap is missing, as are the levels beyond it.
           Needs extraction isoline; not with distance.mode refine (the lower bounds do not
           take partial levels); the metric fit leaves out training faces with partial levels.
+          Give max_level a number with it: auto still takes where each scan's level sets stop
+          being closed loops.
         type: boolean
       min_levels:
         description: >
