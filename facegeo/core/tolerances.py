@@ -34,6 +34,12 @@ MIN_SURFACE_VERTICES = 10
 #: this many degrees.
 PREPROCESS_COLLAPSE_MAX_NORMAL_TURN = 45.0
 
+#: Pre-processing: a scan whose median edge is below this fraction of the target edge length
+#: is first decimated (`facegeo.mesh._kernels.decimate`: shortest-edge collapses, one heap)
+#: to about the target, so that cleaning the rest, filling and remeshing work on the coarse
+#: mesh; above it the remesher's own collapses reach the target in its few rounds.
+PREPROCESS_DECIMATE_BELOW = 0.7
+
 #: Pre-processing: an edge flip is refused when the two new triangles disagree with each other
 #: or with the old pair by more than this many degrees.
 PREPROCESS_FLIP_MAX_NORMAL_TURN = 30.0

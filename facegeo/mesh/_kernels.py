@@ -680,3 +680,327 @@ def flip_pass(V, F, E, he2e, count, cos_min):
             Fn[t2, 0], Fn[t2, 1], Fn[t2, 2] = d[q], b[q], c[q]
             nf += 1
     return Fn, nf
+
+
+# --------------------------------------------------------------------------- decimation
+# A binary min-heap of candidate collapses: ``heap[i]`` holds an entry id and ``hkey[i]`` its
+# key, side by side so that a sift reads the heap's own arrays; entry `x` is the edge
+# ``(ea[x], eb[x])`` (ea < eb), its length when pushed and the versions of both ends then.
+# Order: (length, ea, eb), so that the pops, and the decimated mesh, do not depend on the
+# order of the pushes among equal lengths.
+
+
+@_jit
+def _entry_less(kx, ky, ea, eb, x, y):
+    return kx < ky or (kx == ky and (ea[x] < ea[y] or (ea[x] == ea[y] and eb[x] < eb[y])))
+
+
+@_jit
+def _heap_push(heap, hkey, size, ea, eb, x, k):
+    """Push entry `x` with key `k` (the arrays have room); returns the new size."""
+    i = size
+    while i > 0:
+        p = (i - 1) >> 1
+        if not _entry_less(k, hkey[p], ea, eb, x, heap[p]):
+            break
+        heap[i] = heap[p]
+        hkey[i] = hkey[p]
+        i = p
+    heap[i] = x
+    hkey[i] = k
+    return size + 1
+
+
+@_jit
+def _heap_pop(heap, hkey, size, ea, eb):
+    """Remove the smallest entry; returns it and the new size."""
+    top = heap[0]
+    size -= 1
+    x = heap[size]
+    k = hkey[size]
+    i = 0
+    while True:
+        c = 2 * i + 1
+        if c >= size:
+            break
+        if c + 1 < size and _entry_less(hkey[c + 1], hkey[c], ea, eb, heap[c + 1], heap[c]):
+            c += 1
+        if not _entry_less(hkey[c], k, ea, eb, heap[c], x):
+            break
+        heap[i] = heap[c]
+        hkey[i] = hkey[c]
+        i = c
+    heap[i] = x
+    hkey[i] = k
+    return top, size
+
+
+@_jit
+def _grow1(x, size):
+    y = np.empty(size, dtype=x.dtype)
+    _copy1(y, x)
+    return y
+
+
+@_jit
+def _prune(v, head, nxt, alive_t):
+    """Unlink the corners of dead triangles from the corner list of vertex `v`."""
+    prev = -1
+    c = head[v]
+    while c >= 0:
+        nc = nxt[c]
+        if not alive_t[c // 3]:
+            if prev < 0:
+                head[v] = nc
+            else:
+                nxt[prev] = nc
+        else:
+            prev = c
+        c = nc
+
+
+@_jit
+def _dist(V, u, P):
+    dx = V[u, 0] - P[0]
+    dy = V[u, 1] - P[1]
+    dz = V[u, 2] - P[2]
+    return np.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+@_jit
+def _collapse_allowed(V, F, head, nxt, mark, stamp, a, b, P, max_len, cos_min):
+    """Whether edge (a, b) may collapse to the point `P` (3,): the link condition (the ends
+    have exactly the common neighbours of an edge: the opposite corners of its one or two
+    triangles), no neighbour farther than `max_len` from `P`, and no other triangle round
+    `a` or `b` turning its normal by more than ``arccos(cos_min)`` or becoming degenerate.
+    The corner lists of `a` and `b` hold live triangles only (`_prune`). Uses ``mark``
+    (n,) with the value `stamp` (and ``stamp + 1``) as scratch."""
+    # triangles on the edge, and the neighbours of a
+    on_edge = 0
+    c = head[a]
+    while c >= 0:
+        t = c // 3
+        has_b = False
+        for j in range(3):
+            u = F[t, j]
+            if u == b:
+                has_b = True
+            elif u != a:
+                mark[u] = stamp
+        if has_b:
+            on_edge += 1
+        c = nxt[c]
+    if on_edge == 0 or on_edge > 2:
+        return False
+    # common neighbours (each counted once: mark moves to stamp + 1)
+    common = 0
+    c = head[b]
+    while c >= 0:
+        t = c // 3
+        for j in range(3):
+            u = F[t, j]
+            if u != a and u != b and mark[u] == stamp:
+                mark[u] = stamp + 1
+                common += 1
+        c = nxt[c]
+    if common != on_edge:
+        return False
+    for end in (a, b):
+        c = head[end]
+        while c >= 0:
+            t = c // 3
+            both = 0
+            for j in range(3):
+                u = F[t, j]
+                if u == a or u == b:
+                    both += 1
+                elif _dist(V, u, P) > max_len:
+                    return False
+            if both == 1:
+                p0, p1, p2 = F[t, 0], F[t, 1], F[t, 2]
+                o = _cross(V[p0], V[p1], V[p2])
+                q0 = P if p0 == end else V[p0]
+                q1 = P if p1 == end else V[p1]
+                q2 = P if p2 == end else V[p2]
+                nn = _cross(q0, q1, q2)
+                if not _agree(o[0], o[1], o[2], nn[0], nn[1], nn[2], cos_min):
+                    return False
+            c = nxt[c]
+    return True
+
+
+@_jit
+def decimate(V, F, E, boundary, locked, min_len, max_len, cos_min):
+    """Collapse edges shorter than `min_len`, shortest first, one at a time (a heap of
+    candidates; each collapse updates the corner lists of its two vertices and pushes the
+    edges of the merged vertex again).
+
+    An edge collapses when neither end is `locked` (non-manifold vertices), it is not an
+    interior edge between two `boundary` vertices, and `_collapse_allowed` holds; a boundary
+    end stays put (the edge collapses onto it), else the ends meet at the midpoint (a
+    boundary edge at its midpoint, on the boundary). A refused edge is dropped until an end
+    moves again. So holes are neither opened nor closed (a three-edge loop fails the link
+    condition) and the mesh stays edge-manifold.
+
+    Parameters: `V` (n, 3) float64 mm, `F` (m, 3) int64 (every edge on at most two
+    triangles), `E` (e, 2) its edges (`edge_table`), `boundary`, `locked` (n,) bool. Returns the compacted V, F (vertices and
+    triangles that remain keep their order) and the number of collapses.
+    """
+    n = V.shape[0]
+    m = F.shape[0]
+    V = V.copy()
+    F = F.copy()
+    bnd = boundary.copy()
+    alive_t = np.ones(m, dtype=np.bool_)
+    alive_v = np.ones(n, dtype=np.bool_)
+    ver = np.zeros(n, dtype=np.int64)
+    mark = np.zeros(n, dtype=np.int64)
+    stamp = 1
+    # corner lists: head[v] -> corner 3 t + k -> nxt[...] ... -1
+    head = np.full(n, -1, dtype=np.int64)
+    nxt = np.full(3 * m, -1, dtype=np.int64)
+    for c in range(3 * m - 1, -1, -1):
+        v = F[c // 3, c % 3]
+        nxt[c] = head[v]
+        head[v] = c
+    # the initial heap: the short edges in (length, lo, hi) order (a sorted array is a heap)
+    ne = E.shape[0]
+    L = np.empty(ne)
+    short = 0
+    for e in range(ne):
+        L[e] = _dist(V, E[e, 0], V[E[e, 1]])
+        if L[e] < min_len and not (locked[E[e, 0]] or locked[E[e, 1]]):
+            short += 1
+    cand = np.empty(short, dtype=np.int64)
+    short = 0
+    for e in range(ne):
+        if L[e] < min_len and not (locked[E[e, 0]] or locked[E[e, 1]]):
+            cand[short] = e
+            short += 1
+    Ls = np.empty(short)
+    for i in range(short):
+        Ls[i] = L[cand[i]]
+    order = np.argsort(Ls, kind="mergesort")   # stable: ties stay in (lo, hi) order
+    cap = 2 * short + 16
+    hkey = np.empty(cap)
+    ea = np.empty(cap, dtype=np.int64)
+    eb = np.empty(cap, dtype=np.int64)
+    eva = np.zeros(cap, dtype=np.int64)
+    evb = np.zeros(cap, dtype=np.int64)
+    heap = np.empty(cap, dtype=np.int64)
+    for r in range(short):
+        e = cand[order[r]]
+        hkey[r], ea[r], eb[r] = L[e], E[e, 0], E[e, 1]
+        heap[r] = r
+    size = short
+    n_entries = short
+    P = np.empty(3)
+    collapses = 0
+    while size > 0:
+        x, size = _heap_pop(heap, hkey, size, ea, eb)
+        a, b = ea[x], eb[x]
+        if not (alive_v[a] and alive_v[b]) or eva[x] != ver[a] or evb[x] != ver[b]:
+            continue
+        isb_a, isb_b = bnd[a], bnd[b]
+        _prune(a, head, nxt, alive_t)
+        _prune(b, head, nxt, alive_t)
+        # boundary edge: exactly one triangle on it (counted in _collapse_allowed); find it
+        on_edge = 0
+        c = head[a]
+        while c >= 0:
+            t = c // 3
+            if F[t, 0] == b or F[t, 1] == b or F[t, 2] == b:
+                on_edge += 1
+            c = nxt[c]
+        if isb_a and isb_b and on_edge != 1:
+            continue
+        keep, gone = a, b
+        if isb_a and not isb_b:
+            for j in range(3):
+                P[j] = V[a, j]
+        elif isb_b and not isb_a:
+            keep, gone = b, a
+            for j in range(3):
+                P[j] = V[b, j]
+        else:
+            for j in range(3):
+                P[j] = 0.5 * (V[a, j] + V[b, j])
+        ok = _collapse_allowed(V, F, head, nxt, mark, stamp, a, b, P, max_len, cos_min)
+        stamp += 2
+        if not ok:
+            continue
+        # collapse `gone` into `keep`
+        for j in range(3):
+            V[keep, j] = P[j]
+        c = head[gone]
+        tail = -1
+        while c >= 0:
+            t = c // 3
+            if F[t, 0] == keep or F[t, 1] == keep or F[t, 2] == keep:
+                alive_t[t] = False
+            else:
+                F[t, c % 3] = keep
+            tail = c
+            c = nxt[c]
+        if tail >= 0:
+            nxt[tail] = head[keep]
+            head[keep] = head[gone]
+        head[gone] = -1
+        alive_v[gone] = False
+        bnd[keep] = isb_a or isb_b
+        ver[keep] += 1
+        collapses += 1
+        _prune(keep, head, nxt, alive_t)
+        # the edges of the merged vertex, again (each once: mark the neighbours)
+        c = head[keep]
+        while c >= 0:
+            t = c // 3
+            for j in range(3):
+                u = F[t, j]
+                if u == keep or mark[u] == stamp or locked[u]:
+                    continue
+                mark[u] = stamp
+                d = _dist(V, u, V[keep])
+                if d < min_len:
+                    if n_entries == cap:
+                        cap *= 2
+                        hkey = _grow1(hkey, cap)
+                        ea = _grow1(ea, cap)
+                        eb = _grow1(eb, cap)
+                        eva = _grow1(eva, cap)
+                        evb = _grow1(evb, cap)
+                        heap = _grow1(heap, cap)
+                    lo, hi = (u, keep) if u < keep else (keep, u)
+                    x = n_entries
+                    n_entries += 1
+                    ea[x], eb[x], eva[x], evb[x] = lo, hi, ver[lo], ver[hi]
+                    size = _heap_push(heap, hkey, size, ea, eb, x, d)
+            c = nxt[c]
+        stamp += 1
+    # compact: live triangles in order, vertices on them in order
+    used = np.zeros(n, dtype=np.bool_)
+    nt = 0
+    for t in range(m):
+        if alive_t[t]:
+            nt += 1
+            for j in range(3):
+                used[F[t, j]] = True
+    new = np.full(n, -1, dtype=np.int64)
+    nv = 0
+    for v in range(n):
+        if used[v]:
+            new[v] = nv
+            nv += 1
+    Vo = np.empty((nv, 3))
+    for v in range(n):
+        if used[v]:
+            for j in range(3):
+                Vo[new[v], j] = V[v, j]
+    Fo = np.empty((nt, 3), dtype=np.int64)
+    i = 0
+    for t in range(m):
+        if alive_t[t]:
+            for j in range(3):
+                Fo[i, j] = new[F[t, j]]
+            i += 1
+    return Vo, Fo, collapses

@@ -8,8 +8,17 @@ the outer rim of the face, with regular edge lengths. The steps, each switched b
 1. ``clean``: remove duplicated vertices and triangles, degenerate (repeated-index or
    zero-area) triangles, non-manifold edges and unreferenced vertices (open3d), and orient the
    triangles consistently.
-2. ``keep_main_component``: keep the connected component of largest area
-   (``cluster_connected_triangles``), drop the fragments.
+2. ``keep_main_component``: keep the edge-connected component of largest area
+   (`facegeo.mesh.topology.triangle_components`), drop the fragments.
+
+   The target edge length `l` is then chosen: `target_edge_length`, or the median edge of
+   the input but at least `min_edge_length`. A scan much denser than that (median edge below
+   ``PREPROCESS_DECIMATE_BELOW l``: a range scan at 0.6 mm) is first decimated: edges
+   shorter than ``4/5 l`` collapse, shortest first, one at a time (compiled:
+   `facegeo.mesh._kernels.decimate`; link condition, boundary kept on the boundary, no new
+   edge longer than ``4/3 l``, no normal turned by more than
+   ``PREPROCESS_COLLAPSE_MAX_NORMAL_TURN``), so that the later steps, and everything after
+   pre-processing, work at about `l` whatever the scanner's density.
 3. ``fill_holes``: every boundary loop except the outer one (the longest, in mm) is closed by
    a fan of triangles around its centroid; the patch is refined (longest-edge bisection of its
    interior edges down to the target edge length) and faired (its vertices solve the
@@ -44,8 +53,8 @@ from facegeo.mesh import topology as _topology
 from facegeo.core.errors import PreprocessError
 from facegeo.mesh.base import Mesh
 from facegeo.core.tolerances import (MIN_SURFACE_VERTICES, PREPROCESS_COLLAPSE_MAX_NORMAL_TURN,
-                                PREPROCESS_FLIP_MAX_NORMAL_TURN,
-                                PREPROCESS_ZERO_AREA_FACTOR)
+                                     PREPROCESS_DECIMATE_BELOW, PREPROCESS_FLIP_MAX_NORMAL_TURN,
+                                     PREPROCESS_ZERO_AREA_FACTOR)
 
 __all__ = ["PreprocessOptions", "preprocess", "edge_length_stats"]
 
@@ -66,7 +75,18 @@ class PreprocessOptions:
     remesh : bool
         Isotropic remeshing to `target_edge_length`.
     target_edge_length : float or None, mm
-        Target edge length; None uses the median edge length of the cleaned input.
+        Target edge length; None uses the median edge length of the cleaned input, but at
+        least `min_edge_length`.
+    min_edge_length : float or None, mm
+        Floor on the target edge length when `target_edge_length` is None (None: no floor,
+        the input's density is kept). The default, 2 mm, is finer than anything the curves
+        resolve: K = 20 level curves up to L = 80 mm lie 4 mm apart, and N = 100 samples on
+        the longest (about 500 mm round) lie about 5 mm apart, so a 2 mm mesh has at least
+        two edges between neighbouring levels and between neighbouring samples; level-set
+        points on a 2 mm mesh of a curved face are within a few hundredths of a mm of the
+        smooth surface (chord error ``l^2 / 8 R``, R >= 10 mm). Scans at 2-4 mm (the
+        synthetic, smoke and morphable-model data sets) are kept at their own density; a
+        range scan at 0.6 mm is brought to 2 mm (decimated first, see the module docstring).
     remesh_iterations : int
         Rounds of split / collapse / flip / relax.
     refine_levels : int
@@ -84,6 +104,7 @@ class PreprocessOptions:
     fill_holes: bool = True
     remesh: bool = True
     target_edge_length: float | None = None
+    min_edge_length: float | None = 2.0
     remesh_iterations: int = 5
     refine_levels: int = 0
     smooth: bool = True
@@ -98,6 +119,11 @@ class PreprocessOptions:
             raise PreprocessError(
                 f"{name}: target_edge_length must be a positive number of mm, "
                 f"got {self.target_edge_length!r}")
+        if self.min_edge_length is not None and not (
+                np.isfinite(self.min_edge_length) and self.min_edge_length > 0):
+            raise PreprocessError(
+                f"{name}: min_edge_length must be a positive number of mm or None, "
+                f"got {self.min_edge_length!r}")
         for key in ("remesh_iterations", "refine_levels", "smooth_iterations"):
             value = getattr(self, key)
             if int(value) != value or value < 0:
@@ -210,17 +236,41 @@ def _clean(V: np.ndarray, F: np.ndarray, name: str):
 
 
 def _main_component(V: np.ndarray, F: np.ndarray):
-    o3d = open3d()
-    m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(V),
-                                  o3d.utility.Vector3iVector(F.astype(np.int32)))
-    ids, counts, areas = m.cluster_connected_triangles()
-    ids, areas = np.asarray(ids), np.asarray(areas)
-    if len(areas) <= 1:
+    """The edge-connected component of largest area (the first, in order of its smallest
+    triangle, among equal areas: the component open3d's ``cluster_connected_triangles``
+    keeps), compacted; and the number of components and triangles removed."""
+    labels = _topology.triangle_components(F)
+    _, first, inverse = np.unique(labels, return_index=True, return_inverse=True)
+    count = len(first)
+    if count <= 1:
         return V, F, 0, 0
-    best = int(np.argmax(areas))
-    keep = ids == best
+    # components numbered by their smallest triangle
+    rank = np.empty(count, dtype=np.int64)
+    rank[np.argsort(first, kind="stable")] = np.arange(count)
+    ids = rank[inverse.reshape(-1)]
+    areas = np.bincount(ids, weights=0.5 * np.linalg.norm(
+        _topology.triangle_normals(V, F), axis=1), minlength=count)
+    keep = ids == int(np.argmax(areas))
     V, F, _ = _topology.compact(V, F[keep])
-    return V, F, int(len(areas) - 1), int((~keep).sum())
+    return V, F, int(count - 1), int((~keep).sum())
+
+
+def _decimate(V, F, target):
+    """Collapse edges shorter than ``4/5 target``, shortest first (`_kernels.decimate`), as
+    the remesher's collapses would (no new edge longer than ``4/3 target``, no normal turned
+    by more than `PREPROCESS_COLLAPSE_MAX_NORMAL_TURN`, boundary vertices stay on the
+    boundary); non-manifold vertices stay put. Returns V, F and the number of collapses."""
+    n = len(V)
+    table = _topology.edge_table(F, n)
+    boundary = np.zeros(n, dtype=bool)
+    boundary[table.edges[table.count == 1].reshape(-1)] = True
+    locked = _topology.nonmanifold_vertices(F, n, table)
+    cos_min = float(np.cos(np.radians(PREPROCESS_COLLAPSE_MAX_NORMAL_TURN)))
+    V, F, k = _mk.decimate(np.ascontiguousarray(V, dtype=np.float64),
+                           np.ascontiguousarray(F, dtype=np.int64),
+                           np.ascontiguousarray(table.edges, dtype=np.int64), boundary,
+                           locked, 0.8 * target, 4.0 / 3.0 * target, cos_min)
+    return V, F, int(k)
 
 
 # --------------------------------------------------------------------------- remeshing passes
@@ -515,6 +565,7 @@ def preprocess(mesh: Mesh, options: PreprocessOptions | None = None) -> tuple[Me
         each filled loop), ``outer_boundary_edges``, ``pinched_vertices`` (boundary
         vertices where loops were cut into simple cycles), ``nonmanifold_vertices_split``
         (copies made by `facegeo.mesh.topology.split_nonmanifold_vertices` after filling), ``target_edge_length`` (mm),
+        ``decimation`` (collapses before remeshing, vertices after them),
         ``remeshing`` (splits, collapses, flips), ``edge_length_before`` /
         ``edge_length_after`` (see `edge_length_stats`), ``vertices``, ``triangles``,
         ``boundary_loops``, ``options``.
@@ -572,12 +623,24 @@ def _preprocess(mesh: Mesh, options: PreprocessOptions | None) -> tuple[Mesh, di
     if len(F) == 0 or len(V) < MIN_SURFACE_VERTICES:
         raise _too_little(name, steps)
     L0 = np.linalg.norm(V[F[:, 0]] - V[F[:, 1]], axis=1)
-    target = (float(options.target_edge_length) if options.target_edge_length is not None
-              else float(np.median(np.concatenate(
-                  [L0, np.linalg.norm(V[F[:, 1]] - V[F[:, 2]], axis=1)]))))
+    median = float(np.median(np.concatenate([L0, np.linalg.norm(V[F[:, 1]] - V[F[:, 2]],
+                                                                 axis=1)])))
+    if options.target_edge_length is not None:
+        target = float(options.target_edge_length)
+    elif options.min_edge_length is not None:
+        target = max(median, float(options.min_edge_length))
+    else:
+        target = median
     if not target > 0:
         raise PreprocessError(f"{name}: all edges have zero length after cleaning")
     summary["target_edge_length"] = target
+    collapses = 0
+    if options.remesh and median < PREPROCESS_DECIMATE_BELOW * target:
+        V, F, collapses = _decimate(V, F, target)
+        steps.append((f"after decimating to edges of {target:.3g} mm", len(V), len(F)))
+        if len(F) == 0 or len(V) < MIN_SURFACE_VERTICES:
+            raise _too_little(name, steps)
+    summary["decimation"] = {"collapses": collapses, "vertices": int(len(V))}
     sizes, outer, pinched = [], None, None
     if options.fill_holes:
         V, F, sizes, outer, pinched = _fill_holes(V, F, target)
