@@ -830,6 +830,42 @@ def _collapse_allowed(V, F, head, nxt, mark, stamp, a, b, P, max_len, cos_min):
 
 
 @_jit
+def _boundary_neighbour(v, partner, F, head, nxt):
+    """The other end of a boundary edge at boundary vertex `v` than `partner`: a neighbour
+    in exactly one triangle of `v` (the corner list of `v` holds live triangles only); -1
+    when there is none."""
+    c = head[v]
+    while c >= 0:
+        t = c // 3
+        for j in range(3):
+            x = F[t, j]
+            if x == v or x == partner:
+                continue
+            k = 0
+            d = head[v]
+            while d >= 0:
+                s = d // 3
+                if F[s, 0] == x or F[s, 1] == x or F[s, 2] == x:
+                    k += 1
+                d = nxt[d]
+            if k == 1:
+                return x
+        c = nxt[c]
+    return -1
+
+
+@_jit
+def _segment_distance(V, p, a, b):
+    """Distance from vertex `p` to the segment between vertices `a` and `b`, mm."""
+    ux, uy, uz = V[b, 0] - V[a, 0], V[b, 1] - V[a, 1], V[b, 2] - V[a, 2]
+    wx, wy, wz = V[p, 0] - V[a, 0], V[p, 1] - V[a, 1], V[p, 2] - V[a, 2]
+    uu = ux * ux + uy * uy + uz * uz
+    s = 0.0 if uu <= 0 else min(1.0, max(0.0, (ux * wx + uy * wy + uz * wz) / uu))
+    dx, dy, dz = wx - s * ux, wy - s * uy, wz - s * uz
+    return np.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+@_jit
 def decimate(V, F, E, boundary, locked, min_len, max_len, cos_min):
     """Collapse edges shorter than `min_len`, shortest first, one at a time (a heap of
     candidates; each collapse updates the corner lists of its two vertices and pushes the
@@ -837,9 +873,10 @@ def decimate(V, F, E, boundary, locked, min_len, max_len, cos_min):
 
     An edge collapses when neither end is `locked` (non-manifold vertices), it is not an
     interior edge between two `boundary` vertices, and `_collapse_allowed` holds; a boundary
-    end stays put (the edge collapses onto it), else the ends meet at the midpoint (a
-    boundary edge at its midpoint, on the boundary). A refused edge is dropped until an end
-    moves again. So holes are neither opened nor closed (a three-edge loop fails the link
+    end stays put (the edge collapses onto it), else the ends meet at the midpoint. Of a
+    boundary edge, the end nearer the segment from the other end to its next boundary
+    neighbour goes: boundary vertices are input boundary vertices, unmoved. A refused edge is
+    dropped until an end moves again. So holes are neither opened nor closed (a three-edge loop fails the link
     condition) and the mesh stays edge-manifold.
 
     Parameters: `V` (n, 3) float64 mm, `F` (m, 3) int64 (every edge on at most two
@@ -863,7 +900,7 @@ def decimate(V, F, E, boundary, locked, min_len, max_len, cos_min):
         v = F[c // 3, c % 3]
         nxt[c] = head[v]
         head[v] = c
-    # the initial heap: the short edges in (length, lo, hi) order (a sorted array is a heap)
+    # the short edges of the input (not on a locked vertex)
     ne = E.shape[0]
     L = np.empty(ne)
     short = 0
@@ -881,23 +918,32 @@ def decimate(V, F, E, boundary, locked, min_len, max_len, cos_min):
     for i in range(short):
         Ls[i] = L[cand[i]]
     order = np.argsort(Ls, kind="mergesort")   # stable: ties stay in (lo, hi) order
-    cap = 2 * short + 16
+    # the short edges of the input, in (length, lo, hi) order, are read from a sorted queue
+    # (`front` its next entry), the edges pushed again after a collapse from a heap: the next
+    # candidate is the smaller of the two heads
+    cap = short + 16
     hkey = np.empty(cap)
     ea = np.empty(cap, dtype=np.int64)
     eb = np.empty(cap, dtype=np.int64)
     eva = np.zeros(cap, dtype=np.int64)
     evb = np.zeros(cap, dtype=np.int64)
     heap = np.empty(cap, dtype=np.int64)
+    qkey = np.empty(short)
     for r in range(short):
         e = cand[order[r]]
-        hkey[r], ea[r], eb[r] = L[e], E[e, 0], E[e, 1]
-        heap[r] = r
-    size = short
+        qkey[r], ea[r], eb[r] = L[e], E[e, 0], E[e, 1]
+    front = 0
+    size = 0
     n_entries = short
     P = np.empty(3)
     collapses = 0
-    while size > 0:
-        x, size = _heap_pop(heap, hkey, size, ea, eb)
+    while front < short or size > 0:
+        if size > 0 and (front == short or _entry_less(hkey[0], qkey[front], ea, eb,
+                                                       heap[0], front)):
+            x, size = _heap_pop(heap, hkey, size, ea, eb)
+        else:
+            x = front
+            front += 1
         a, b = ea[x], eb[x]
         if not (alive_v[a] and alive_v[b]) or eva[x] != ver[a] or evb[x] != ver[b]:
             continue
@@ -915,13 +961,20 @@ def decimate(V, F, E, boundary, locked, min_len, max_len, cos_min):
         if isb_a and isb_b and on_edge != 1:
             continue
         keep, gone = a, b
-        if isb_a and not isb_b:
-            for j in range(3):
-                P[j] = V[a, j]
-        elif isb_b and not isb_a:
+        if isb_a and isb_b:
+            # a boundary edge: the end whose removal moves the boundary less goes (onto the
+            # other), so boundary vertices stay input boundary vertices, corners kept
+            xa = _boundary_neighbour(a, b, F, head, nxt)
+            xb = _boundary_neighbour(b, a, F, head, nxt)
+            if xa < 0 or xb < 0:
+                continue
+            if _segment_distance(V, a, b, xa) < _segment_distance(V, b, a, xb):
+                keep, gone = b, a
+        elif isb_b:
             keep, gone = b, a
+        if isb_a or isb_b:
             for j in range(3):
-                P[j] = V[b, j]
+                P[j] = V[keep, j]
         else:
             for j in range(3):
                 P[j] = 0.5 * (V[a, j] + V[b, j])
