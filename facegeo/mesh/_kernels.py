@@ -1,5 +1,7 @@
-"""Compiled (numba) inner loops of the remesher's passes. Private: used by facegeo.mesh.preprocess
-and facegeo.mesh.topology; each kernel does what the numpy code it replaced did, loop by loop."""
+"""Compiled (numba) inner loops of the remesher's passes, and the decimation of dense scans
+(`decimate`: shortest-edge collapses, one at a time, from a sorted queue and a heap). Private:
+used by facegeo.mesh.preprocess and facegeo.mesh.topology; each remesher kernel does what the
+numpy code it replaced did, loop by loop."""
 
 from __future__ import annotations
 

@@ -206,6 +206,13 @@ properties:
         type: [number, "null"]
         exclusiveMinimum: 0
         maximum: 1000
+      min_edge_length:
+        description: >
+          Floor on the target edge length when target_edge_length is null, mm (denser scans
+          are decimated to it first); null keeps the input's density.
+        type: [number, "null"]
+        exclusiveMinimum: 0
+        maximum: 1000
       remesh_iterations: {type: integer, minimum: 0, maximum: 100}
       refine_levels:
         description: Midpoint subdivisions after remeshing (each multiplies the triangles by 4).
