@@ -87,6 +87,8 @@ class PreprocessOptions:
         smooth surface (chord error ``l^2 / 8 R``, R >= 10 mm). Scans at 2-4 mm (the
         synthetic, smoke and morphable-model data sets) are kept at their own density; a
         range scan at 0.6 mm is brought to 2 mm (decimated first, see the module docstring).
+        The floor is at most a 50th of the diagonal of the scan's bounding box (a face: 150
+        mm or more), so a scan too small to hold a face is not collapsed to nothing.
     remesh_iterations : int
         Rounds of split / collapse / flip / relax.
     refine_levels : int
@@ -628,7 +630,10 @@ def _preprocess(mesh: Mesh, options: PreprocessOptions | None) -> tuple[Mesh, di
     if options.target_edge_length is not None:
         target = float(options.target_edge_length)
     elif options.min_edge_length is not None:
-        target = max(median, float(options.min_edge_length))
+        # never coarser than a 50th of the scan's size: a scan too small for a face (one in
+        # metres read as mm) keeps its triangles, for the later steps to say what it is
+        extent = float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
+        target = max(median, min(float(options.min_edge_length), extent / 50.0))
     else:
         target = median
     if not target > 0:
