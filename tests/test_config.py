@@ -282,3 +282,17 @@ def test_every_count_in_the_schema_has_an_upper_bound():
     for key in ("levels", "points"):
         with pytest.raises(ConfigError, match=f"curves.{key}"):
             fc.validate({"curves": {key: 10 ** 9}})
+
+
+def test_later_keys_at_their_library_defaults_name_the_old_folders():
+    from facegeo.curves.pipeline import CurveOptions
+    from facegeo.mesh.preprocess import PreprocessOptions
+
+    assert fc.LATER_KEYS == {"curves": {"partial_levels": CurveOptions().partial_levels},
+                             "preprocess": {"min_edge_length":
+                                            PreprocessOptions().min_edge_length}}
+    cfg = fc.validate(_load("config.yaml"))
+    assert cfg["preprocess"]["min_edge_length"] == 2.0
+    floor = fc.validate(fc.merge(cfg, {"preprocess": {"min_edge_length": 1.0}}))
+    assert fc.stage_hash(floor, "frames") != fc.stage_hash(cfg, "frames")
+    assert "min_edge_length" not in fc.stage_values(cfg, "frames")["preprocess"]

@@ -274,6 +274,13 @@ STAGE_KEYS["icp"] = STAGE_KEYS["frames"] + (("baseline", None),)
 AUTO_STAGE_SIZES = {("scans_per_job",): 8, ("baseline", "block_size"): 20,
                     ("baseline", "registered", "scans_per_job"): 50}
 
+#: Keys added to a stage's sections after stage folders were first named, with the value that
+#: does what every run did before the key existed: at that value `stage_values` leaves the key
+#: out, so an existing config names the folders it named before. (``min_edge_length``: inputs
+#: coarser than 2 mm, every data set facegeo generates with the mesh scanner, are
+#: pre-processed byte for byte as before.)
+LATER_KEYS = {"curves": {"partial_levels": False}, "preprocess": {"min_edge_length": 2.0}}
+
 #: Keys of the ``baseline`` section that only the registered mode reads.
 REGISTERED_KEYS = ("mode", "registered")
 
@@ -318,10 +325,9 @@ def stage_values(config: dict, stage: str) -> dict:
             out[section] = baseline_options(config)
         elif section == "dataset" and key is None and isinstance(config[section], dict):
             out[section] = dataset_options(config[section])
-        elif section == "curves" and key is None and isinstance(config[section], dict):
-            # partial levels off is what every run did before the key existed
+        elif section in LATER_KEYS and key is None and isinstance(config[section], dict):
             out[section] = {k: _copy(v) for k, v in config[section].items()
-                            if not (k == "partial_levels" and not v)}
+                            if not (k in LATER_KEYS[section] and v == LATER_KEYS[section][k])}
         elif key is None:
             out[section] = _copy(config[section])
         elif isinstance(config[section], dict) and key in config[section]:
