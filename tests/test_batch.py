@@ -219,3 +219,10 @@ def test_curves_batch_keeps_partial_levels_when_the_config_asks(tmp_path):
     # the closed levels are the same levels, every sample valid
     assert (on.valid >= off.valid).all() and mask[off.valid].all()
     assert (mask[on.valid].mean(axis=1) >= 0.5).all()
+
+
+def test_kernels_compile_the_decimation_only_for_data_that_may_be_dense():
+    assert fb.may_be_dense({"kind": "folder", "manifest": "m.csv"})
+    assert fb.may_be_dense({"kind": "morphable", "scanner": {"kind": "range"}})
+    assert not fb.may_be_dense({"kind": "synthetic", "scanner": {"kind": "mesh"}})
+    assert not fb.may_be_dense({"kind": "synthetic"}) and not fb.may_be_dense(None)

@@ -624,7 +624,18 @@ def kernel_sources() -> list[str]:
     return [importlib.util.find_spec(m).origin for m in KERNEL_MODULES]
 
 
-def warm_kernels(log=print, bounds: bool = True) -> dict:
+def may_be_dense(dataset: Mapping[str, Any] | None) -> bool:
+    """Whether a data-set section (``dataset`` or ``metric.train``) may hold scans denser
+    than pre-processing's floor (`facegeo.mesh.preprocess.PreprocessOptions.min_edge_length`),
+    which are decimated first: a folder of the user's scans, or range scans; the generators'
+    mesh scans are coarser."""
+    if not dataset:
+        return False
+    scanner = dataset.get("scanner") or {}
+    return dataset.get("kind") == "folder" or scanner.get("kind") == "range"
+
+
+def warm_kernels(log=print, bounds: bool = True, decimate: bool = True) -> dict:
     """Compile the numba kernels once, before the jobs that use them start, by running the
     real code on two tiny synthetic scans: pre-processing (the remesher's kernels), then
     curves, distances under the paper's and a weighted metric, a Karcher mean and a geodesic
@@ -642,6 +653,10 @@ def warm_kernels(log=print, bounds: bool = True) -> dict:
     bounds : bool
         Also compile the lower-bound kernel (``distance.mode: refine``); an exact-mode run
         never uses it.
+    decimate : bool
+        Also compile the decimation of dense scans (`may_be_dense`), when the mesh module is
+        compiled now (about 20 s of CPU); otherwise the first job with a dense scan compiles
+        it.
 
     Returns
     -------
@@ -667,6 +682,8 @@ def warm_kernels(log=print, bounds: bool = True) -> dict:
     with compiling(files[curves]) as need_curves:
         with compiling(files[mesh]) as need_mesh:  # released first: frames need it first
             faces = _warm_faces() if need_mesh or need_curves else None
+            if need_mesh and decimate:
+                _warm_decimate()
         done(mesh, need_mesh, t0)
         t0 = time.process_time()
         if need_curves:
@@ -694,6 +711,15 @@ def _warm_bounds() -> None:
     inp = bd.bound_inputs(np.zeros((3, k, 3)), vel, np.ones((3, k)), np.ones((3, k), bool),
                           1.0, fs.FaceMetric.paper(k))
     bd.angle_bounds(inp)
+
+
+def _warm_decimate() -> None:
+    """A tiny scan decimated before pre-processing (a target edge far above its own)."""
+    from facegeo.data.synthetic import synth_scan
+    from facegeo.mesh.preprocess import PreprocessOptions, preprocess
+
+    scan, _ = synth_scan(0, 1, "neutral", n_vertices=3000)
+    preprocess(scan.mesh, PreprocessOptions(target_edge_length=20.0, remesh_iterations=1))
 
 
 def _warm_faces():

@@ -80,6 +80,13 @@ def metric_file(rr):
 
 ANY_TRAIN = next((t for t in TRAIN.values() if t is not None), None)
 ANY_REFINE = any(c.config["distance"]["mode"] == "refine" for c in PLAN)
+# scans that may be denser than pre-processing's floor: a user's folder or range scans (the
+# data set or the metric's training set), whose pre-processing decimates first
+ANY_DENSE = any(
+    fgbatch.may_be_dense(ds)
+    for c in PLAN
+    for ds in (c.config["dataset"], c.config["metric"]["train"])
+)
 ANY_METRIC = any(metric_file(rr) is not None for rr in RUNS)
 
 

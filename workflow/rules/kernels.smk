@@ -19,5 +19,6 @@ rule kernels:
     priority: PRIORITY["kernels"]
     params:
         bounds=ANY_REFINE,
+        decimate=ANY_DENSE,
     script:
         "../scripts/kernels.py"
