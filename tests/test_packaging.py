@@ -81,5 +81,8 @@ def test_bench_markdown_names_command_commit_and_cores(tmp_path):
 @pytest.mark.parametrize("script", sorted(p.name for p in (ROOT / "bench").glob("*.py")
                                           if not p.name.startswith("_")))
 def test_every_bench_script_has_markdown(script):
+    """Every bench prints its tables as markdown under the provenance line (the command, the
+    commit, the cores: `_markdown.provenance`, of sys.argv or of the arguments it was given)."""
     text = (ROOT / "bench" / script).read_text()
-    assert '"--markdown"' in text and "provenance()" in text, script
+    assert '"--markdown"' in text, script
+    assert re.search(r"\bprovenance\((argv)?\)", text), script
