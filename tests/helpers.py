@@ -305,3 +305,16 @@ def write_bnt(path, pts, valid, zmin=-1e6, imfile="scan.png", nan_at=None):
     data += struct.pack("<I", 5 * rows * cols)
     data += b"".join(np.ascontiguousarray(a, "<f8").tobytes() for a in arrays)
     path.write_bytes(data)
+
+
+def disc(n: int, radius: float, seed: int = 0, height=None) -> Mesh:
+    """Random points in a disc (centre included, rim sampled), Delaunay; z = height(r)."""
+    rng = np.random.default_rng(seed)
+    r = radius * np.sqrt(rng.uniform(0, 1, n))
+    a = rng.uniform(0, 2 * np.pi, n)
+    r[0] = 0.0
+    rim = np.linspace(0, 2 * np.pi, int(2 * np.pi * radius / 1.5), endpoint=False)
+    xy = np.vstack([np.c_[r * np.cos(a), r * np.sin(a)],
+                    np.c_[radius * np.cos(rim), radius * np.sin(rim)]])
+    z = np.zeros(len(xy)) if height is None else height(np.linalg.norm(xy, axis=1))
+    return Mesh(np.c_[xy, z], Delaunay(xy).simplices, name="disc")

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.spatial import Delaunay
 
 from facegeo.curves.levels import (critical_level, extract_curves, isoline, isoline_samples,
                                    largest_valid_level, orient_and_start, winding_number)
@@ -14,20 +13,7 @@ from facegeo.mesh.base import Mesh
 from facegeo.mesh.surface_distance import SurfaceDistance
 from facegeo.mesh.topology import MeshTopology
 from helpers import SPHERE_R as R
-from helpers import sphere_cap, sphere_distance
-
-
-def disc(n: int, radius: float, seed: int = 0, height=None) -> Mesh:
-    """Random points in a disc (centre included, rim sampled), Delaunay; z = height(r)."""
-    rng = np.random.default_rng(seed)
-    r = radius * np.sqrt(rng.uniform(0, 1, n))
-    a = rng.uniform(0, 2 * np.pi, n)
-    r[0] = 0.0
-    rim = np.linspace(0, 2 * np.pi, int(2 * np.pi * radius / 1.5), endpoint=False)
-    xy = np.vstack([np.c_[r * np.cos(a), r * np.sin(a)],
-                    np.c_[radius * np.cos(rim), radius * np.sin(rim)]])
-    z = np.zeros(len(xy)) if height is None else height(np.linalg.norm(xy, axis=1))
-    return Mesh(np.c_[xy, z], Delaunay(xy).simplices, name="disc")
+from helpers import disc, sphere_cap, sphere_distance
 
 
 # Gaussian bump "nose": z = A exp(-r^2 / (2 s^2)) - A; tip at the origin, the rest below.

@@ -13,7 +13,7 @@ from facegeo.geometry import bounds
 from facegeo.geometry import curve_space as cs
 from facegeo.geometry import face_space as fs
 from facegeo.geometry.karcher import karcher_mean, variance
-from helpers import synthetic_face
+from helpers import disc, synthetic_face
 
 TWO_PI = 2.0 * math.pi
 
@@ -270,18 +270,7 @@ def test_stores_keep_the_mask(tmp_path, faces):
 # --------------------------------------------------------------------------- extraction
 
 def _disc(n=5000, radius=60.0, seed=2):
-    from scipy.spatial import Delaunay
-
-    from facegeo.mesh.base import Mesh
-
-    rng = np.random.default_rng(seed)
-    r = radius * np.sqrt(rng.uniform(0, 1, n))
-    a = rng.uniform(0, 2 * np.pi, n)
-    r[0] = 0.0
-    rim = np.linspace(0, 2 * np.pi, int(2 * np.pi * radius / 1.5), endpoint=False)
-    xy = np.vstack([np.c_[r * np.cos(a), r * np.sin(a)],
-                    np.c_[radius * np.cos(rim), radius * np.sin(rim)]])
-    return Mesh(np.c_[xy, np.zeros(len(xy))], Delaunay(xy).simplices, name="disc")
+    return disc(n, radius, seed=seed)
 
 
 def _cut(mesh, keep_triangle):
