@@ -456,7 +456,8 @@ def test_mixed_folder_runs_to_the_end_and_lists_what_it_could_not_use(tmp_path):
         assert metrics["rank1_rejected_as_misses"] <= metrics["rank1"]
     assert (res / "report.html").is_file()
     # the figures start at a scan of a subject with pairs, not at the lone scan sorting first
-    log = (tmp_path / "logs" / "results" / "figures" / "geodesics.log").read_text()
-    drawn = dict(line.split(": ", 1) for line in log.splitlines())
+    log = (tmp_path / "logs" / "results" / "figures" / "faces.log").read_text()
+    drawn = dict(line.split(": ", 1) for line in log.splitlines()
+                 if line.startswith(("same person: ", "different people: ")))
     starts = {drawn[k].split(" -> ")[0] for k in ("same person", "different people")}
     assert len(starts) == 1 and starts <= set(good) - {"a_lone"}
