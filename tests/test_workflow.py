@@ -159,19 +159,23 @@ def tiny_folder_dataset(tmp_path):
 def test_local_cluster_profile_runs_every_job_from_its_own_script(tmp_path):
     cfg = tiny_folder_dataset(tmp_path)
     profile = ROOT / "workflow" / "profiles" / "local-cluster"
-    r = snakemake(tmp_path, "--profile", str(profile), "--configfile", str(cfg), timeout=900)
+    # the kernels and everything up to the recognition summary (every per-scan, pairwise and
+    # means stage); the figures and the report, jobs like any other, are the smoke run's
+    r = snakemake(tmp_path, "results/kernels.json", "results/recognition/summary.json",
+                  "--profile", str(profile), "--configfile", str(cfg), timeout=900)
     assert r.returncode == 0, r.stdout + r.stderr
-    assert (tmp_path / "results" / "report.html").is_file()
+    assert (tmp_path / "results" / "recognition" / "summary.json").is_file()
     lines = (tmp_path / ".snakemake" / "local-cluster" / "submissions.tsv").read_text().splitlines()
     scripts = [line.split("\t")[2] for line in lines]
     pids = [line.split("\t")[1] for line in lines]
-    # every job but the local `all` went through submit.sh, each as its own process
+    # every job went through submit.sh (no local `all` with these targets), each as its own
+    # process
     n_jobs = int([ln for ln in r.stderr.splitlines() if "steps (100%) done" in ln][-1].split()[2])
-    assert len(scripts) == n_jobs - 1
+    assert len(scripts) == n_jobs
     assert len(set(pids)) == len(pids) and str(os.getpid()) not in pids
     assert all("snakejob." in Path(s).name for s in scripts)
     assert {Path(s).name.split(".")[1] for s in scripts} >= {"data", "frames", "curves", "baseline_block",
-                                                              "recognition", "report"}
+                                                              "mean_subject", "recognition"}
 
 
 @SLOW
