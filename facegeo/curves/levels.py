@@ -317,6 +317,13 @@ def level_set_graph(mesh: Mesh, topo: MeshTopology, values: np.ndarray, level: f
     return crossed_tri, nodes, inv, degree, points
 
 
+def _empty_level(name: str, distance: np.ndarray, level: float, why: str = "") -> LevelCurveError:
+    """The error for a level no triangle crosses (every vertex on one side of it)."""
+    where = "above" if (distance >= level).all() else "below"
+    return LevelCurveError(f"{name}: the level set is empty (all vertices are {where} it){why}",
+                           level=level)
+
+
 def isoline(mesh: Mesh, distance: Any, level: float, topology: MeshTopology | None = None
             ) -> tuple[np.ndarray, np.ndarray]:
     """The level set ``{distance = level}`` of the PL field, as one ordered closed polygon.
@@ -348,9 +355,7 @@ def isoline(mesh: Mesh, distance: Any, level: float, topology: MeshTopology | No
     name = f"{mesh.name}: level {lam:.3f} mm"
     crossed_tri, nodes, inv, deg, pts = level_set_graph(mesh, topo, d, lam)
     if len(crossed_tri) == 0:
-        where = "above" if (d >= lam).all() else "below"
-        raise LevelCurveError(f"{name}: the level set is empty (all vertices are {where} it)",
-                              level=lam)
+        raise _empty_level(name, d, lam)
     k = len(nodes)
     if (deg > 2).any():
         j = int(np.flatnonzero(deg > 2)[0])
@@ -762,9 +767,7 @@ def partial_isoline(mesh: Mesh, distance: Any, level: float, topology: MeshTopol
     name = f"{mesh.name}: level {lam:.3f} mm"
     crossed_tri, nodes, inv, deg, pts = level_set_graph(mesh, topo, d, lam)
     if len(crossed_tri) == 0:
-        where = "above" if (d >= lam).all() else "below"
-        raise LevelCurveError(f"{name}: the level set is empty (all vertices are {where} it): "
-                              f"the scan ends before this level", level=lam)
+        raise _empty_level(name, d, lam, ": the scan ends before this level")
     if (deg > 2).any():
         j = int(np.flatnonzero(deg > 2)[0])
         raise LevelCurveError(

@@ -776,7 +776,7 @@ def _collapse_allowed(V, F, head, nxt, mark, stamp, a, b, P, max_len, cos_min):
     triangles), no neighbour farther than `max_len` from `P`, and no other triangle round
     `a` or `b` turning its normal by more than ``arccos(cos_min)`` or becoming degenerate.
     The corner lists of `a` and `b` hold live triangles only (`_prune`). Uses ``mark``
-    (n,) with the value `stamp` (and ``stamp + 1``) as scratch."""
+    (n,) with the value `stamp` (and ``stamp + 1``) as a work array."""
     # triangles on the edge, and the neighbours of a
     on_edge = 0
     c = head[a]
