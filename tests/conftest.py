@@ -20,3 +20,22 @@ def ict_model_path() -> Path:
     if not ICT_MODEL.is_file():
         pytest.skip(f"ICT-FaceKit extract not found at {ICT_MODEL}")
     return ICT_MODEL
+
+
+#: Test files that run the workflow for real (FACEGEO_SLOW=1), the longest first. With
+#: pytest-xdist (``-n``, the default in pyproject.toml) each file goes to one worker
+#: (``--dist loadfile``: a file's module fixtures, such as the shared smoke run, are made once)
+#: in collection order, so these start first and the short files fill the other workers.
+LONG_FILES = ("test_workflow.py", "test_workflow_folder.py", "test_workflow_cluster.py",
+              "test_workflow_hostile.py", "test_refine.py", "test_batch.py")
+#: At most this many workers for ``-n auto``: each real workflow run uses two cores.
+MAX_WORKERS = 4
+
+
+def pytest_collection_modifyitems(config, items):
+    rank = {name: k for k, name in enumerate(LONG_FILES)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: file order kept
+
+
+def pytest_xdist_auto_num_workers(config):
+    return max(1, min(MAX_WORKERS, len(os.sched_getaffinity(0))))

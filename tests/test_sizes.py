@@ -168,3 +168,38 @@ def test_stage_folders_name_auto_sizes_as_the_fixed_ones():
         "results/sweep/stages/icp-52aa708fd96b"}
     assert fc.stage_values(registered, "icp")["baseline"]["registered"]["scans_per_job"] == 50
     assert cfg["scans_per_job"] == "auto"   # the config itself is not changed
+
+
+def test_training_scans_are_batched_as_the_evaluated_scans(tmp_path):
+    """The fitted metric's training set: its size from its config (subjects x expressions, or
+    a manifest's rows), its frames batches at the run's scans_per_job."""
+    from facegeo.data.manifest import write_manifest
+
+    default = fc.validate(_load("config.yaml"))
+    train = fc.train_dataset(default)
+    n = fc.dataset_scans(train)
+    assert n == train["subjects"] * len(train["expressions"]) == 24
+    assert fs.train_frame_batches(default, n) == math.ceil(n / fs.job_sizes(default, n)
+                                                           .scans_per_job) == 3
+    # a fixed scans_per_job is the training batches' size too; unknown size: one batch
+    assert fs.train_frame_batches(fc.merge(default, {"scans_per_job": 5}), n) == 5
+    assert fs.train_frame_batches(default, None) == 1
+    assert fs.train_frame_batches(default, 0) == 1
+    rows = [{"scan_id": f"s{k}", "subject": f"p{k // 2}", "expression": "neutral",
+             "path": f"scans/s{k}.ply"} for k in range(7)]
+    write_manifest(tmp_path / "manifest.csv", rows)
+    assert fc.dataset_scans({"kind": "folder", "manifest": str(tmp_path / "manifest.csv")}) == 7
+    assert fc.dataset_scans({"kind": "folder", "manifest": str(tmp_path / "none.csv")}) is None
+    assert fc.dataset_scans(None) is None
+
+
+def test_training_statuses_list_the_framed_scans_and_why_the_others_are_not(tmp_path):
+    import pandas as pd
+
+    for b, rows in enumerate([[("a", "ok", "", ""), ("b", "rejected", "frame", "no nose tip")],
+                              [("c", "ok", "", "")]]):
+        pd.DataFrame(rows, columns=list(fb.STATUS_COLUMNS)).to_csv(tmp_path / f"{b}.csv",
+                                                                   index=False)
+    framed, skipped = fb.train_statuses([tmp_path / "0.csv", tmp_path / "1.csv"])
+    assert framed == ["a", "c"] and skipped == {"b": "frame: no nose tip"}
+    assert fb.train_root("results") == "results/metric/train"

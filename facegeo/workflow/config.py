@@ -28,6 +28,7 @@ import math
 import re
 from importlib import resources
 from pathlib import Path
+from collections.abc import Mapping
 from typing import Any
 
 from facegeo.core.errors import ConfigError
@@ -36,7 +37,7 @@ __all__ = ["SCHEMA", "load_schema", "validate", "library_defaults", "with_defaul
            "nest", "merge", "sweep_combinations", "STAGE_KEYS", "AUTO_STAGE_SIZES",
            "stage_values", "stage_hash", "Combination", "combination_name", "folder_value",
            "check_finite", "stage_plan", "train_dataset", "dataset_options",
-           "range_scanner_defaults"]
+           "range_scanner_defaults", "dataset_scans"]
 
 #: The workflow's config schema (package data; ``workflow/schemas/config.schema.yaml`` links to it).
 SCHEMA = Path(str(resources.files(__package__).joinpath("config.schema.yaml")))
@@ -499,3 +500,22 @@ def train_dataset(config: dict, schema: dict | None = None) -> dict | None:
                           "identities (same kind and seed, or the same manifest); fit on other "
                           "identities (e.g. another seed)")
     return out
+
+
+def dataset_scans(dataset: Mapping | None) -> int | None:
+    """The number of scans a data-set section (``dataset`` or ``metric.train``, defaults
+    filled in) holds, as known before it is read: subjects x expressions of a generated one,
+    the rows of a folder's manifest; None when the manifest cannot be read (the data rule
+    then reports why).
+    """
+    if not dataset:
+        return None
+    if dataset["kind"] in ("synthetic", "morphable"):
+        return int(dataset["subjects"]) * len(dataset["expressions"])
+    from facegeo.core.errors import FacegeoError
+    from facegeo.data.manifest import read_manifest
+
+    try:
+        return len(read_manifest(dataset["manifest"], check_files=False))
+    except (FacegeoError, OSError, ValueError):
+        return None

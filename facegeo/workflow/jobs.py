@@ -39,7 +39,8 @@ __all__ = ["FRAME_OUTPUTS", "CURVE_OUTPUTS", "MEAN_OUTPUTS", "LOO_OUTPUT", "fram
            "block_ids", "STATUS_COLUMNS", "MEAN_STATUS_COLUMNS", "LOO_STATUS_COLUMNS",
            "ScanGuard", "scan_guard", "frames_batch", "curves_batch", "write_mean",
            "subject_means_batch", "leave_one_out_means", "leave_one_out_batch",
-           "max_level_from_summaries", "KERNEL_MODULES", "kernel_sources", "warm_kernels"]
+           "max_level_from_summaries", "KERNEL_MODULES", "kernel_sources", "warm_kernels",
+           "TRAIN_ROOT", "train_root", "train_statuses"]
 
 #: Per-scan outputs of the frames stage: name -> path below the frames root.
 FRAME_OUTPUTS = {"preprocessed_mesh": "preprocessed/{scan}.ply",
@@ -70,6 +71,39 @@ def frame_paths(root: str | os.PathLike, scan: str) -> dict[str, str]:
 def curve_path(root: str | os.PathLike, scan: str) -> str:
     """The curve store of `scan` below the curves root."""
     return f"{root}/{CURVE_OUTPUTS['store'].format(scan=scan)}"
+
+
+#: The fitted metric's training set below the combination's root: its table, its frames and
+#: curves (`frame_paths`, `curve_path` below this root), its faces store and summary.
+TRAIN_ROOT = "metric/train"
+
+
+def train_root(root: str | os.PathLike) -> str:
+    """The training set's root below the combination's root `root` (`TRAIN_ROOT`)."""
+    return f"{root}/{TRAIN_ROOT}"
+
+
+def train_statuses(paths: Sequence[str | os.PathLike]) -> tuple[list[str], dict[str, str]]:
+    """The training scans that got a frame, and why the others did not, from the status
+    tables of their frames batches (rule ``metric_train_frames``).
+
+    Returns
+    -------
+    framed : list of str
+        Scan ids whose frame was made, batch by batch.
+    skipped : dict
+        Scan id -> ``"<step>: <reason>"`` of each rejected scan.
+    """
+    from facegeo.io.tables import read_table
+
+    framed, skipped = [], {}
+    for path in paths:
+        for row in read_table(path, all_text=True).to_dict("records"):
+            if row["status"] == "ok":
+                framed.append(str(row["scan_id"]))
+            else:
+                skipped[str(row["scan_id"])] = f"{row['step']}: {row['reason']}"
+    return framed, skipped
 
 
 def mean_paths(root: str | os.PathLike, subject: str) -> dict[str, str]:

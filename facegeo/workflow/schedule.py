@@ -2,23 +2,24 @@
 
 Snakemake's local scheduler starts, whenever cores are free, the ready jobs ranked by
 (priority, size of their temporary inputs, size of their inputs), and never holds cores back
-for a job that needs more than are free. Two consequences on a small machine:
+for a job that needs more than are free. Without priorities the jobs with the largest inputs
+go first: the ICP blocks (whose inputs, every frames batch and the scan table, are a superset
+of ``max_level``'s) all run before ``max_level``, and the chain that the Karcher means and the
+fitted distances wait on (``max_level`` -> ``metric_train_faces`` -> ``metric_fit``) starts
+only after them. `PRIORITY` starts that chain as soon as it is ready, and the ICP blocks fill
+the cores beside it. A job with as many threads as the machine has cores starts only once no
+single-threaded job is running, that is after all of them: `shared_threads` gives a
+multi-threaded job (the lower bounds of ``distance.mode: refine``) at most half of the cores,
+so that it runs beside the others.
 
-- Without priorities the jobs with the largest inputs go first: the ICP blocks (whose inputs,
-  every frames batch and the scan table, are a superset of ``max_level``'s) all run before
-  ``max_level``, and the fitted metric's training chain (``max_level`` ->
-  ``metric_train_faces`` -> ``metric_train_icp`` -> ``metric_fit``), on which the Karcher
-  means and the fitted distances wait, starts only after them, then runs alone on one core.
-  `PRIORITY` starts that chain as soon as it is ready, and the ICP blocks fill the cores
-  beside it.
-- A job with as many threads as the machine has cores starts only once no single-threaded
-  job is running, that is after all of them: `shared_threads` gives a multi-threaded job at
-  most half of the cores (one of two), so that it runs beside the others.
-
-``kernels`` (the numba warm-up, `facegeo.workflow.jobs.warm_kernels`) goes first of all,
-beside the data set's generation, so that the jobs after it load the kernels instead of
-compiling them. None of this changes a result: only the order of jobs and the number of
-processes of ``metric_train_faces``.
+The fitted metric's training scans go through pre-processing and the frame in batches
+(``metric_train_frames``) that need no ``max_level``: they start with the evaluated scans'
+frames, and their ICP statistics (``metric_train_icp``) follow at once, so that once
+``max_level`` is known only the training scans' curves (a fraction of a second a scan) stand
+between it and the fit. ``kernels`` (the numba warm-up,
+`facegeo.workflow.jobs.warm_kernels`) goes first of all, beside the data set's generation, so
+that the jobs after it load the kernels instead of compiling them. None of this changes a
+result: only the order of jobs and the threads of a job.
 """
 
 from __future__ import annotations
@@ -29,10 +30,12 @@ __all__ = ["PRIORITY", "shared_threads"]
 PRIORITY = {
     "kernels": 100,
     "data": 90,
+    "metric_train_data": 90,
     "max_level": 50,
     "metric_train_faces": 50,
     "metric_train_icp": 50,
     "metric_fit": 50,
+    "metric_train_frames": 40,
 }
 
 

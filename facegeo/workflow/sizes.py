@@ -36,7 +36,7 @@ from typing import Any
 __all__ = ["JOB_START_CPU_S", "TARGET_JOB_CPU_S", "MIN_JOB_CPU_S", "MIN_JOBS", "MAX_BATCHES",
            "MAX_RANGES", "SCAN_CPU_S", "DISTANCE_PAIR_CPU_S", "ICP_PAIR_CPU_S",
            "REGISTER_SCAN_CPU_S", "KARCHER_FACE_CPU_S", "SIZE_KEYS", "JobSizes", "auto_jobs", "job_sizes",
-           "job_counts"]
+           "job_counts", "train_frame_batches"]
 
 #: CPU seconds of a job's start-up (interpreter, numpy, scipy, the Snakemake script
 #: preamble): about 2 s (facegeo.workflow.jobs).
@@ -231,3 +231,22 @@ def job_counts(config: Mapping, n_scans: int, n_subjects: int | None = None) -> 
     else:
         out["baseline_block"] = len(blocks(n, sizes.baseline_block))
     return out
+
+
+def train_frame_batches(config: Mapping, n_train_scans: int | None) -> int:
+    """Batches of the fitted metric's training scans through pre-processing and the frame
+    (rule ``metric_train_frames``): their number at the run's ``scans_per_job`` (``auto``:
+    chosen for the training set's size, as for the evaluated set), at least 1.
+
+    Parameters
+    ----------
+    config : mapping
+        The run's config.
+    n_train_scans : int or None
+        Scans of the training set as its config gives them
+        (`facegeo.workflow.config.dataset_scans`); None (unknown): one batch.
+    """
+    if n_train_scans is None:
+        return 1
+    n = max(1, int(n_train_scans))
+    return max(1, math.ceil(n / job_sizes(config, n).scans_per_job))

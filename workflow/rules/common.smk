@@ -791,6 +791,32 @@ def params_train_max_file_mib(wildcards):
     return TRAIN[wildcards.rr]["max_file_mib"]
 
 
+# the training scans' frames batches per combination, from the training set's size as its
+# config gives it (facegeo.workflow.sizes.train_frame_batches)
+TRAIN_BATCHES = {
+    rr: fgsizes.train_frame_batches(RUNS[rr].config, fgconfig.dataset_scans(train))
+    for rr, train in TRAIN.items()
+    if train is not None
+}
+
+
+def input_train_frame_batches(wildcards):
+    """Every training frames batch's status table (rule metric_train_frames)."""
+    rr = wildcards.rr
+    return [
+        f"{rr}/metric/train/batches/frames/{b}.csv" for b in range(TRAIN_BATCHES[rr])
+    ]
+
+
+def params_train_batches(wildcards):
+    """How many batches the training scans are dealt to (each job takes its share)."""
+    return TRAIN_BATCHES[wildcards.rr]
+
+
+def params_train_units(wildcards):
+    return TRAIN[wildcards.rr]["units"]
+
+
 def input_train_model(wildcards):
     train = TRAIN[wildcards.rr]
     return (

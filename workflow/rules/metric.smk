@@ -1,9 +1,13 @@
 # The fitted face metric (docs/method.md section 7), on a training data set of other identities:
 #   metric_train_data   the training scans (generated, or a user's manifest) and their table
-#   metric_train_faces  every training scan through the per-scan steps (pre-processing, frame,
-#                       curves at the evaluated set's K, N and L) in one job, threads in
-#                       parallel -> results/metric/train/faces.zarr and canonical meshes
-#   metric_train_icp    ICP baseline on every training genuine pair and a random subsample of
+#   metric_train_frames the training scans through pre-processing and the frame, in batches
+#                       (as the evaluated scans' frames: facegeo.workflow.jobs.frames_batch),
+#                       before and beside the evaluated frames: they need no L ->
+#                       results/metric/train/canonical/<scan>.ply|npz|json
+#   metric_train_faces  their curves at the evaluated set's K, N and L (max_level), stacked ->
+#                       results/metric/train/faces.zarr and summary.json
+#   metric_train_icp    ICP baseline (on the canonical meshes, so before L is known) on every
+#                       training genuine pair and a random subsample of
 #                       the impostor pairs within the cross-validation folds: the mean and
 #                       spread that z-normalise the ICP score, and the pairs the fusion
 #                       weights are fitted on (baseline.mode registered: the training scans
@@ -29,6 +33,7 @@ if ANY_TRAIN is not None:
                 "logs/{rr}/metric/train_data.log",
             benchmark:
                 "benchmarks/{rr}/metric/train_data.tsv"
+            priority: PRIORITY["metric_train_data"]
             script:
                 "../scripts/data_folder.py"
 
@@ -44,37 +49,55 @@ if ANY_TRAIN is not None:
                 "logs/{rr}/metric/train_data.log",
             benchmark:
                 "benchmarks/{rr}/metric/train_data.tsv"
+            priority: PRIORITY["metric_train_data"]
             params:
                 dataset=train_config,
             script:
                 "../scripts/data_generate.py"
 
+    rule metric_train_frames:
+        input:
+            scans="{rr}/metric/train/scans.csv",
+        output:
+            status="{rr}/metric/train/batches/frames/{batch}.csv",
+        log:
+            "logs/{rr}/metric/train_frames/{batch}.log",
+        benchmark:
+            "benchmarks/{rr}/metric/train_frames/{batch}.tsv"
+        priority: PRIORITY["metric_train_frames"]
+        params:
+            batches=params_train_batches,
+            units=params_train_units,
+            preprocess=stage_param("run", "preprocess"),
+            distance=stage_param("run", "curves", "distance"),
+            safety=stage_param("run", "curves", "safety"),
+            max_file_mib=params_train_max_file_mib,
+        script:
+            "../scripts/metric_train_frames.py"
+
     rule metric_train_faces:
         input:
             scans="{rr}/metric/train/scans.csv",
+            batches=input_train_frame_batches,
             max_level=input_max_level,
         output:
             store=directory("{rr}/metric/train/faces.zarr"),
-            meshes=directory("{rr}/metric/train/canonical"),
             summary="{rr}/metric/train/summary.json",
         log:
             "logs/{rr}/metric/train_faces.log",
         benchmark:
             "benchmarks/{rr}/metric/train_faces.tsv"
         priority: PRIORITY["metric_train_faces"]
-        threads: shared_threads(8, workflow.resource_settings.cores)  # facegeo.workflow.schedule
         params:
-            preprocess=stage_param("run", "preprocess"),
             curves=stage_param("run", "curves"),
-            max_file_mib=params_train_max_file_mib,
         script:
             "../scripts/metric_train_faces.py"
 
     rule metric_train_icp:
         input:
             unpack(input_train_reference),
-            meshes="{rr}/metric/train/canonical",
-            summary="{rr}/metric/train/summary.json",
+            scans="{rr}/metric/train/scans.csv",
+            batches=input_train_frame_batches,
         output:
             json="{rr}/metric/train/icp_impostors.json",
         log:

@@ -6,9 +6,6 @@ score). With baseline.mode registered the training scans are registered to the e
 set's reference surface (the `reference` input) and compared by their depth grids
 (facegeo.eval.registered), the distance the test pairs get."""
 
-import json
-from pathlib import Path
-
 import numpy as np
 from _helpers import log_to, step, write_json
 
@@ -21,13 +18,21 @@ from facegeo.eval.icp import BaselineParams, pair_distance, prepare  # noqa: E40
 from facegeo.eval.registered import Reference, pair_matrix, params_from_options, register  # noqa: E402
 from facegeo.eval.metric_learning import cv_folds  # noqa: E402
 from facegeo.io.meshes import read_mesh  # noqa: E402
-from facegeo.io.store import read_faces  # noqa: E402
+from facegeo.io.tables import read_table  # noqa: E402
+from facegeo.workflow.jobs import frame_paths, train_root, train_statuses  # noqa: E402
 
-summary = json.loads(Path(smk.input.summary).read_text())
-ids = list(summary["processed"])
-faces_dir = Path(smk.input.meshes)
-store = faces_dir.parent / "faces.zarr"
-subjects = {f.attrs["scan_id"]: f.attrs["subject"] for f in read_faces(store)}
+# the training scans that got a frame (their canonical meshes), in the training table's order
+table = read_table(smk.input.scans, all_text=True)
+framed = set(train_statuses(smk.input.batches)[0])
+ids = [str(s) for s in table["scan_id"] if str(s) in framed]
+subjects = dict(zip(table["scan_id"].astype(str), table["subject"].astype(str)))
+root = train_root(smk.wildcards.rr)
+
+
+def canonical_mesh(scan):
+    return read_mesh(frame_paths(root, scan)["canonical_mesh"])
+
+
 i, j = np.triu_indices(len(ids), k=1)
 sub = np.array([subjects[s] for s in ids])
 fold = {s: f for f, held in enumerate(cv_folds(sub, int(smk.params.folds), int(smk.params.seed)))
@@ -44,7 +49,7 @@ if options.get("mode", "pairwise") == "registered":
     icp_params, reg_params = params_from_options(options)
     with np.load(smk.input.reference) as z:
         reference = Reference.from_arrays(z, name=str(smk.input.reference))
-    grids = [register(read_mesh(faces_dir / f"{scan}.ply"), reference, icp_params, reg_params,
+    grids = [register(canonical_mesh(scan), reference, icp_params, reg_params,
                       name=f"training scan {scan}") for scan in needed]
     with step("baseline distances", f"{len(pick)} training pairs"), threadpool_limits(1):
         matrix = pair_matrix(np.array([g.z for g in grids]), np.array([g.valid for g in grids]),
@@ -57,7 +62,7 @@ else:
     prepared = {}
     for scan in needed:
         with step("baseline (read and prepare mesh)", f"training scan {scan}"):
-            prepared[scan] = prepare(read_mesh(faces_dir / f"{scan}.ply"), params)
+            prepared[scan] = prepare(canonical_mesh(scan), params)
     with step("baseline distances", f"{len(pick)} training pairs"):
         d = np.array([pair_distance(prepared[ids[i[p]]], prepared[ids[j[p]]], params)
                       for p in pick])
