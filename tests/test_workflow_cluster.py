@@ -39,12 +39,14 @@ def tiny_folder_dataset(tmp_path):
 def test_local_cluster_profile_runs_every_job_from_its_own_script(tmp_path):
     cfg = tiny_folder_dataset(tmp_path)
     profile = ROOT / "workflow" / "profiles" / "local-cluster"
-    # the kernels and everything up to the recognition summary (every per-scan, pairwise and
-    # means stage); the figures and the report, jobs like any other, are the smoke run's
-    r = snakemake(tmp_path, "results/kernels.json", "results/recognition/summary.json",
+    # every per-scan stage and both pairwise ones (each job here is a Snakemake process of
+    # its own, about 10 s of CPU: the means, figures and report, jobs like any other, are the
+    # smoke run's)
+    r = snakemake(tmp_path, "results/distances.zarr", "results/baseline.zarr",
                   "--profile", str(profile), "--configfile", str(cfg), timeout=900)
     assert r.returncode == 0, r.stdout + r.stderr
-    assert (tmp_path / "results" / "recognition" / "summary.json").is_file()
+    assert (tmp_path / "results" / "distances.zarr").is_dir()
+    assert (tmp_path / "results" / "baseline.zarr").is_dir()
     lines = (tmp_path / ".snakemake" / "local-cluster" / "submissions.tsv").read_text().splitlines()
     scripts = [line.split("\t")[2] for line in lines]
     pids = [line.split("\t")[1] for line in lines]
@@ -54,8 +56,8 @@ def test_local_cluster_profile_runs_every_job_from_its_own_script(tmp_path):
     assert len(scripts) == n_jobs
     assert len(set(pids)) == len(pids) and str(os.getpid()) not in pids
     assert all("snakejob." in Path(s).name for s in scripts)
-    assert {Path(s).name.split(".")[1] for s in scripts} >= {"data", "frames", "curves", "baseline_block",
-                                                              "mean_subject", "recognition"}
+    assert {Path(s).name.split(".")[1] for s in scripts} >= {
+        "data", "frames", "max_level", "curves", "accepted", "distance_block", "baseline_block"}
 
 
 @SLOW
@@ -65,9 +67,12 @@ def test_interrupted_run_resumes_without_redoing_finished_jobs(tmp_path):
 
     from facegeo.io.store import read_face
 
+    # the smoke config without the metric fit: the per-scan and pairwise stages are under test
+    no_fit = tmp_path / "no_fit.yaml"
+    no_fit.write_text("metric: {train: null}\n")
     cmd = [sys.executable, "-m", "snakemake", "--snakefile", str(ROOT / "Snakefile"),
            "--directory", str(tmp_path), "--cores", "2",
-           "--configfile", str(ROOT / "config" / "smoke.yaml")]
+           "--configfile", str(ROOT / "config" / "smoke.yaml"), str(no_fit)]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             start_new_session=True)
     batches = tmp_path / "results" / "batches" / "frames"

@@ -35,6 +35,7 @@ PRIORITY = {
     "metric_train_faces": 50,
     "metric_train_icp": 50,
     "metric_fit": 50,
+    "frames": 40,
     "metric_train_frames": 40,
 }
 

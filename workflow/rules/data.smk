@@ -54,6 +54,7 @@ rule frames:
         "logs/{fr}/frames/{batch}.log",
     benchmark:
         "benchmarks/{fr}/frames/{batch}.tsv"
+    priority: PRIORITY["frames"]
     params:
         root=frames_root,
         rows=params_frames_rows,
