@@ -84,13 +84,14 @@ def _write_group(tmp: Path, arrays: dict[str, np.ndarray], attrs: dict[str, Any]
     attributes; consolidate."""
     import zarr
 
-    group = zarr.open_group(str(tmp), mode="w", zarr_format=3)
+    # the attributes with the group, in one metadata write (``attrs.update`` rewrites the
+    # group's metadata once per key: a third of a small store's write time); the same bytes
+    group = zarr.open_group(str(tmp), mode="w", zarr_format=3, attributes=jsonable(attrs))
     for name, data in arrays.items():
         dtype = "bool" if np.asarray(data).dtype == bool else "float64"
         arr = group.create_array(name, shape=data.shape, dtype=dtype,
                                  chunks=data.shape, compressors=None)
         arr[...] = data
-    group.attrs.update(jsonable(attrs))
     with warnings.catch_warnings():
         # consolidated metadata is a zarr-python extension to the v3 spec; we want it
         warnings.simplefilter("ignore")
