@@ -451,3 +451,36 @@ def test_rates_by_yaw_bin_and_mouth_hand_computed():
     empty, *_ = summarise({"paper": (D6, SCANS6, "p")}, SCANS6, all_scans.assign(
         yaw="", mouth=""))
     assert "by_yaw" not in empty["paper"] and "by_mouth" not in empty["paper"]
+
+
+@pytest.mark.parametrize("n, max_pairs", [(0, 3), (1, 3), (2, 1), (7, 1), (7, 5), (7, 100)])
+def test_pairs_in_pieces_are_the_upper_triangle_in_order(tmp_path, n, max_pairs):
+    """Every pair i < j once, row-major as np.triu_indices lists them, whatever the piece
+    size; written piece by piece, the bytes of the whole table's CSV."""
+    from facegeo.eval.recognition import pairs_tables
+    from facegeo.io.tables import read_table, write_table_pieces
+
+    rng = np.random.default_rng(n)
+    m = rng.uniform(1.0, 2.0, (n, n))
+    m = m + m.T
+    subjects = [f"p{k // 2}" for k in range(n)]
+    scans = pd.DataFrame({"scan_id": [f"s{k}" for k in range(n)], "subject": subjects,
+                          "expression": ["neutral"] * n})
+    pieces = list(pairs_tables({"total": m, "start": m / 3}, scans, max_pairs=max_pairs))
+    assert len(pieces) >= 1
+    assert all(len(p) <= max(max_pairs, n - 1) for p in pieces)
+    whole = pd.concat(pieces, ignore_index=True)
+    i, j = np.triu_indices(n, k=1)
+    assert whole["scan_a"].tolist() == [f"s{k}" for k in i]
+    assert whole["scan_b"].tolist() == [f"s{k}" for k in j]
+    assert np.array_equal(whole["total"].to_numpy(), m[i, j])
+    assert np.array_equal(whole["genuine"].to_numpy(), (i // 2) == (j // 2))
+    assert list(whole.columns) == ["scan_a", "scan_b", "subject_a", "subject_b", "genuine",
+                                   "total", "start"]
+    path = tmp_path / "pairs.csv"
+    assert write_table_pieces(path, pairs_tables({"total": m, "start": m / 3}, scans,
+                                                 max_pairs=max_pairs)) == len(i)
+    assert path.read_bytes() == whole.to_csv(index=False, lineterminator="\n").encode()
+    if len(i):
+        back = read_table(path)
+        assert np.array_equal(back["total"].to_numpy(), m[i, j])

@@ -40,6 +40,7 @@ reported with it so that a reader can judge.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -632,15 +633,47 @@ def assemble_symmetric(blocks, ids, subset: bool = False) -> np.ndarray:
 
 def pairs_table(matrices: dict[str, np.ndarray], scans: pd.DataFrame) -> pd.DataFrame:
     """Long table of every unordered pair ``i < j``: ids, subjects, genuine flag, each matrix."""
+    return pd.concat(list(pairs_tables(matrices, scans)), ignore_index=True)
+
+
+def pairs_tables(matrices: dict[str, np.ndarray], scans: pd.DataFrame,
+                 max_pairs: int = 1_000_000) -> Iterator[pd.DataFrame]:
+    """`pairs_table` in consecutive pieces, whole rows ``i`` of the upper triangle at a time
+    and about `max_pairs` pairs a piece (at least one row), so that the table of a large data
+    set (8 million pairs at 4,000 scans) is written without being held whole; the pieces in
+    order are `pairs_table`. At least one piece (empty with fewer than two scans).
+
+    Parameters
+    ----------
+    matrices : dict of (n, n) float
+    scans : DataFrame, n rows
+        Columns ``scan_id``, ``subject``.
+    max_pairs : int >= 1
+    """
     n = len(scans)
-    i, j = np.triu_indices(n, k=1)
     sid = scans["scan_id"].astype(str).to_numpy()
     sub = scans["subject"].astype(str).to_numpy()
-    out = pd.DataFrame({"scan_a": sid[i], "scan_b": sid[j], "subject_a": sub[i],
-                        "subject_b": sub[j], "genuine": sub[i] == sub[j]})
-    for name, m in matrices.items():
-        out[name] = np.asarray(m)[i, j]
-    return out
+    arrays = {name: np.asarray(m) for name, m in matrices.items()}
+    start = 0
+    while True:
+        # rows start..stop-1 hold sum(n - 1 - r) pairs
+        stop, pairs = start, 0
+        while stop < n and (stop == start or pairs + n - 1 - stop <= max_pairs):
+            pairs += n - 1 - stop
+            stop += 1
+        rows = np.arange(start, stop)
+        counts = n - 1 - rows
+        i = np.repeat(rows, counts)
+        j = np.arange(len(i)) - np.repeat(np.cumsum(counts) - counts, counts) \
+            + np.repeat(rows + 1, counts)
+        piece = pd.DataFrame({"scan_a": sid[i], "scan_b": sid[j], "subject_a": sub[i],
+                              "subject_b": sub[j], "genuine": sub[i] == sub[j]})
+        for name, m in arrays.items():
+            piece[name] = m[i, j]
+        yield piece
+        start = stop
+        if start >= n - 1:
+            return
 
 
 # --------------------------------------------------------------------------- rejected scans

@@ -1,13 +1,14 @@
 """gather: blocks of a distance matrix -> one Zarr matrix store and a CSV of all pairs."""
 
 import numpy as np
-from _helpers import log_to, read_table, step, write_csv
+from _helpers import log_to, read_table, step
 
 log_to(snakemake)  # noqa: F821
 smk = snakemake  # noqa: F821
 
-from facegeo.eval.recognition import assemble_symmetric, pairs_table  # noqa: E402
+from facegeo.eval.recognition import assemble_symmetric, pairs_tables  # noqa: E402
 from facegeo.io.store import write_matrices  # noqa: E402
+from facegeo.io.tables import write_table_pieces  # noqa: E402
 
 scans = read_table(smk.input.scans, all_text=True)
 ids = scans["scan_id"].tolist()
@@ -23,5 +24,6 @@ with step("gather", str(smk.output.store)):
     # blocks may cover more scans than were accepted (ICP blocks cover every scan)
     matrices = {k: assemble_symmetric(blocks[k], ids, subset=True) for k in names}
     write_matrices(smk.output.store, matrices, scans, {"parameters": dict(smk.params.options)})
-    write_csv(smk.output.csv, pairs_table(matrices, scans))
+    # every pair, a million at a time (8 million rows at 4,000 scans)
+    write_table_pieces(smk.output.csv, pairs_tables(matrices, scans))
 print(f"{len(ids)} scans, matrices {names}")
