@@ -22,7 +22,9 @@ for path in smk.input.blocks:
             blocks.setdefault(k, []).append((z["rows"].tolist(), z["cols"].tolist(), z[k]))
 with step("gather", str(smk.output.store)):
     # blocks may cover more scans than were accepted (ICP blocks cover every scan)
-    matrices = {k: assemble_symmetric(blocks[k], ids, subset=True) for k in names}
+    matrices = {}
+    for k in names:  # each matrix's blocks freed once it is assembled
+        matrices[k] = assemble_symmetric(blocks.pop(k), ids, subset=True)
     write_matrices(smk.output.store, matrices, scans, {"parameters": dict(smk.params.options)})
     # every pair, a million at a time (8 million rows at 4,000 scans)
     write_table_pieces(smk.output.csv, pairs_tables(matrices, scans))
