@@ -8,15 +8,36 @@ distances (`sphere_distance`), curve stacks and faces (`face_curves`,
 from __future__ import annotations
 
 import math
+import os
 import struct
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pytest
 from scipy.spatial import Delaunay, cKDTree
 
 from facegeo.geometry import curve_space as cs
 from facegeo.geometry import face_space as fs
 from facegeo.mesh.base import Mesh
+
+#: The repository root (the Snakefile's folder).
+ROOT = Path(__file__).resolve().parents[1]
+
+#: Marks the tests that run the workflow for real (set FACEGEO_SLOW=1; CI does).
+SLOW = pytest.mark.skipif(not os.environ.get("FACEGEO_SLOW"),
+                          reason="slow: set FACEGEO_SLOW=1 (the smoke run is also .ci/smoke)")
+
+
+def snakemake(workdir, *args, timeout=120) -> subprocess.CompletedProcess:
+    """Run this checkout's Snakefile in `workdir` (made if absent) with `args`; output kept."""
+    Path(workdir).mkdir(parents=True, exist_ok=True)
+    cmd = [sys.executable, "-m", "snakemake", "--snakefile", str(ROOT / "Snakefile"),
+           "--directory", str(workdir), *args]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=workdir,
+                          check=False)
 
 TWO_PI = 2.0 * math.pi
 

@@ -6,18 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
-
-ROOT = Path(__file__).resolve().parents[1]
-SLOW = pytest.mark.skipif(not os.environ.get("FACEGEO_SLOW"),
-                          reason="slow: set FACEGEO_SLOW=1 (the smoke run is also .ci/smoke)")
-
-
-def snakemake(workdir, *args, timeout=120):
-    Path(workdir).mkdir(parents=True, exist_ok=True)
-    cmd = [sys.executable, "-m", "snakemake", "--snakefile", str(ROOT / "Snakefile"),
-           "--directory", str(workdir), *args]
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=workdir)
+from helpers import ROOT, SLOW, snakemake
 
 
 def tiny_folder_dataset(tmp_path):

@@ -1,24 +1,10 @@
 """A real workflow run (FACEGEO_SLOW=1) on a user's folder that mixes good scans with every
 kind of bad one."""
 
-import os
-import subprocess
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-SLOW = pytest.mark.skipif(not os.environ.get("FACEGEO_SLOW"),
-                          reason="slow: set FACEGEO_SLOW=1 (the smoke run is also .ci/smoke)")
-
-
-def snakemake(workdir, *args, timeout=120):
-    Path(workdir).mkdir(parents=True, exist_ok=True)
-    cmd = [sys.executable, "-m", "snakemake", "--snakefile", str(ROOT / "Snakefile"),
-           "--directory", str(workdir), *args]
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=workdir)
+from helpers import SLOW, snakemake
 
 
 def mixed_folder_dataset(root):
