@@ -27,7 +27,8 @@ def ict_model_path() -> Path:
 #: (``--dist loadfile``: a file's module fixtures, such as the shared smoke run, are made once)
 #: in collection order, so these start first and the short files fill the other workers.
 LONG_FILES = ("test_workflow.py", "test_workflow_folder.py", "test_workflow_cluster.py",
-              "test_workflow_hostile.py", "test_refine.py", "test_batch.py")
+              "test_workflow_hostile.py", "test_refine.py", "test_workflow_dryrun.py",
+              "test_batch.py")
 #: At most this many workers for ``-n auto``: each real workflow run uses two cores.
 MAX_WORKERS = 4
 
@@ -38,4 +39,7 @@ def pytest_collection_modifyitems(config, items):
 
 
 def pytest_xdist_auto_num_workers(config):
-    return max(1, min(MAX_WORKERS, len(os.sched_getaffinity(0))))
+    """One worker more than the cores (at most `MAX_WORKERS`): a workflow run leaves its cores
+    idle between jobs (start-up, Snakemake's bookkeeping; a fifth of the time with one worker
+    a core), which the extra worker fills."""
+    return max(1, min(MAX_WORKERS, len(os.sched_getaffinity(0)) + 1))
