@@ -39,7 +39,6 @@ def pytest_collection_modifyitems(config, items):
 
 
 def pytest_xdist_auto_num_workers(config):
-    """One worker more than the cores (at most `MAX_WORKERS`): a workflow run leaves its cores
-    idle between jobs (start-up, Snakemake's bookkeeping; a fifth of the time with one worker
-    a core), which the extra worker fills."""
-    return max(1, min(MAX_WORKERS, len(os.sched_getaffinity(0)) + 1))
+    """A worker a core, at most `MAX_WORKERS` (one more than the cores was slower on 2 cores:
+    the whole CI 25 min instead of 22.5)."""
+    return max(1, min(MAX_WORKERS, len(os.sched_getaffinity(0))))
