@@ -244,3 +244,19 @@ def test_numpy_and_compiled_edge_tables_agree(monkeypatch):
     keys = np.sort(np.stack([F.reshape(-1), np.roll(F, -1, axis=1).reshape(-1)], 1), axis=1)
     uniq, inv = np.unique(keys, axis=0, return_inverse=True)
     assert np.array_equal(b.edges, uniq) and np.array_equal(b.he2e, inv.reshape(-1))
+
+
+@pytest.mark.parametrize("kind", ["int", "float", "float_nan"])
+def test_compiled_stable_argsort_is_numpys_stable_argsort(kind):
+    from facegeo.mesh import _kernels
+
+    rng = np.random.default_rng(3)
+    for n in (0, 1, 2, 7, 64, 1000):
+        if kind == "int":
+            keys = rng.integers(-5, 5, size=n)          # many ties
+        else:
+            keys = rng.integers(0, 20, size=n) / 4.0     # ties, exactly representable
+            if kind == "float_nan" and n:
+                keys[rng.random(n) < 0.1] = np.nan
+        np.testing.assert_array_equal(_kernels.stable_argsort(keys),
+                                      np.argsort(keys, kind="stable"))

@@ -33,6 +33,49 @@ def _copy2(dst, src):
 
 
 @_jit
+def _before(a, b):
+    """``a`` sorts strictly before ``b`` as in numpy (NaN last)."""
+    return a < b or (b != b and a == a)
+
+
+# numba's own ``np.argsort`` compiles its generic merge and quick sorts for every key type,
+# about 12 s of a fresh clone's compile; this bottom-up merge sort is a fraction of that
+@_jit
+def stable_argsort(keys):
+    """(n,) int64: ``np.argsort(keys, kind="stable")`` (equal keys keep their order)."""
+    n = keys.shape[0]
+    order = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        order[i] = i
+    tmp = np.empty(n, dtype=np.int64)
+    width = 1
+    while width < n:
+        for lo in range(0, n, 2 * width):
+            mid = min(lo + width, n)
+            hi = min(lo + 2 * width, n)
+            i, j, k = lo, mid, lo
+            while i < mid and j < hi:
+                if _before(keys[order[j]], keys[order[i]]):
+                    tmp[k] = order[j]
+                    j += 1
+                else:
+                    tmp[k] = order[i]
+                    i += 1
+                k += 1
+            while i < mid:
+                tmp[k] = order[i]
+                i += 1
+                k += 1
+            while j < hi:
+                tmp[k] = order[j]
+                j += 1
+                k += 1
+        order, tmp = tmp, order
+        width *= 2
+    return order
+
+
+@_jit
 def csr_adjacency(E, n):
     """Symmetric adjacency of unique sorted edges `E` (e, 2), ``E[:, 0] < E[:, 1]``:
     (indptr (n + 1,), indices) with each row sorted ascending."""
@@ -411,7 +454,7 @@ def split_rounds(V, F, twin, flags, use_flags, max_len, max_rounds):
         keys = np.empty(nsel, dtype=np.int64)
         for i in range(nsel):
             keys[i] = lo[cand[i]] * n + hi[cand[i]]
-        order = np.argsort(keys)
+        order = stable_argsort(keys)  # keys unique: the order of any sort
         mid = np.full(m, -1, dtype=np.int64)      # new vertex on the split edge of t
         Vn = np.empty((n + nsel, 3))
         _copy2(Vn, V)
@@ -561,7 +604,7 @@ def collapse_pass(V, F, E, count, min_len, max_len, cos_min):
     Lc = np.empty(k)
     for i in range(k):
         Lc[i] = L[cand[i]]
-    order = np.argsort(Lc, kind="mergesort")
+    order = stable_argsort(Lc)
     p = np.empty(k, dtype=np.int64)
     for r in range(k):
         p[order[r]] = r
@@ -661,7 +704,7 @@ def flip_pass(V, F, E, he2e, count, cos_min):
     neg = np.empty(k, dtype=np.int64)
     for i in range(k):
         neg[i] = -gain[idx[i]]
-    order = np.argsort(neg, kind="mergesort")
+    order = stable_argsort(neg)
     prio_e = np.empty(k, dtype=np.int64)
     for r in range(k):
         prio_e[order[r]] = r
@@ -919,7 +962,7 @@ def decimate(V, F, E, boundary, locked, min_len, max_len, cos_min):
     Ls = np.empty(short)
     for i in range(short):
         Ls[i] = L[cand[i]]
-    order = np.argsort(Ls, kind="mergesort")   # stable: ties stay in (lo, hi) order
+    order = stable_argsort(Ls)   # stable: ties stay in (lo, hi) order
     # the short edges of the input, in (length, lo, hi) order, are read from a sorted queue
     # (`front` its next entry), the edges pushed again after a collapse from a heap: the next
     # candidate is the smaller of the two heads
