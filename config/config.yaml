@@ -1,4 +1,4 @@
-# Default run: facegeo's synthetic faces, 6 subjects x the paper's six expressions (36 scans):
+# Default run: facegeo's synthetic faces, 5 subjects x the paper's six expressions (30 scans):
 # every method, the Karcher means and the report, in a few minutes on 2 cores.
 # Jobs are sized from the number of scans (scans_per_job, distance.block_size,
 # baseline.block_size and karcher.subjects_per_job are auto by default: facegeo.workflow.sizes).
@@ -7,10 +7,10 @@
 
 dataset:
   kind: synthetic
-  subjects: 6
+  subjects: 5
   expressions: [neutral, smile, frown, angry, squint, scared]
   seed: 0
-  n_vertices: 10000   # per clean face (the schema default is 20,000)
+  n_vertices: 8000   # per clean face (the schema default is 20,000)
 
 curves:
   levels: 20
