@@ -139,10 +139,12 @@ def test_smoke_and_default_configs_get_few_jobs():
     subjects = default["dataset"]["subjects"]
     n = subjects * len(default["dataset"]["expressions"])
     counts = fs.job_counts(default, n, subjects)
-    # the subjects' means in one job, the leave-one-out means (five times the work) in two
-    assert counts["mean_subject"] == 1 and counts["mean_loo"] == 2
+    # the subjects' means in one job, and at 5 subjects the leave-one-out means (five times
+    # the work) too
+    assert counts["mean_subject"] == 1 and counts["mean_loo"] == 1
     # the per-scan stages still use the cores of a small machine (they start the critical path)
-    assert counts["frames"] == fs.MIN_JOBS
+    # (30 scans: three jobs of ten, each at least MIN_JOB_CPU_S of work)
+    assert counts["frames"] == 3 == math.floor(n * fs.SCAN_CPU_S / fs.MIN_JOB_CPU_S)
     assert counts["distance_block"] == 1 and counts["baseline_block"] == 3
     assert math.ceil(n / fs.job_sizes(default, n).scans_per_job) == counts["frames"]
 
@@ -203,3 +205,10 @@ def test_training_statuses_list_the_framed_scans_and_why_the_others_are_not(tmp_
     framed, skipped = fb.train_statuses([tmp_path / "0.csv", tmp_path / "1.csv"])
     assert framed == ["a", "c"] and skipped == {"b": "frame: no nose tip"}
     assert fb.train_root("results") == "results/metric/train"
+
+
+def test_pairs_csv_written_up_to_the_auto_limit_or_as_configured():
+    limit = fs.PAIRS_CSV_MAX_SCANS
+    assert fs.writes_pairs_csv("auto", limit) and not fs.writes_pairs_csv("auto", limit + 1)
+    assert fs.writes_pairs_csv("auto", None)  # a manifest not read yet: written
+    assert fs.writes_pairs_csv(True, 10 * limit) and not fs.writes_pairs_csv(False, 9)
