@@ -121,3 +121,19 @@ def test_dryrun_refine_mode(tmp_path):
     for rule in ("distance_bounds", "distance_refine_plan"):
         assert rule in out
     assert "distance_block" not in out
+
+
+@pytest.mark.parametrize("setting, written", [("auto", True), ("false", False)])
+def test_pairs_csv_tables_planned_only_where_written(tmp_path, setting, written):
+    """``pairs_csv``: the gather jobs list the every-pair CSV tables as outputs (auto: a
+    small data set), or only the matrix stores (false)."""
+    cfg = tmp_path / "pairs.yaml"
+    cfg.write_text(f"pairs_csv: {setting}\n")
+    r = snakemake(tmp_path / "run", "-n", "--configfile", str(ROOT / "config" / "smoke.yaml"),
+                  str(cfg))
+    assert r.returncode == 0, r.stdout + r.stderr
+    out = r.stdout + r.stderr
+    assert "results/distances.zarr" in out and "results/baseline.zarr" in out
+    for table in ("results/distances.csv", "results/distances_fitted.csv",
+                  "results/baseline.csv"):
+        assert (table in out) == written, table

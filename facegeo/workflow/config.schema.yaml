@@ -109,6 +109,18 @@ properties:
       - {type: string, enum: [auto]}
     default: auto
 
+  pairs_csv:
+    description: >
+      Also write every pair's distances as CSV tables beside the Zarr matrix stores
+      (distances.csv, distances_fitted.csv, baseline.csv: one row a pair). auto: for data
+      sets of at most 2,000 scans (facegeo.workflow.sizes.PAIRS_CSV_MAX_SCANS); at 4,000 scans
+      a table is 8 million rows, 1.1 GB and 3 minutes of CPU, and the stores hold the same
+      numbers (facegeo.io.store.read_matrices).
+    anyOf:
+      - {type: boolean}
+      - {type: string, enum: [auto]}
+    default: auto
+
   dataset:
     description: Which scans the pipeline runs on.
     type: object

@@ -36,7 +36,13 @@ from typing import Any
 __all__ = ["JOB_START_CPU_S", "TARGET_JOB_CPU_S", "MIN_JOB_CPU_S", "MIN_JOBS", "MAX_BATCHES",
            "MAX_RANGES", "SCAN_CPU_S", "DISTANCE_PAIR_CPU_S", "ICP_PAIR_CPU_S",
            "REGISTER_SCAN_CPU_S", "KARCHER_FACE_CPU_S", "SIZE_KEYS", "JobSizes", "auto_jobs", "job_sizes",
-           "job_counts", "train_frame_batches"]
+           "job_counts", "train_frame_batches", "PAIRS_CSV_MAX_SCANS", "writes_pairs_csv"]
+
+#: Largest data set (scans) whose every-pair CSV tables are written with ``pairs_csv: auto``:
+#: 2,000 scans are 2.0 million pairs, a table of about 280 MB and 45 s of CPU; at FRGC's
+#: 4,000 scans 8 million pairs, 1.1 GB and 3 minutes a table, three tables a run
+#: (docs/benchmarks.md, "The every-pair table at scale"). The Zarr stores hold every pair.
+PAIRS_CSV_MAX_SCANS = 2000
 
 #: CPU seconds of a job's start-up (interpreter, numpy, scipy, the Snakemake script
 #: preamble): about 2 s (facegeo.workflow.jobs).
@@ -250,3 +256,20 @@ def train_frame_batches(config: Mapping, n_train_scans: int | None) -> int:
         return 1
     n = max(1, int(n_train_scans))
     return max(1, math.ceil(n / job_sizes(config, n).scans_per_job))
+
+
+def writes_pairs_csv(setting: bool | str, n_scans: int | None) -> bool:
+    """Whether the gather jobs write the every-pair CSV tables beside the matrix stores
+    (config ``pairs_csv``).
+
+    Parameters
+    ----------
+    setting : bool or "auto"
+        ``auto``: for data sets of at most `PAIRS_CSV_MAX_SCANS` scans.
+    n_scans : int or None
+        Scans of the evaluated data set (`facegeo.workflow.config.dataset_scans`); None
+        (unknown before the data is read): written.
+    """
+    if setting == "auto":
+        return n_scans is None or int(n_scans) <= PAIRS_CSV_MAX_SCANS
+    return bool(setting)

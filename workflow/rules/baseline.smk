@@ -37,8 +37,8 @@ rule baseline_gather:
         scans=accepted_path,
         table=scans_path,
     output:
+        **pairs_csv_output("{rr}/baseline.csv"),
         store=directory("{rr}/baseline.zarr"),
-        csv="{rr}/baseline.csv",
     log:
         "logs/{rr}/baseline_gather.log",
     benchmark:

@@ -41,6 +41,17 @@ SCHEMA = fgconfig.load_schema(workflow.source_path("../schemas/config.schema.yam
 
 DATASET = config["dataset"]
 
+# the every-pair CSV tables beside the matrix stores (config pairs_csv; auto: up to
+# facegeo.workflow.sizes.PAIRS_CSV_MAX_SCANS scans)
+PAIRS_CSV = fgsizes.writes_pairs_csv(
+    config["pairs_csv"], fgconfig.dataset_scans(DATASET)
+)
+
+
+def pairs_csv_output(path):
+    """The gather rules' ``csv`` output, where the run writes the every-pair tables."""
+    return {"csv": path} if PAIRS_CSV else {}
+
 
 def _check_combination(cfg):
     if (

@@ -1,6 +1,6 @@
 # Geodesic distances in the face space H between all pairs of scans, in blocks of rows and
 # columns (upper triangle; block size: distance.block_size), gathered into
-# <rr>/distances.zarr (total and the three parts) and <rr>/distances.csv.
+# <rr>/distances.zarr (total and the three parts) and, with config pairs_csv, <rr>/distances.csv.
 
 
 rule distance_block:
@@ -28,8 +28,8 @@ rule distance_gather:
         scans=accepted_path,
         table=scans_path,
     output:
+        **pairs_csv_output("{rr}/distances.csv"),
         store=directory("{rr}/distances.zarr"),
-        csv="{rr}/distances.csv",
     log:
         "logs/{rr}/distance_gather.log",
     benchmark:

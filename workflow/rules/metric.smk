@@ -162,8 +162,8 @@ if ANY_METRIC:
             table=scans_path,
             metric=input_metric_file,
         output:
+            **pairs_csv_output("{rr}/distances_fitted.csv"),
             store=directory("{rr}/distances_fitted.zarr"),
-            csv="{rr}/distances_fitted.csv",
         log:
             "logs/{rr}/distance_gather_fitted.log",
         benchmark:

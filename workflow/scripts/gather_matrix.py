@@ -1,4 +1,5 @@
-"""gather: blocks of a distance matrix -> one Zarr matrix store and a CSV of all pairs."""
+"""gather: blocks of a distance matrix -> one Zarr matrix store and, where the run writes it
+(config pairs_csv), a CSV of all pairs."""
 
 import numpy as np
 from _helpers import log_to, read_table, step
@@ -26,6 +27,6 @@ with step("gather", str(smk.output.store)):
     for k in names:  # each matrix's blocks freed once it is assembled
         matrices[k] = assemble_symmetric(blocks.pop(k), ids, subset=True)
     write_matrices(smk.output.store, matrices, scans, {"parameters": dict(smk.params.options)})
-    # every pair, a million at a time (8 million rows at 4,000 scans)
-    write_table_pieces(smk.output.csv, pairs_tables(matrices, scans))
+    if "csv" in smk.output.keys():  # every pair, a million at a time
+        write_table_pieces(smk.output.csv, pairs_tables(matrices, scans))
 print(f"{len(ids)} scans, matrices {names}")
