@@ -111,7 +111,7 @@ class BaselineParams:
     init: str = "canonical"
     method: str = "point_to_plane"
     thresholds: Sequence[float] = (10.0, 5.0, 2.5)
-    max_iterations: int = 30
+    max_iterations: int = 15
     max_points: int | None = None
     n_starts: int = 2
     normal_neighbours: int = 20

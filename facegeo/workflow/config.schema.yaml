@@ -517,7 +517,7 @@ properties:
         minItems: 1
         maxItems: 20
         default: [10.0, 5.0, 2.5]
-      max_iterations: {type: integer, minimum: 1, maximum: 10000, default: 30}
+      max_iterations: {type: integer, minimum: 1, maximum: 10000, default: 15}
       max_points:
         description: >
           Vertices used by ICP (deterministic subsample); the distance uses all. null: 1000
