@@ -484,3 +484,107 @@ def test_pairs_in_pieces_are_the_upper_triangle_in_order(tmp_path, n, max_pairs)
     if len(i):
         back = read_table(path)
         assert np.array_equal(back["total"].to_numpy(), m[i, j])
+
+
+def _on_polyline(x, y, xs, ys):
+    """Whether each point (x, y) lies on the polyline through (xs, ys) (non-decreasing)."""
+    out = []
+    for px, py in zip(x, y):
+        k = np.flatnonzero((xs[:-1] <= px) & (px <= xs[1:]) & (ys[:-1] <= py) & (py <= ys[1:]))
+        ok = False
+        for i in k:
+            dx, dy = xs[i + 1] - xs[i], ys[i + 1] - ys[i]
+            ok |= abs(dx * (py - ys[i]) - dy * (px - xs[i])) <= 1e-12
+        out.append(ok)
+    return np.array(out)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_compact_roc_is_the_whole_roc_without_its_collinear_points(seed):
+    from facegeo.eval.recognition import compact_roc_curve, partial_auc
+
+    rng = np.random.default_rng(seed)
+    n_gen, n_imp = int(rng.integers(1, 60)), int(rng.integers(1, 3000))
+    # coarse values: ties inside and across the two classes
+    gen = np.round(rng.normal(1.0, 0.5, n_gen), 1)
+    imp = np.round(rng.normal(2.0, 0.6, n_imp), 1 if seed % 2 else 3)
+    scores = np.concatenate([gen, imp])
+    genuine = np.arange(len(scores)) < n_gen
+    whole = roc_curve(scores, genuine)
+    cuts = np.sort(rng.integers(0, n_imp + 1, size=int(rng.integers(0, 6))))
+    compact = compact_roc_curve(gen, np.split(rng.permutation(imp), cuts))
+    assert len(compact) <= 2 * len(np.unique(gen)) + 2
+    # every kept row is a row of the whole ROC, bit for bit
+    merged = compact.merge(whole, on=["threshold", "far", "vr"], how="left", indicator=True)
+    assert (merged["_merge"] == "both").all()
+    # every point of the whole ROC lies on the compact polyline
+    xs, ys = compact["far"].to_numpy(), compact["vr"].to_numpy()
+    assert _on_polyline(whole["far"].to_numpy(), whole["vr"].to_numpy(), xs, ys).all()
+    assert equal_error_rate(compact) == pytest.approx(equal_error_rate(whole), abs=1e-12)
+    for target in (0.0, 0.001, 0.01, 0.1, 0.5, 1.0):
+        assert vr_at_far(compact, target) == pytest.approx(vr_at_far(whole, target), abs=1e-12)
+    assert partial_auc(compact, 0.1) == pytest.approx(partial_auc(whole, 0.1), abs=1e-12)
+    # the chunks do not matter
+    pd.testing.assert_frame_equal(compact, compact_roc_curve(gen, [imp]))
+
+
+def test_compact_roc_needs_both_classes():
+    from facegeo.eval.recognition import compact_roc_curve
+
+    with pytest.raises(RecognitionError, match="no genuine"):
+        compact_roc_curve(np.array([]), [np.array([1.0])])
+    with pytest.raises(RecognitionError, match="no impostor"):
+        compact_roc_curve(np.array([1.0]), [np.array([]), []])
+
+
+@pytest.mark.parametrize("rows_per_chunk", [1, 3, 7, 100])
+def test_verification_in_chunks_of_a_zarr_store_is_verification(tmp_path, rows_per_chunk):
+    import zarr
+
+    from facegeo.eval.recognition import verification_in_chunks
+
+    rng = np.random.default_rng(5)
+    n = 23
+    subjects = [f"s{k % 6}" for k in range(n)]
+    scans = pd.DataFrame({"scan_id": [f"x{k:02d}" for k in range(n)], "subject": subjects,
+                          "expression": ["neutral"] * n})
+    a = np.round(rng.random((n, n)) + 0.4 * np.equal.outer(subjects, subjects), 2)
+    d = np.triu(a, 1) + np.triu(a, 1).T
+    z = zarr.open_array(str(tmp_path / "m.zarr"), mode="w", shape=d.shape, chunks=(4, 4),
+                        dtype="float64")
+    z[...] = d
+    whole = verification(d, scans, 0.05)
+    chunked = verification_in_chunks(z, scans, 0.05, rows_per_chunk=rows_per_chunk)
+    pd.testing.assert_frame_equal(chunked.pop("roc"), whole.pop("roc"))
+    assert chunked == whole
+    d[3, 9] = np.nan
+    with pytest.raises(RecognitionError, match="non-finite"):
+        verification_in_chunks(d, scans, 0.05, rows_per_chunk=rows_per_chunk)
+
+
+def test_matrix_store_in_chunks_reads_back_and_opens_lazily(tmp_path, monkeypatch):
+    from facegeo.eval.recognition import verification_in_chunks
+    from facegeo.io import store
+    from facegeo.io.store import open_matrix, read_matrices, write_matrices
+
+    n = 11
+    rng = np.random.default_rng(2)
+    full = rng.uniform(1, 2, (n, n))
+    full = np.triu(full, 1) + np.triu(full, 1).T
+    subjects = [f"p{k % 4}" for k in range(n)]
+    scans = scan_table(subjects, ["neutral"] * n, ids=[f"s{k:02d}" for k in range(n)])
+    write_matrices(tmp_path / "one.zarr", {"total": full}, scans)
+    assert open_matrix(tmp_path / "one.zarr")[0].chunks == (n, n)  # small: one chunk
+    monkeypatch.setattr(store, "MATRIX_CHUNK", 4)
+    write_matrices(tmp_path / "m.zarr", {"total": full, "start": full / 2}, scans)
+    lazy, scans2 = open_matrix(tmp_path / "m.zarr")
+    assert lazy.chunks == (4, 4) and lazy.shape == (n, n)
+    assert np.array_equal(lazy[3:9], full[3:9]) and scans2.equals(scans)
+    mats, _, _ = read_matrices(tmp_path / "m.zarr")
+    assert np.array_equal(mats["total"], full) and np.array_equal(mats["start"], full / 2)
+    chunked = verification_in_chunks(lazy, scans2, 0.1, rows_per_chunk=4)
+    whole = verification(full, scans, 0.1)
+    pd.testing.assert_frame_equal(chunked.pop("roc"), whole.pop("roc"))
+    assert chunked == whole
+    with pytest.raises(StoreError, match="no matrix 'length'"):
+        open_matrix(tmp_path / "m.zarr", "length")

@@ -145,7 +145,7 @@ def test_nearest_neighbour_by_branch_and_bound():
 def test_brackets_follow_the_rates():
     e, scans = synthetic_matrix(seed=8)
     sub = scans["subject"].to_numpy()
-    roc = rec.verification(e, scans, 0.01)["roc"]
+    roc = rec.roc_curve(*rec.pair_labels(e, sub))  # every point (verification's is compact)
     (name, lo, hi), (name2, lo2, hi2) = operating_brackets(e, sub, 0.01)
     assert (name, name2) == ("eer", "vr_at_far")
     thr = roc["threshold"].to_numpy()

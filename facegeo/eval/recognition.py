@@ -40,7 +40,7 @@ reported with it so that a reader can judge.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from typing import Any
 
 import numpy as np
@@ -350,6 +350,82 @@ def roc_curve(scores: np.ndarray, genuine: np.ndarray) -> pd.DataFrame:
                          "far": far, "vr": vr})
 
 
+def compact_roc_curve(genuine_scores: np.ndarray,
+                      impostor_chunks: Iterable[np.ndarray]) -> pd.DataFrame:
+    """The ROC polyline of `roc_curve`, without the points inside its straight runs, from the
+    genuine scores and the impostor scores in chunks (never all at once).
+
+    Between two consecutive distinct genuine scores the ROC of `roc_curve` runs horizontally
+    (only the FAR grows, at each impostor score); its inner points lie on the segment between
+    the run's ends. So the polyline is the same with only: ``(-inf, 0, 0)``; each distinct
+    genuine score; and, where impostor scores fall strictly between two genuine scores (or
+    beyond the last), the run's end at the largest of them. EER, VR at a FAR and the partial
+    AUC read from it are those of the whole ROC (to rounding), from at most ``2 g + 2`` rows
+    (g distinct genuine scores) instead of one per distinct score: with a few genuine pairs
+    a subject, thousands of rows where the whole curve has millions.
+
+    Parameters
+    ----------
+    genuine_scores : (g,) float
+        Distances of the genuine pairs.
+    impostor_chunks : iterable of (k,) float
+        Distances of the impostor pairs, in any number of chunks.
+
+    Returns
+    -------
+    DataFrame
+        Columns ``threshold``, ``far``, ``vr`` as `roc_curve`'s, non-decreasing.
+    """
+    return _compact_roc(genuine_scores, impostor_chunks)[0]
+
+
+def _compact_roc(genuine_scores: np.ndarray, impostor_chunks: Iterable[np.ndarray]
+                 ) -> tuple[pd.DataFrame, int, int]:
+    """`compact_roc_curve`, with the numbers of genuine and impostor pairs."""
+    genuine_scores = np.asarray(genuine_scores, dtype=np.float64).ravel()
+    if genuine_scores.size == 0:
+        raise RecognitionError("verification: no genuine pairs (every subject has one scan)")
+    g, gen_counts = np.unique(genuine_scores, return_counts=True)
+    m = len(g)
+    # bins 2k: impostors strictly between g[k-1] and g[k] (k = m: above g[-1]); 2k+1: == g[k]
+    counts = np.zeros(2 * m + 1, dtype=np.int64)
+    largest = np.full(2 * m + 1, -np.inf)
+    between_counts, equal_counts = counts[0::2], counts[1::2]   # views
+    between_largest = largest[0::2]
+    for chunk in impostor_chunks:
+        x = np.sort(np.asarray(chunk, dtype=np.float64).ravel())
+        if x.size == 0:
+            continue
+        lo = np.searchsorted(x, g, side="left")
+        hi = np.searchsorted(x, g, side="right")
+        ends = np.append(lo, x.size)          # bin 2k: x[starts[k]:ends[k]]
+        between = ends - np.insert(hi, 0, 0)
+        between_counts += between
+        equal_counts += hi - lo
+        some = between > 0
+        between_largest[some] = np.maximum(between_largest[some], x[ends[some] - 1])
+    n_imp = int(counts.sum())
+    if n_imp == 0:
+        raise RecognitionError("verification: no impostor pairs (only one subject)")
+    n_gen = int(gen_counts.sum())
+    thresholds, far, vr = [-np.inf], [0.0], [0.0]
+    imp, gen = 0, 0
+    for k in range(m + 1):
+        if counts[2 * k]:   # a horizontal run ends at its largest impostor score
+            imp += int(counts[2 * k])
+            thresholds.append(float(largest[2 * k]))
+            far.append(imp / n_imp)
+            vr.append(gen / n_gen)
+        if k == m:
+            break
+        imp += int(counts[2 * k + 1])
+        gen += int(gen_counts[k])
+        thresholds.append(float(g[k]))
+        far.append(imp / n_imp)
+        vr.append(gen / n_gen)
+    return pd.DataFrame({"threshold": thresholds, "far": far, "vr": vr}), n_gen, n_imp
+
+
 def equal_error_rate(roc: pd.DataFrame) -> float:
     """Where the ROC polyline crosses ``FAR = 1 - VR`` (linear interpolation).
 
@@ -442,21 +518,65 @@ def verification(distances: np.ndarray, scans: pd.DataFrame,
     Returns
     -------
     dict
-        ``roc`` (DataFrame threshold, far, vr), ``eer``, ``vr_at_far`` (float), ``far_target``,
+        ``roc`` (DataFrame threshold, far, vr: `compact_roc_curve`, the ROC without the
+        points inside its straight runs), ``eer``, ``vr_at_far`` (float), ``far_target``,
         ``n_pairs``, ``n_genuine``, ``n_impostor``.
     """
     d = _check_matrix(distances)
     scans = _check_scans(scans, d.shape[0])
     scores, genuine = pair_labels(d, scans["subject"].to_numpy())
-    roc = roc_curve(scores, genuine)
+    return _verification(scores[genuine], [scores[~genuine]], far_target)
+
+
+def verification_in_chunks(distances, scans: pd.DataFrame, far_target: float = 0.001,
+                           rows_per_chunk: int = 1024) -> dict[str, Any]:
+    """`verification` of a matrix read a block of rows at a time (e.g. a Zarr array of a
+    matrix store too large for memory): the same result, holding the genuine scores, one
+    block of rows and the compact ROC.
+
+    Parameters
+    ----------
+    distances : (n, n) array-like
+        Anything sliced as ``distances[r0:r1]`` (numpy, a zarr array); the upper triangle
+        is read.
+    scans : DataFrame
+        Columns ``scan_id``, ``subject``, ``expression``, in the matrix order.
+    far_target : float
+    rows_per_chunk : int
+        Rows read at a time (``rows_per_chunk x n`` floats).
+    """
+    n = int(distances.shape[0])
+    if tuple(distances.shape) != (n, n):
+        raise RecognitionError(f"distances: expected a square matrix, got {distances.shape}")
+    scans = _check_scans(scans, n)
+    subjects = scans["subject"].astype(str).to_numpy()
+    if rows_per_chunk < 1:
+        raise RecognitionError(f"rows_per_chunk must be at least 1, got {rows_per_chunk}")
+
+    def blocks():
+        for r0 in range(0, n, rows_per_chunk):
+            r1 = min(n, r0 + rows_per_chunk)
+            block = _check_matrix(distances[r0:r1], f"distances rows {r0}-{r1 - 1}",
+                                  square=False)
+            i, j = np.nonzero(np.arange(r0, r1)[:, None] < np.arange(n)[None, :])
+            yield block[i, j], subjects[r0 + i] == subjects[j]
+
+    genuine = np.concatenate([sc[g] for sc, g in blocks()])
+    return _verification(genuine, (sc[~g] for sc, g in blocks()), far_target)
+
+
+def _verification(genuine_scores: np.ndarray, impostor_chunks: Iterable[np.ndarray],
+                  far_target: float) -> dict[str, Any]:
+    """`verification`'s result from the genuine scores and the impostor scores in chunks."""
+    roc, n_gen, n_imp = _compact_roc(genuine_scores, impostor_chunks)
     return {
         "roc": roc,
         "eer": equal_error_rate(roc),
         "vr_at_far": vr_at_far(roc, far_target),
         "far_target": float(far_target),
-        "n_pairs": int(len(scores)),
-        "n_genuine": int(genuine.sum()),
-        "n_impostor": int((~genuine).sum()),
+        "n_pairs": n_gen + n_imp,
+        "n_genuine": n_gen,
+        "n_impostor": n_imp,
     }
 
 

@@ -79,9 +79,11 @@ def jsonable(value: Any) -> Any:
     return value
 
 
-def _write_group(tmp: Path, arrays: dict[str, np.ndarray], attrs: dict[str, Any]) -> None:
-    """Write arrays (float64, or bool for boolean masks; one chunk each, uncompressed) and
-    attributes; consolidate."""
+def _write_group(tmp: Path, arrays: dict[str, np.ndarray], attrs: dict[str, Any],
+                 chunk: int | None = None) -> None:
+    """Write arrays (float64, or bool for boolean masks; uncompressed) and attributes;
+    consolidate. Each array is one chunk, or with `chunk` chunks of at most `chunk` along
+    each axis."""
     import zarr
 
     # the attributes with the group, in one metadata write (``attrs.update`` rewrites the
@@ -89,8 +91,9 @@ def _write_group(tmp: Path, arrays: dict[str, np.ndarray], attrs: dict[str, Any]
     group = zarr.open_group(str(tmp), mode="w", zarr_format=3, attributes=jsonable(attrs))
     for name, data in arrays.items():
         dtype = "bool" if np.asarray(data).dtype == bool else "float64"
+        chunks = data.shape if chunk is None else tuple(min(chunk, k) for k in data.shape)
         arr = group.create_array(name, shape=data.shape, dtype=dtype,
-                                 chunks=data.shape, compressors=None)
+                                 chunks=chunks, compressors=None)
         arr[...] = data
     with warnings.catch_warnings():
         # consolidated metadata is a zarr-python extension to the v3 spec; we want it
@@ -289,13 +292,19 @@ def read_faces(path: str | os.PathLike, ids: list[str] | None = None) -> list[Fa
 #: Scan-table columns stored as attributes of the gathered stores.
 SCAN_COLUMNS = ("scan_id", "subject", "expression")
 
+#: Rows and columns of a distance matrix's chunks in its store: 8 MB of float64 a chunk, so
+#: that a matrix too large for memory is read a block of rows at a time
+#: (`facegeo.eval.recognition.verification_in_chunks`); a matrix of up to 1,024 scans is one
+#: chunk.
+MATRIX_CHUNK = 1024
+
 
 def write_matrices(path: str | os.PathLike, matrices: dict[str, np.ndarray],
                    scans: "pd.DataFrame", attrs: dict[str, Any] | None = None) -> Path:
     """Write named (n, n) matrices and their scan table to a Zarr store, atomically.
 
     Layout: one float64 array per matrix (e.g. ``total``, ``start``, ``velocity``,
-    ``length``); attributes ``scan_id``, ``subject``, ``expression`` (lists of str, the
+    ``length``), in chunks of `MATRIX_CHUNK` rows and columns; attributes ``scan_id``, ``subject``, ``expression`` (lists of str, the
     matrix order) plus `attrs`; consolidated metadata.
     """
     path = Path(path)
@@ -310,8 +319,35 @@ def write_matrices(path: str | os.PathLike, matrices: dict[str, np.ndarray],
     meta.update(attrs or {})
     meta["facegeo_version"] = __version__
     with atomic_output(path, directory=True) as tmp:
-        _write_group(tmp, arrays, meta)
+        _write_group(tmp, arrays, meta, chunk=MATRIX_CHUNK)
     return path
+
+
+def open_matrix(path: str | os.PathLike, name: str = "total") -> tuple[Any, "pd.DataFrame"]:
+    """One matrix of a store written by `write_matrices`, not read: a zarr array that reads
+    the chunks a slice touches (``m[r0:r1]``), with the scan table.
+
+    Raises
+    ------
+    StoreError
+        When the store cannot be opened, has no matrix `name`, or lacks the scan columns.
+    """
+    import pandas as pd
+
+    path = Path(path)
+    group = _open_group(path, "matrix store")
+    try:
+        names = sorted(group.array_keys())
+        attrs = dict(group.attrs)
+    except Exception as exc:
+        raise StoreError(f"{path}: cannot read matrix store ({type(exc).__name__}: {exc})") \
+            from exc
+    if name not in names:
+        raise StoreError(f"{path}: no matrix {name!r} (has {names})")
+    missing = [c for c in SCAN_COLUMNS if c not in attrs]
+    if missing:
+        raise StoreError(f"{path}: matrix store lacks attributes {missing}")
+    return group[name], pd.DataFrame({c: list(attrs[c]) for c in SCAN_COLUMNS})
 
 
 def read_matrices(path: str | os.PathLike

@@ -1,0 +1,102 @@
+"""Verification (EER, VR at 0.1% FAR, the ROC) at FRGC size: the whole ROC against the compact
+one, in memory and a block of rows at a time from a chunked matrix store.
+
+For n scans of n / 8 subjects (8 scans a subject, about FRGC v2's 4,007 scans of 466 people),
+a random symmetric distance matrix (genuine pairs shifted lower) is written to a matrix store
+(`facegeo.io.store.write_matrices`, chunks of ``MATRIX_CHUNK`` rows and columns) and
+verified three ways:
+
+- ``whole ROC``: `facegeo.eval.recognition.roc_curve` over every pair (one row per distinct
+  score), then the EER and VR read from it;
+- ``compact, in memory``: `facegeo.eval.recognition.verification` (the compact ROC: the same
+  polyline without the points inside its straight runs);
+- ``compact, in chunks``: `facegeo.eval.recognition.verification_in_chunks` on the store's
+  matrix opened lazily (`facegeo.io.store.open_matrix`), 1,024 rows at a time.
+
+For each: CPU seconds, peak memory allocated beyond the inputs (tracemalloc, in a second
+run; numpy's allocations are traced), the ROC's rows, and the EER and VR (equal across the three to
+rounding).
+
+    python bench/verification_scale.py [--sizes 1000 2000 4000] [--markdown]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+import tracemalloc
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from _markdown import provenance, table
+from facegeo.eval.recognition import (equal_error_rate, pair_labels, roc_curve, verification,
+                                      verification_in_chunks, vr_at_far)
+from facegeo.io.store import open_matrix, write_matrices
+
+
+def _matrix(n: int, seed: int = 0) -> tuple[np.ndarray, pd.DataFrame]:
+    rng = np.random.default_rng(seed)
+    subjects = np.array([f"p{k // 8:04d}" for k in range(n)])
+    d = rng.gamma(8.0, 0.5, (n, n)) - 1.5 * np.equal.outer(subjects, subjects)
+    d = np.triu(d, 1)
+    d = d + d.T
+    scans = pd.DataFrame({"scan_id": [f"s{k:05d}" for k in range(n)], "subject": subjects,
+                          "expression": ["neutral"] * n})
+    return d, scans
+
+
+def _measure(fn):
+    """(result, CPU s of a run untraced, peak MB of a second run under tracemalloc, which
+    slows Python's own allocations)."""
+    t0 = time.process_time()
+    out = fn()
+    cpu = time.process_time() - t0
+    tracemalloc.start()
+    fn()
+    peak = tracemalloc.get_traced_memory()[1] / 2**20
+    tracemalloc.stop()
+    return out, cpu, peak
+
+
+def _whole(d, scans):
+    scores, genuine = pair_labels(d, scans["subject"].to_numpy())
+    roc = roc_curve(scores, genuine)
+    return {"roc": roc, "eer": equal_error_rate(roc), "vr_at_far": vr_at_far(roc, 0.001)}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 2000, 4000])
+    ap.add_argument("--markdown", action="store_true",
+                    help="print the table as markdown, after the command, the commit and the "
+                    "core count")
+    args = ap.parse_args(argv)
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for n in args.sizes:
+            d, scans = _matrix(n)
+            path = Path(tmp) / f"m{n}.zarr"
+            write_matrices(path, {"total": d}, scans)
+            lazy, stored = open_matrix(path)
+            runs = {"whole ROC": lambda: _whole(d, scans),
+                    "compact, in memory": lambda: verification(d, scans, 0.001),
+                    "compact, in chunks": lambda: verification_in_chunks(lazy, stored, 0.001)}
+            for name, fn in runs.items():
+                out, cpu, peak = _measure(fn)
+                rows.append([f"{n:,}", f"{n * (n - 1) // 2:,}", name, f"{cpu:.1f}",
+                             f"{peak:.0f}", f"{len(out['roc']):,}", f"{out['eer']:.6f}",
+                             f"{out['vr_at_far']:.6f}"])
+            del d, lazy
+    if args.markdown:
+        print(provenance(argv) + "\n")
+    print(table(["n scans", "pairs", "verification", "CPU s", "peak MB", "ROC rows", "EER",
+                 "VR@0.1%FAR"], rows, align="lrlrrrrr"))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
