@@ -17,16 +17,17 @@ smk = snakemake  # noqa: F821
 
 from facegeo.workflow.provenance import with_provenance  # noqa: E402
 from facegeo.eval.recognition import summarise  # noqa: E402
-from facegeo.io.store import read_matrices  # noqa: E402
+from facegeo.io.store import open_matrix  # noqa: E402
 
 scans = read_table(smk.input.scans, all_text=True)
 all_scans = read_table(smk.input.all_scans, all_text=True)
 matrices = {}
 for key, path in smk.input.items():
     if key.startswith("matrix_"):
-        with step("recognition", f"read {key}"):
-            m, mscans, _ = read_matrices(path)
-        matrices[key[len("matrix_"):]] = (m["total"], mscans, str(path))
+        with step("recognition", f"read {key}"):  # the total only, not the parts
+            total, mscans = open_matrix(path, "total")
+            total = total[...]
+        matrices[key[len("matrix_"):]] = (total, mscans, str(path))
 metric = str(smk.input.metric) if "metric" in smk.input.keys() else None
 karcher = (read_table(smk.input.karcher)
            if "karcher" in smk.input.keys() else None)
