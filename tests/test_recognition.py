@@ -588,3 +588,35 @@ def test_matrix_store_in_chunks_reads_back_and_opens_lazily(tmp_path, monkeypatc
     assert chunked == whole
     with pytest.raises(StoreError, match="no matrix 'length'"):
         open_matrix(tmp_path / "m.zarr", "length")
+
+
+def test_assembled_into_a_store_in_chunks_is_assemble_symmetric(tmp_path, monkeypatch):
+    from facegeo.eval.recognition import assemble_symmetric, assemble_symmetric_into
+    from facegeo.io import store
+    from facegeo.io.store import create_matrices, read_matrices
+
+    monkeypatch.setattr(store, "MATRIX_CHUNK", 3)
+    n = 8
+    every = [f"s{k}" for k in range(n + 2)]          # blocks over every scan ...
+    ids = [s for s in every if s not in ("s2", "s7")]  # ... gathered for the accepted ones
+    rng = np.random.default_rng(4)
+    full = rng.uniform(1, 2, (n + 2, n + 2))
+    full = np.triu(full, 1) + np.triu(full, 1).T
+    cuts = [0, 3, 7, n + 2]
+    blocks = [(every[a:b], every[c:d], full[a:b, c:d])
+              for i, (a, b) in enumerate(zip(cuts, cuts[1:]))
+              for j, (c, d) in enumerate(zip(cuts, cuts[1:])) if j >= i]
+    want = assemble_symmetric(blocks, ids, subset=True)
+    scans = scan_table(["p"] * n, ["neutral"] * n, ids=ids)
+    with create_matrices(tmp_path / "m.zarr", ["total", "half"], scans) as arrays:
+        assemble_symmetric_into(arrays["total"], lambda: blocks, ids, subset=True)
+        assemble_symmetric_into(arrays["half"], lambda: [(r, c, v / 2) for r, c, v in blocks],
+                                ids, subset=True, rows_per_band=5)
+    mats, scans2, _ = read_matrices(tmp_path / "m.zarr")
+    assert np.array_equal(mats["total"], want) and np.array_equal(mats["half"], want / 2)
+    assert scans2.equals(scans)
+    # a pair no block covers: an error, and no store
+    with pytest.raises(RecognitionError, match=r"no block covers the pair"):
+        with create_matrices(tmp_path / "bad.zarr", ["total"], scans) as arrays:
+            assemble_symmetric_into(arrays["total"], lambda: blocks[:-1], ids, subset=True)
+    assert not (tmp_path / "bad.zarr").exists()

@@ -708,13 +708,82 @@ def assemble_symmetric(blocks, ids, subset: bool = False) -> np.ndarray:
     -------
     (n, n) float
     """
+    out = np.full((len(ids), len(ids)), np.nan)
+    blocks = list(blocks)
+    assemble_symmetric_into(out, lambda: blocks, ids, subset=subset)
+    return out
+
+
+def assemble_symmetric_into(target, blocks, ids, subset: bool = False,
+                            rows_per_band: int | None = None) -> None:
+    """`assemble_symmetric` written into `target` a band of rows at a time: a matrix store's
+    array (`facegeo.io.store.create_matrices`) is filled without the matrix ever whole in
+    memory, each band written once, whole chunks.
+
+    Parameters
+    ----------
+    target : (n, n) array-like, float
+        Written in place, ``target[r0:r1] = band`` (numpy, zarr).
+    blocks : callable
+        Returns a fresh iterable of ``(row_ids, col_ids, values)`` (as `assemble_symmetric`'s
+        blocks); called once per band.
+    ids, subset
+        As `assemble_symmetric`.
+    rows_per_band : int, optional
+        Rows assembled in memory at a time (``rows_per_band x n`` floats); default the
+        target's chunk rows (zarr), or every row.
+
+    Raises
+    ------
+    RecognitionError
+        Duplicated or unknown ids, a block of the wrong shape, blocks that disagree, or a pair
+        no block covers.
+    """
     ids = [str(i) for i in ids]
     pos = {s: k for k, s in enumerate(ids)}
     if len(pos) != len(ids):
         raise RecognitionError("assemble: duplicated ids")
     n = len(ids)
-    out = np.full((n, n), np.nan)
-    np.fill_diagonal(out, 0.0)
+    if tuple(target.shape) != (n, n):
+        raise RecognitionError(f"assemble: target has shape {tuple(target.shape)}, "
+                               f"expected {(n, n)}")
+    band_rows = int(rows_per_band or (getattr(target, "chunks", None) or (n,))[0] or 1)
+    missing_total, first = 0, None
+    for r0 in range(0, max(n, 1), band_rows):
+        r1 = min(n, r0 + band_rows)
+        band = np.full((r1 - r0, n), np.nan)
+        for b, (r, c, values) in enumerate(_indexed_blocks(blocks(), pos, subset)):
+            # the block as written (its rows in the band), then transposed (its columns)
+            for a, bb, v in ((r, c, values), (c, r, values.T)):
+                inside = (a >= r0) & (a < r1)
+                if not inside.any():
+                    continue
+                a_in, v_in = a[inside] - r0, v[inside]
+                prev = band[np.ix_(a_in, bb)]
+                off = (a[inside][:, None] != bb[None, :])
+                clash = off & ~np.isnan(prev) & ~np.isclose(prev, v_in, rtol=1e-9, atol=0.0)
+                if clash.any():
+                    i, j = np.argwhere(clash)[0]
+                    raise RecognitionError(
+                        f"assemble: block {b} disagrees at ({ids[a_in[i] + r0]}, "
+                        f"{ids[bb[j]]}): {v_in[i, j]} vs {prev[i, j]}")
+                band[np.ix_(a_in, bb)] = np.where(off, v_in, prev)
+        k = np.arange(r1 - r0)
+        band[k, r0 + k] = 0.0
+        nan = np.isnan(band)
+        if nan.any():
+            missing_total += int(nan.sum())
+            if first is None:
+                i, j = np.argwhere(nan)[0]
+                first = (ids[r0 + i], ids[j])
+        target[r0:r1] = band
+    if first is not None:
+        raise RecognitionError(f"assemble: no block covers the pair ({first[0]}, {first[1]}) "
+                               f"({missing_total // 2} pairs missing)")
+
+
+def _indexed_blocks(blocks, pos, subset):
+    """Each block as (row indices, column indices, (r, c) values), checked."""
     for b, (rows, cols, values) in enumerate(blocks):
         values = np.asarray(values, dtype=np.float64)
         if subset:
@@ -729,26 +798,8 @@ def assemble_symmetric(blocks, ids, subset: bool = False) -> np.ndarray:
         if values.shape != (len(rows), len(cols)):
             raise RecognitionError(f"assemble: block {b} values have shape {values.shape}, "
                                    f"expected {(len(rows), len(cols))}")
-        r = np.array([pos[str(s)] for s in rows], dtype=np.int64)
-        c = np.array([pos[str(s)] for s in cols], dtype=np.int64)
-        off = r[:, None] != c[None, :]
-        rr, cc = np.broadcast_to(r[:, None], values.shape)[off], np.broadcast_to(c[None, :], values.shape)[off]
-        v = values[off]
-        for a, bb in ((rr, cc), (cc, rr)):
-            prev = out[a, bb]
-            clash = ~np.isnan(prev) & ~np.isclose(prev, v, rtol=1e-9, atol=0.0)
-            if clash.any():
-                k = int(np.flatnonzero(clash)[0])
-                raise RecognitionError(
-                    f"assemble: block {b} disagrees at ({ids[a[k]]}, {ids[bb[k]]}): "
-                    f"{v[k]} vs {prev[k]}")
-            out[a, bb] = v
-    missing = np.argwhere(np.isnan(out))
-    if len(missing):
-        i, j = missing[0]
-        raise RecognitionError(f"assemble: no block covers the pair ({ids[i]}, {ids[j]}) "
-                               f"({len(missing) // 2} pairs missing)")
-    return out
+        yield (np.array([pos[str(s)] for s in rows], dtype=np.int64),
+               np.array([pos[str(s)] for s in cols], dtype=np.int64), values)
 
 
 def pairs_table(matrices: dict[str, np.ndarray], scans: pd.DataFrame) -> pd.DataFrame:

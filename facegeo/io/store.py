@@ -30,10 +30,12 @@ the same arrays stacked along a first scan axis (``valid (n, K)`` bool among the
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
 import warnings
+from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -321,6 +323,34 @@ def write_matrices(path: str | os.PathLike, matrices: dict[str, np.ndarray],
     with atomic_output(path, directory=True) as tmp:
         _write_group(tmp, arrays, meta, chunk=MATRIX_CHUNK)
     return path
+
+
+@contextlib.contextmanager
+def create_matrices(path: str | os.PathLike, names, scans: "pd.DataFrame",
+                    attrs: dict[str, Any] | None = None) -> Iterator[dict[str, Any]]:
+    """A matrix store (`write_matrices`' layout) filled in place, a part at a time: yields
+    ``{name: zarr array}``, each (n, n) float64 in chunks of `MATRIX_CHUNK`, NaN where not
+    written, for the caller to write (e.g.
+    `facegeo.eval.recognition.assemble_symmetric_into`, a block of scans at a time, so that
+    no matrix is ever whole in memory). The store appears at `path` only when the body ends
+    without an error (atomic, as every store).
+    """
+    import zarr
+
+    path = Path(path)
+    n = len(scans)
+    meta = {c: scans[c].astype(str).tolist() for c in SCAN_COLUMNS}
+    meta.update(attrs or {})
+    meta["facegeo_version"] = __version__
+    chunks = (min(MATRIX_CHUNK, max(n, 1)),) * 2
+    with atomic_output(path, directory=True) as tmp:
+        group = zarr.open_group(str(tmp), mode="w", zarr_format=3, attributes=jsonable(meta))
+        yield {name: group.create_array(name, shape=(n, n), dtype="float64", chunks=chunks,
+                                        compressors=None, fill_value=np.nan)
+               for name in names}
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # consolidated metadata: a zarr-python extension
+            zarr.consolidate_metadata(str(tmp))
 
 
 def open_matrix(path: str | os.PathLike, name: str = "total") -> tuple[Any, "pd.DataFrame"]:
