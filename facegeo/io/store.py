@@ -331,7 +331,7 @@ def create_matrices(path: str | os.PathLike, names, scans: "pd.DataFrame",
     """A matrix store (`write_matrices`' layout) filled in place, a part at a time: yields
     ``{name: zarr array}``, each (n, n) float64 in chunks of `MATRIX_CHUNK`, NaN where not
     written, for the caller to write (e.g.
-    `facegeo.eval.recognition.assemble_symmetric_into`, a block of scans at a time, so that
+    `facegeo.eval.recognition.assemble_symmetric_into`, a band of rows at a time, so that
     no matrix is ever whole in memory). The store appears at `path` only when the body ends
     without an error (atomic, as every store).
     """
