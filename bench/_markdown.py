@@ -8,6 +8,8 @@ and the machine's core count (``os.cpu_count()``). Pasted into the docs as print
 
 from __future__ import annotations
 
+import argparse
+
 import os
 import shlex
 import subprocess
@@ -64,3 +66,14 @@ def table(header: Sequence[str], rows: Sequence[Sequence[object]],
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join(rule) + "|"]
     lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
     return "\n".join(lines)
+
+
+def sizes_parser(doc: str, sizes: Sequence[int]) -> argparse.ArgumentParser:
+    """The arguments of a bench over data-set sizes: ``--sizes N ...`` (default `sizes`) and
+    ``--markdown``; the description is the first line of `doc`."""
+    ap = argparse.ArgumentParser(description=doc.splitlines()[0])
+    ap.add_argument("--sizes", type=int, nargs="+", default=list(sizes))
+    ap.add_argument("--markdown", action="store_true",
+                    help="print the table as markdown, after the command, the commit and the "
+                    "core count")
+    return ap

@@ -21,18 +21,18 @@ allocations are traced), and whether the two stores hold the same matrices.
 
 from __future__ import annotations
 
-import argparse
 import shutil
 import sys
 import tempfile
 import time
 import tracemalloc
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from _markdown import provenance, table
+from _markdown import provenance, sizes_parser, table
 from facegeo.eval.recognition import assemble_symmetric, assemble_symmetric_into
 from facegeo.io.store import create_matrices, read_matrices, write_matrices
 
@@ -77,7 +77,7 @@ def _bands(paths, ids, scans, out):
 
     with create_matrices(out, PARTS, scans) as arrays:
         for name in PARTS:
-            assemble_symmetric_into(arrays[name], lambda: blocks(name), ids)
+            assemble_symmetric_into(arrays[name], partial(blocks, name), ids)
 
 
 def _measure(fn, out: Path):
@@ -93,12 +93,7 @@ def _measure(fn, out: Path):
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 2000, 4000])
-    ap.add_argument("--markdown", action="store_true",
-                    help="print the table as markdown, after the command, the commit and the "
-                    "core count")
-    args = ap.parse_args(argv)
+    args = sizes_parser(__doc__, [1000, 2000, 4000]).parse_args(argv)
     rows = []
     for n in args.sizes:
         with tempfile.TemporaryDirectory() as tmp:
@@ -110,7 +105,7 @@ def main(argv=None) -> int:
             stores = {}
             for name, fn in (("whole", _whole), ("bands", _bands)):
                 out = tmp / f"{name}.zarr"
-                wall, cpu, peak = _measure(lambda: fn(paths, ids, scans, out), out)
+                wall, cpu, peak = _measure(partial(fn, paths, ids, scans, out), out)
                 stores[name] = out
                 rows.append([f"{n:,}", name, f"{wall:.1f}", f"{cpu:.1f}", f"{peak:.0f}"])
             a, b = (read_matrices(stores[k])[0] for k in ("whole", "bands"))

@@ -22,17 +22,17 @@ rounding).
 
 from __future__ import annotations
 
-import argparse
 import sys
 import tempfile
 import time
 import tracemalloc
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from _markdown import provenance, table
+from _markdown import provenance, sizes_parser, table
 from facegeo.eval.recognition import (equal_error_rate, pair_labels, roc_curve, verification,
                                       verification_in_chunks, vr_at_far)
 from facegeo.io.store import open_matrix, write_matrices
@@ -69,12 +69,7 @@ def _whole(d, scans):
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 2000, 4000])
-    ap.add_argument("--markdown", action="store_true",
-                    help="print the table as markdown, after the command, the commit and the "
-                    "core count")
-    args = ap.parse_args(argv)
+    args = sizes_parser(__doc__, [1000, 2000, 4000]).parse_args(argv)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for n in args.sizes:
@@ -82,15 +77,14 @@ def main(argv=None) -> int:
             path = Path(tmp) / f"m{n}.zarr"
             write_matrices(path, {"total": d}, scans)
             lazy, stored = open_matrix(path)
-            runs = {"whole ROC": lambda: _whole(d, scans),
-                    "compact, in memory": lambda: verification(d, scans, 0.001),
-                    "compact, in chunks": lambda: verification_in_chunks(lazy, stored, 0.001)}
+            runs = {"whole ROC": partial(_whole, d, scans),
+                    "compact, in memory": partial(verification, d, scans, 0.001),
+                    "compact, in chunks": partial(verification_in_chunks, lazy, stored, 0.001)}
             for name, fn in runs.items():
                 out, cpu, peak = _measure(fn)
                 rows.append([f"{n:,}", f"{n * (n - 1) // 2:,}", name, f"{cpu:.1f}",
                              f"{peak:.0f}", f"{len(out['roc']):,}", f"{out['eer']:.6f}",
                              f"{out['vr_at_far']:.6f}"])
-            del d, lazy
     if args.markdown:
         print(provenance(argv) + "\n")
     print(table(["n scans", "pairs", "verification", "CPU s", "peak MB", "ROC rows", "EER",

@@ -5,6 +5,8 @@ Each matrix (the total and each part) is written into the store a band of rows a
 (facegeo.eval.recognition.assemble_symmetric_into), reading one block file's one matrix at a
 time: no matrix is whole in memory unless the pairs CSV is written (up to 2,000 scans)."""
 
+from functools import partial
+
 import numpy as np
 from _helpers import log_to, read_table, step
 
@@ -33,7 +35,7 @@ with step("gather", str(smk.output.store)):
     with create_matrices(smk.output.store, names, scans,
                          {"parameters": dict(smk.params.options)}) as arrays:
         for name in names:
-            assemble_symmetric_into(arrays[name], lambda: blocks(name), ids, subset=True)
+            assemble_symmetric_into(arrays[name], partial(blocks, name), ids, subset=True)
     if "csv" in smk.output.keys():  # every pair, a million at a time
         stored, _, _ = read_matrices(smk.output.store)
         matrices = {name: stored[name] for name in names}  # the columns in the blocks' order
