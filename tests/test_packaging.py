@@ -84,5 +84,7 @@ def test_every_bench_script_has_markdown(script):
     """Every bench prints its tables as markdown under the provenance line (the command, the
     commit, the cores: `_markdown.provenance`, of sys.argv or of the arguments it was given)."""
     text = (ROOT / "bench" / script).read_text()
-    assert '"--markdown"' in text, script
+    # the flag itself, or the scale benches' shared arguments (`_markdown.sizes_parser`)
+    assert '"--markdown"' in text or "sizes_parser(__doc__" in text, script
+    assert '"--markdown"' in (ROOT / "bench" / "_markdown.py").read_text()
     assert re.search(r"\bprovenance\((argv)?\)", text), script
