@@ -155,7 +155,8 @@ def test_stage_folders_name_auto_sizes_as_the_fixed_ones():
     cfg = fc.validate(fc.merge(_load("config.yaml"), _load("sweep.yaml")))
     plan = fc.stage_plan(cfg)
     assert {c.roots["frames"] for c in plan} == {"results/sweep/stages/frames-3634f8865231"}
-    assert {c.roots["icp"] for c in plan} == {"results/sweep/stages/icp-892e586c6a9b"}
+    # (the ICP folder names the baseline parameters: 15 iterations a stage)
+    assert {c.roots["icp"] for c in plan} == {"results/sweep/stages/icp-4b5815beb4fd"}
     assert {c.roots["curves"] for c in plan} == {
         f"results/sweep/stages/curves-{h}" for h in (
             "875baea97ead", "9a4c7208ad59", "9db06bd2f35b", "c26027c1a778", "c67831478c66",
@@ -167,7 +168,7 @@ def test_stage_folders_name_auto_sizes_as_the_fixed_ones():
     assert fc.stage_hash(other, "frames") != fc.stage_hash(cfg, "frames")
     registered = fc.merge(cfg, {"baseline": {"mode": "registered"}})
     assert {c.roots["icp"] for c in fc.stage_plan(registered)} == {
-        "results/sweep/stages/icp-52aa708fd96b"}
+        "results/sweep/stages/icp-f5e519a043aa"}
     assert fc.stage_values(registered, "icp")["baseline"]["registered"]["scans_per_job"] == 50
     assert cfg["scans_per_job"] == "auto"   # the config itself is not changed
 
