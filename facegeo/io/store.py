@@ -81,11 +81,9 @@ def jsonable(value: Any) -> Any:
     return value
 
 
-def _write_group(tmp: Path, arrays: dict[str, np.ndarray], attrs: dict[str, Any],
-                 chunk: int | None = None) -> None:
-    """Write arrays (float64, or bool for boolean masks; uncompressed) and attributes;
-    consolidate. Each array is one chunk, or with `chunk` chunks of at most `chunk` along
-    each axis."""
+def _write_group(tmp: Path, arrays: dict[str, np.ndarray], attrs: dict[str, Any]) -> None:
+    """Write arrays (float64, or bool for boolean masks; one chunk each, uncompressed) and
+    attributes; consolidate."""
     import zarr
 
     # the attributes with the group, in one metadata write (``attrs.update`` rewrites the
@@ -93,9 +91,8 @@ def _write_group(tmp: Path, arrays: dict[str, np.ndarray], attrs: dict[str, Any]
     group = zarr.open_group(str(tmp), mode="w", zarr_format=3, attributes=jsonable(attrs))
     for name, data in arrays.items():
         dtype = "bool" if np.asarray(data).dtype == bool else "float64"
-        chunks = data.shape if chunk is None else tuple(min(chunk, k) for k in data.shape)
         arr = group.create_array(name, shape=data.shape, dtype=dtype,
-                                 chunks=chunks, compressors=None)
+                                 chunks=data.shape, compressors=None)
         arr[...] = data
     with warnings.catch_warnings():
         # consolidated metadata is a zarr-python extension to the v3 spec; we want it
@@ -311,17 +308,13 @@ def write_matrices(path: str | os.PathLike, matrices: dict[str, np.ndarray],
     """
     path = Path(path)
     n = len(scans)
-    arrays = {}
     for name, m in matrices.items():
         if np.shape(m) != (n, n):
             raise StoreError(f"{path}: matrix {name!r} has shape {np.shape(m)}, "
                              f"expected {(n, n)} for {n} scans")
-        arrays[name] = np.asarray(m, dtype=np.float64)
-    meta = {c: scans[c].astype(str).tolist() for c in SCAN_COLUMNS}
-    meta.update(attrs or {})
-    meta["facegeo_version"] = __version__
-    with atomic_output(path, directory=True) as tmp:
-        _write_group(tmp, arrays, meta, chunk=MATRIX_CHUNK)
+    with create_matrices(path, list(matrices), scans, attrs) as arrays:
+        for name, m in matrices.items():
+            arrays[name][...] = np.asarray(m, dtype=np.float64)
     return path
 
 
