@@ -26,6 +26,10 @@ import numpy as np
 
 from facegeo.core.errors import ReportError
 
+#: Times (in [0, 1]) at which the report's geodesic view shows the path (its slider), and the
+#: refinement of the surfaces the views show (`facegeo.viz.surfaces.curve_surface`).
+GEODESIC_VIEW_TIMES = tuple(float(t) for t in np.linspace(0.0, 1.0, 11))
+VIEW_REFINE = 2
 #: Skin colour of the surfaces and the colour of Karcher means.
 SKIN = "#d9c2ab"
 MEAN_COLOUR = "#9fb8dc"

@@ -16,7 +16,14 @@ The fitted metric's training scans go through pre-processing and the frame in ba
 (``metric_train_frames``) that need no ``max_level``: they start with the evaluated scans'
 frames, and their ICP statistics (``metric_train_icp``) follow at once, so that once
 ``max_level`` is known only the training scans' curves (a fraction of a second a scan) stand
-between it and the fit. ``kernels`` (the numba warm-up,
+between it and the fit. After the curves, the jobs rank by the longest chain they start
+towards the recognition step and the report: the accepted-scans checkpoint and the faces store
+first (every pairwise and mean job waits on them), then the chain of the subjects' Karcher
+means (``mean_subject`` -> ``mean_all`` -> ``karcher_distances``), then the distance blocks,
+the leave-one-out means and the gathers, then the longest figure job, then the ICP blocks
+(whose only successor is their gather); the other figures and the report last. Without this,
+ties go to the jobs with the largest inputs (the ICP blocks and the figures), and the
+accepted-scans checkpoint waits behind them while everything else waits on it. ``kernels`` (the numba warm-up,
 `facegeo.workflow.jobs.warm_kernels`) goes first of all, beside the data set's generation, so
 that the jobs after it load the kernels instead of compiling them. None of this changes a
 result: only the order of jobs and the threads of a job.
@@ -35,8 +42,23 @@ PRIORITY = {
     "metric_train_faces": 50,
     "metric_train_icp": 50,
     "metric_fit": 50,
+    "curves": 45,
+    "accepted": 45,
+    "gather_faces": 45,
     "frames": 40,
     "metric_train_frames": 40,
+    "mean_subject": 30,
+    "mean_all": 30,
+    "karcher_distances": 30,
+    "mean_loo": 20,
+    "distance_block": 20,
+    "distance_block_fitted": 20,
+    "distance_gather": 20,
+    "distance_gather_fitted": 20,
+    "baseline_gather": 20,
+    "recognition": 20,
+    "figure_faces": 15,
+    "baseline_block": 10,
 }
 
 

@@ -22,6 +22,7 @@ rule baseline_block:
         "logs/{ir}/baseline/{row}_{col}.log",
     benchmark:
         "benchmarks/{ir}/baseline/{row}_{col}.tsv"
+    priority: PRIORITY["baseline_block"]
     params:
         rows=params_icp_rows,
         cols=params_icp_cols,
@@ -43,6 +44,7 @@ rule baseline_gather:
         "logs/{rr}/baseline_gather.log",
     benchmark:
         "benchmarks/{rr}/baseline_gather.tsv"
+    priority: PRIORITY["baseline_gather"]
     params:
         options=params_run_baseline_options,
     script:

@@ -38,6 +38,7 @@ rule curves:
         "logs/{cr}/curves/{batch}.log",
     benchmark:
         "benchmarks/{cr}/curves/{batch}.tsv"
+    priority: PRIORITY["curves"]
     params:
         root=curves_root,
         frames_root=frames_root,
@@ -60,6 +61,7 @@ checkpoint accepted:
         "logs/{cr}/accepted.log",
     benchmark:
         "benchmarks/{cr}/accepted.tsv"
+    priority: PRIORITY["accepted"]
     params:
         stores=params_curve_stores,
     script:
@@ -76,6 +78,7 @@ rule gather_faces:
         "logs/{cr}/gather_faces.log",
     benchmark:
         "benchmarks/{cr}/gather_faces.tsv"
+    priority: PRIORITY["gather_faces"]
     params:
         stores=params_accepted_stores,
     script:
@@ -84,7 +87,7 @@ rule gather_faces:
 
 # The figures drawn from the faces, in one job (early: they need the faces only): the figure
 # scan's curves and pre-processing, the geodesics of a same-person and a different-people pair
-# and a deformation field.
+# and a deformation field; the geodesic path of the report's 3D view.
 
 
 rule figure_faces:
@@ -122,10 +125,12 @@ rule figure_faces:
             category="Geodesics",
         ),
         deformation_pdf="{rr}/figures/deformation.pdf",
+        view_path="{rr}/figures/geodesic_view.npz",
     log:
         "logs/{rr}/figures/faces.log",
     benchmark:
         "benchmarks/{rr}/figures/faces.tsv"
+    priority: PRIORITY["figure_faces"]
     params:
         pairs=params_figure_pairs,
         steps=stage_param("run", "figures", "path_steps"),

@@ -12,6 +12,7 @@ rule distance_block:
         "logs/{rr}/distances/{row}_{col}.log",
     benchmark:
         "benchmarks/{rr}/distances/{row}_{col}.tsv"
+    priority: PRIORITY["distance_block"]
     threads: 1
     params:
         rows=params_distance_rows,
@@ -34,6 +35,7 @@ rule distance_gather:
         "logs/{rr}/distance_gather.log",
     benchmark:
         "benchmarks/{rr}/distance_gather.tsv"
+    priority: PRIORITY["distance_gather"]
     params:
         options=params_distance_options,
     script:

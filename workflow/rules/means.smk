@@ -17,6 +17,7 @@ rule mean_subject:
         "logs/{rr}/means/batches/{batch}.log",
     benchmark:
         "benchmarks/{rr}/means/batches/{batch}.tsv"
+    priority: PRIORITY["mean_subject"]
     params:
         subjects=params_mean_batch,
         karcher=stage_param("run", "karcher"),
@@ -35,6 +36,7 @@ rule mean_loo:
         "logs/{rr}/means/loo/batches/{batch}.log",
     benchmark:
         "benchmarks/{rr}/means/loo/batches/{batch}.tsv"
+    priority: PRIORITY["mean_loo"]
     params:
         subjects=params_loo_batch,
         karcher=stage_param("run", "karcher"),
@@ -57,6 +59,7 @@ rule mean_all:
         "logs/{rr}/means/_all.log",
     benchmark:
         "benchmarks/{rr}/means/_all.tsv"
+    priority: PRIORITY["mean_all"]
     params:
         stores=params_subject_means,
         label="mean of all subjects' means",
@@ -78,6 +81,7 @@ rule karcher_distances:
         "logs/{rr}/karcher_distances.log",
     benchmark:
         "benchmarks/{rr}/karcher_distances.tsv"
+    priority: PRIORITY["karcher_distances"]
     params:
         means=params_subject_means,
         loo=params_loo_means,

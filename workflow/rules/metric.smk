@@ -146,6 +146,7 @@ if ANY_METRIC:
             "logs/{rr}/distances_fitted/{row}_{col}.log",
         benchmark:
             "benchmarks/{rr}/distances_fitted/{row}_{col}.tsv"
+        priority: PRIORITY["distance_block_fitted"]
         threads: 1
         params:
             rows=params_distance_rows,
@@ -168,6 +169,7 @@ if ANY_METRIC:
             "logs/{rr}/distance_gather_fitted.log",
         benchmark:
             "benchmarks/{rr}/distance_gather_fitted.tsv"
+        priority: PRIORITY["distance_gather_fitted"]
         params:
             options=params_fitted_options,
         script:

@@ -14,6 +14,7 @@ rule recognition:
         "logs/{rr}/recognition.log",
     benchmark:
         "benchmarks/{rr}/recognition.tsv"
+    priority: PRIORITY["recognition"]
     params:
         gallery_expression=stage_param("run", "recognition", "gallery_expression"),
         config=run_config,

@@ -14,6 +14,7 @@ rule report:
         faces=input_faces,
         rejected=input_rejected,
         levels=input_levels,
+        view_path="{rr}/figures/geodesic_view.npz",
     output:
         html="{rr}/report.html",
         inputs="{rr}/inputs_sha256.csv",
@@ -27,8 +28,6 @@ rule report:
         pairs=params_figure_pairs,
         members=params_figure_subject_members,
         view_mean=figure_subject_mean,
-        weights=stage_param("run", "distance", "weights"),
-        geodesic=stage_param("run", "geodesic"),
         benchmarks=params_benchmark_patterns,
     script:
         "../scripts/report.py"

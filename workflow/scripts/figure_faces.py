@@ -1,6 +1,8 @@
 """figure_faces: the figures drawn from the faces, in one job: curves on the figure scan
 (paper Fig. 4) and the scan before/after pre-processing (Fig. 2); geodesic paths (same person,
-different people) and a deformation field.
+different people) and a deformation field; the geodesic path the report's 3D view shows
+(`facegeo.viz.view3d.GEODESIC_VIEW_TIMES`: the same pair's faces, so that the report computes
+no geodesic).
 
 A pair the data set does not have (no person with two scans, one person only) gets a figure
 that says so (`facegeo.viz.selection.pair_notes`); the report shows the same note."""
@@ -8,7 +10,7 @@ that says so (`facegeo.viz.selection.pair_notes`); the report shows the same not
 from pathlib import Path
 
 import numpy as np
-from _helpers import geodesic_params, log_to, read_faces, step, weights
+from _helpers import geodesic_params, log_to, read_faces, save_npz, step, weights
 
 log_to(snakemake)  # noqa: F821
 smk = snakemake  # noqa: F821
@@ -21,6 +23,7 @@ from facegeo.mesh.base import Mesh  # noqa: E402
 from facegeo.viz.figures import (curve_surface, curves_figure, deformation_figure,  # noqa: E402
                                  face_surface, note_figure, preprocess_figure, surfaces_figure)
 from facegeo.viz.selection import pair_notes  # noqa: E402
+from facegeo.viz.view3d import GEODESIC_VIEW_TIMES  # noqa: E402
 
 # the figure scan
 face = read_face(smk.input.store)
@@ -75,3 +78,16 @@ else:
                                                values=deformation_field(geo),
                                                valid=getattr(geo.a, "valid", None))
         deformation_figure((verts, tris), magnitude, out, title=f"Deformation {a_id} to {b_id}")
+
+# the report's geodesic view: the same-person pair (else the other), at the view's times
+kind = "same" if "same" in geos else next(iter(geos), None)
+view = {"kind": np.array(kind or "")}
+if kind is not None:
+    geo = geos[kind]
+    faces = [geo.at(t) for t in GEODESIC_VIEW_TIMES]
+    view.update(a=np.array(pairs[kind][0]), b=np.array(pairs[kind][1]),
+                times=np.array(GEODESIC_VIEW_TIMES),
+                points=np.stack([f.curve_points() for f in faces]),
+                levels=faces[0].levels, valid=np.asarray(faces[0].valid, dtype=bool),
+                distance=np.array(geo.distance(w).total))
+save_npz(smk.output.view_path, **view)

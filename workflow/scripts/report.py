@@ -4,25 +4,19 @@ import json
 from pathlib import Path
 
 import numpy as np
-from _helpers import geodesic_params, log_to, read_faces, read_table, step, weights, write_csv
+from _helpers import log_to, read_faces, read_table, step, write_csv
 
 log_to(snakemake)  # noqa: F821
 smk = snakemake  # noqa: F821
 
 from facegeo.viz import view3d  # noqa: E402
-from facegeo.geometry.face_space import geodesic  # noqa: E402
-from facegeo.viz.figures import face_surface  # noqa: E402
+from facegeo.viz.surfaces import curve_surface, face_surface  # noqa: E402
 from facegeo.viz.selection import pair_notes  # noqa: E402
 from facegeo.io.meshes import read_mesh  # noqa: E402
 from facegeo.workflow.provenance import input_hashes, inputs_digest, provenance, split_summary  # noqa: E402
 from facegeo.viz.report import (expression_table, levels_table, read_benchmarks,  # noqa: E402
                             read_levels, read_rejected, write_report)
 from facegeo.io.store import read_face  # noqa: E402
-from facegeo.core.tolerances import CURVE_LOG_TOL  # noqa: E402
-
-#: Times shown by the geodesic view's slider, and the view's mesh refinement.
-VIEW_TIMES = np.linspace(0.0, 1.0, 11)
-VIEW_REFINE = 2
 
 config = dict(smk.params.config)
 summary = json.loads(Path(smk.input.summary).read_text())
@@ -55,7 +49,7 @@ notes = list(dict.fromkeys(missing.values()))
 
 
 def surface(face):
-    return face_surface(face, refine=VIEW_REFINE)
+    return face_surface(face, refine=view3d.VIEW_REFINE)
 
 
 views = []
@@ -67,17 +61,16 @@ with step("report", "3D views"):
                   "level curves of the surface distance from the nose tip (colour: level).",
                   view3d.scan_view(read_mesh(smk.input.view_mesh), face.points, face.levels,
                                    title=f"{scan_id}: level curves")))
-    kind = "same" if "same" in pairs else next(iter(pairs), None)
-    if kind is not None:
-        a_id, b_id = pairs[kind]
-        a, b = read_faces(smk.input.faces, [a_id, b_id])
-        geo = geodesic(a, b, params=geodesic_params(smk.params.geodesic, tol=CURVE_LOG_TOL))
-        d = geo.distance(weights(smk.params.weights)).total
+    with np.load(smk.input.view_path) as z:  # the path figure_faces computed
+        path = {k: z[k] for k in z.files}
+    if str(path["kind"]):
+        a_id, b_id, d = str(path["a"]), str(path["b"]), float(path["distance"])
+        surfaces = [curve_surface(p, path["levels"], refine=view3d.VIEW_REFINE,
+                                  valid=path["valid"]) for p in path["points"]]
         views.append((f"Geodesic from {a_id} to {b_id}",
                       f"The geodesic path in the face space (distance {d:.3f}); the slider "
                       "moves along it, t = 0 is the first scan and t = 1 the second.",
-                      view3d.geodesic_view([surface(geo.at(float(t))) for t in VIEW_TIMES],
-                                           VIEW_TIMES, title=f"{a_id} → {b_id}")))
+                      view3d.geodesic_view(surfaces, path["times"], title=f"{a_id} → {b_id}")))
     members = list(smk.params.members)
     mean = read_face(smk.params.view_mean)
     subject = mean.attrs.get("subject", "")
