@@ -34,6 +34,11 @@ What is recorded for each run:
   of jobs running (k = 0 .. cores), and each job's start, end and CPU (``timeline``);
 - the installed packages (``pip list``), the machine's core count and load average.
 
+``--repeat N`` runs every config N times, the revisions alternating within each round (the
+machine's speed drifts between minutes); every round's wall time is listed and the other
+figures are the median round's. A fresh clone's first round also compiles the kernels
+(numba's cache is per clone): list ``default`` first, or read the median of three.
+
 ``--startup`` adds, per workflow script and revision, the CPU a fresh interpreter spends on
 the script's top-level imports (with Snakemake's script preamble), median of three.
 
@@ -513,6 +518,9 @@ def main(argv=None) -> int:
     ap.add_argument("--workdir", help="folder for the clones (default a temporary one)")
     ap.add_argument("--keep", action="store_true", help="keep the clones and venvs")
     ap.add_argument("--startup", action="store_true", help="time each script's imports")
+    ap.add_argument("--repeat", type=int, default=1,
+                    help="rounds of every config (revisions alternating within a round); the "
+                         "figures are those of the round with the median wall time")
     ap.add_argument("--json", help="write every figure to this JSON file")
     ap.add_argument("--markdown", action="store_true", help="print Markdown tables")
     args = ap.parse_args(argv)
@@ -531,17 +539,24 @@ def main(argv=None) -> int:
     try:
         revs = [prepare_revision(r, args, root) for r in [args.rev, *args.compare]]
         for name in args.configs:
-            for rec in revs:
-                rec["runs"][name] = run_config(Path(rec["clone"]), Path(rec["venv"]), name,
-                                               args.cores, rec["_env"], rec["_logdir"], hookdir)
-                r = rec["runs"][name]
-                log(f"{rec['rev']}: {name}: rc {r['rc']}, {r['wall_s']} s wall, {r['cpu_s']} s CPU")
+            for k in range(max(1, args.repeat)):
+                for rec in revs:
+                    r = run_config(Path(rec["clone"]), Path(rec["venv"]), name, args.cores,
+                                   rec["_env"], rec["_logdir"], hookdir)
+                    rec.setdefault("rounds", {}).setdefault(name, []).append(
+                        {"wall_s": r["wall_s"], "cpu_s": r["cpu_s"], "rc": r["rc"]})
+                    rec.setdefault("_all", {}).setdefault(name, []).append(r)
+                    log(f"{rec['rev']}: {name} (round {k + 1}): rc {r['rc']}, {r['wall_s']} s "
+                        f"wall, {r['cpu_s']} s CPU")
+            for rec in revs:  # the round with the median wall time (the lower one of two)
+                runs = sorted(rec["_all"][name], key=lambda r: r["wall_s"])
+                rec["runs"][name] = runs[(len(runs) - 1) // 2]
         if args.startup:
             for rec in revs:
                 rec["startup_cpu_s"] = startup(Path(rec["clone"]), Path(rec["venv"]) / "bin/python",
                                                rec["_env"])
         for rec in revs:
-            rec.pop("_env"), rec.pop("_logdir")
+            rec.pop("_env"), rec.pop("_logdir"), rec.pop("_all", None)
         out["machine"]["load_end"] = load()
         out["revisions"] = revs
         compare_results(out)
@@ -607,6 +622,10 @@ def markdown(out: dict) -> str:
     for name in revs[0]["runs"]:
         runs = [r["runs"].get(name, {}) for r in revs]
         row(f"**{name}** wall", [f"**{_fmt_s(x.get('wall_s'))}** (rc {x.get('rc')})" for x in runs])
+        rounds = [r.get("rounds", {}).get(name, []) for r in revs]
+        if max(len(x) for x in rounds) > 1:
+            row(f"{name} wall of every round (the median's figures below)",
+                [", ".join(_fmt_s(x["wall_s"]) for x in rs) for rs in rounds])
         row(f"{name} CPU, all processes", [f"{x.get('cpu_s')} s" for x in runs])
         row(f"{name} CPU, snakemake / jobs", [f"{x.get('snakemake_cpu_s')} / {x.get('jobs_cpu_s')} s"
                                               for x in runs])

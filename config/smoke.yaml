@@ -27,7 +27,7 @@ metric:
   train:
     kind: synthetic
     subjects: 4
-    expressions: [neutral, smile, frown]
+    expressions: [neutral, smile]
     seed: 7
     n_vertices: 5000
   impostor_pairs: 40
