@@ -32,7 +32,9 @@ What is recorded for each run:
   after the run), by the jobs' wall times and by their CPU over their threads (what the
   chain would take on idle cores); ``threads_busy_s``: how long the run had k threads' worth
   of jobs running (k = 0 .. cores), and each job's start, end and CPU (``timeline``);
-- the installed packages (``pip list``), the machine's core count and load average.
+- the installed packages (``pip list``), the machine's core count and load average, and a
+  speed probe before and after each run (CPU seconds of a fixed pure-Python loop: on a shared
+  host the same work takes more CPU time when the host is busy).
 
 ``--repeat N`` runs every config N times, the revisions alternating within each round (the
 machine's speed drifts between minutes); every round's wall time is listed and the other
@@ -374,6 +376,19 @@ def config_args(clone: Path, name: str) -> list[str]:
     return ["--configfile", str(path)]
 
 
+def speed_probe(n: int = 1_000_000) -> float:
+    """CPU seconds of a fixed pure-Python loop (median of three): the machine's speed just
+    before and after a run, so that drift between runs (a shared host) shows."""
+    times = []
+    for _ in range(3):
+        t0 = time.process_time()
+        acc = 0
+        for i in range(n):
+            acc += i * i % 7
+        times.append(time.process_time() - t0)
+    return round(statistics.median(times), 3)
+
+
 def run_config(clone: Path, venv: Path, name: str, cores: str, env: dict, logdir: Path,
                hookdir: Path) -> dict:
     """One config from a clean folder: ``snakemake --cores CORES [--configfile ...]``."""
@@ -385,16 +400,19 @@ def run_config(clone: Path, venv: Path, name: str, cores: str, env: dict, logdir
                PYTHONPATH=os.pathsep.join(filter(None, [str(hookdir), env.get("PYTHONPATH")])))
     cmd = [str(venv / "bin/snakemake"), "--cores", cores, *config_args(clone, name)]
     load0 = load()
-    log(f"{clone.name}: {' '.join(cmd[1:])} (load {load0})")
+    probe0 = speed_probe()
+    log(f"{clone.name}: {' '.join(cmd[1:])} (load {load0}, speed probe {probe0} s)")
     t_start = time.time()
     r = timed(cmd, clone, env, logdir / f"snakemake_{name}.log")
     t_end = time.time()
+    probe1 = speed_probe()
     procs = read_processes(plog)
     smk = [p for p in procs if "rule" not in p and p["ppid"] == os.getpid()]
     jobs = [p for p in procs if "rule" in p]
     ncores = os.cpu_count() if cores == "all" else int(cores)
     result = {"config": name, "command": " ".join(["snakemake", *cmd[1:]]), **r,
               "load_before": load0, "load_after": load(), "cores": ncores,
+              "speed_probe_s": [probe0, probe1],
               "n_jobs": len(jobs), "snakemake_cpu_s": None, "jobs_cpu_s": None}
     if smk:
         s = smk[-1]
@@ -626,6 +644,8 @@ def markdown(out: dict) -> str:
         if max(len(x) for x in rounds) > 1:
             row(f"{name} wall of every round (the median's figures below)",
                 [", ".join(_fmt_s(x["wall_s"]) for x in rs) for rs in rounds])
+        row(f"{name} speed probe before / after (CPU s of a fixed loop)",
+            [" / ".join(str(v) for v in x.get("speed_probe_s", [])) or "-" for x in runs])
         row(f"{name} CPU, all processes", [f"{x.get('cpu_s')} s" for x in runs])
         row(f"{name} CPU, snakemake / jobs", [f"{x.get('snakemake_cpu_s')} / {x.get('jobs_cpu_s')} s"
                                               for x in runs])

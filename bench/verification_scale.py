@@ -17,6 +17,13 @@ For each: CPU seconds, peak memory allocated beyond the inputs (tracemalloc, in 
 run; numpy's allocations are traced), the ROC's rows, and the EER and VR (equal across the three to
 rounding).
 
+A second table times the workflow's whole recognition step
+(`facegeo.eval.recognition.summarise`: identification, verification, and the fusion of two
+matrices, ``fitted`` and ``icp``, each in its own store) two ways: ``matrices in memory``
+(each store's total read whole, as the step did before) and ``by bands from the stores``
+(the stores' arrays opened unread, the fusion computed band by band: what the step does now).
+Peak memory here includes reading the matrices; rank-1, EER and VR of the fusion are equal.
+
     python bench/verification_scale.py [--sizes 1000 2000 4000] [--markdown]
 """
 
@@ -33,8 +40,8 @@ import numpy as np
 import pandas as pd
 
 from _markdown import provenance, sizes_parser, table
-from facegeo.eval.recognition import (equal_error_rate, pair_labels, roc_curve, verification,
-                                      verification_in_chunks, vr_at_far)
+from facegeo.eval.recognition import (equal_error_rate, pair_labels, roc_curve, summarise,
+                                      verification, verification_in_chunks, vr_at_far)
 from facegeo.io.store import open_matrix, write_matrices
 
 
@@ -68,9 +75,19 @@ def _whole(d, scans):
     return {"roc": roc, "eer": equal_error_rate(roc), "vr_at_far": vr_at_far(roc, 0.001)}
 
 
+def _recognition(paths, scans, whole: bool):
+    """`summarise` of the ``fitted`` and ``icp`` stores and their fusion."""
+    matrices = {}
+    for method, path in paths.items():
+        total, stored = open_matrix(path)
+        matrices[method] = (total[...] if whole else total, stored, str(path))
+    doc = {"fusion": {"stats": [[4.0, 1.4], [4.0, 1.4]], "weights": [1.0, 1.0]}}
+    return summarise(matrices, scans, metric_doc=doc, far_target=0.001)[0]
+
+
 def main(argv=None) -> int:
     args = sizes_parser(__doc__, [1000, 2000, 4000]).parse_args(argv)
-    rows = []
+    rows, steps = [], []
     with tempfile.TemporaryDirectory() as tmp:
         for n in args.sizes:
             d, scans = _matrix(n)
@@ -85,10 +102,22 @@ def main(argv=None) -> int:
                 rows.append([f"{n:,}", f"{n * (n - 1) // 2:,}", name, f"{cpu:.1f}",
                              f"{peak:.0f}", f"{len(out['roc']):,}", f"{out['eer']:.6f}",
                              f"{out['vr_at_far']:.6f}"])
+            icp = Path(tmp) / f"icp{n}.zarr"
+            write_matrices(icp, {"total": _matrix(n, seed=1)[0]}, scans)
+            paths = {"fitted": path, "icp": icp}
+            del d, lazy
+            for name, whole in (("matrices in memory", True), ("by bands from the stores", False)):
+                s, cpu, peak = _measure(partial(_recognition, paths, scans, whole))
+                f = s["fusion"]
+                steps.append([f"{n:,}", name, f"{cpu:.1f}", f"{peak:.0f}", f"{f['rank1']:.6f}",
+                              f"{f['eer']:.6f}", f"{f['vr_at_far_0.001']:.6f}"])
     if args.markdown:
         print(provenance(argv) + "\n")
     print(table(["n scans", "pairs", "verification", "CPU s", "peak MB", "ROC rows", "EER",
                  "VR@0.1%FAR"], rows, align="lrlrrrrr"))
+    print("\nThe recognition step (fitted, icp and their fusion; the fusion's rates):\n")
+    print(table(["n scans", "matrices", "CPU s", "peak MB", "rank-1", "EER", "VR@0.1%FAR"],
+                steps, align="llrrrrr"))
     return 0
 
 

@@ -620,3 +620,59 @@ def test_assembled_into_a_store_in_chunks_is_assemble_symmetric(tmp_path, monkey
         with create_matrices(tmp_path / "bad.zarr", ["total"], scans) as arrays:
             assemble_symmetric_into(arrays["total"], lambda: blocks[:-1], ids, subset=True)
     assert not (tmp_path / "bad.zarr").exists()
+
+
+class _RowsOnly:
+    """A matrix that can only be read by bands of rows, and counts the rows it gave."""
+
+    def __init__(self, d):
+        self.d, self.shape, self.rows_read = d, d.shape, 0
+
+    def __getitem__(self, rows):
+        assert isinstance(rows, slice) and rows.step is None, rows
+        band = self.d[rows]
+        assert len(band) <= 5, "read more than a band"
+        self.rows_read += len(band)
+        return band.copy()
+
+
+def test_summarise_by_bands_of_rows_is_summarise_in_memory():
+    """Identification, verification and fusion of matrices read 5 rows at a time (never
+    whole) give the same summary and tables as the matrices in memory."""
+    from facegeo.eval.recognition import FusedMatrix, fuse, summarise
+
+    rng = np.random.default_rng(11)
+    subjects = [f"p{k % 7}" for k in range(23)]
+    expressions = ["neutral" if k < 7 else ["smile", "frown"][k % 2] for k in range(23)]
+    scans = scan_table(subjects, expressions, ids=[f"s{k:02d}" for k in range(23)])
+    same = np.equal.outer(subjects, subjects)
+
+    def matrix(scale):
+        a = np.round(rng.random((23, 23)) * scale + 0.3 * ~same, 3)  # ties included
+        d = np.triu(a, 1) + np.triu(a, 1).T
+        return d
+
+    fitted, icp = matrix(1.0), matrix(2.0)
+    doc = {"fusion": {"stats": [[1.1, 0.3], [1.9, 0.6]], "weights": [0.7, 0.4]}}
+    whole_in = {m: (d, scans, m) for m, d in (("fitted", fitted), ("icp", icp))}
+    banded = {m: _RowsOnly(d) for m, d in (("fitted", fitted), ("icp", icp))}
+    banded_in = {m: (b, scans, m) for m, b in banded.items()}
+    whole = summarise(whole_in, scans, metric_doc=doc, far_target=0.05)
+    chunked = summarise(banded_in, scans, metric_doc=doc, far_target=0.05, rows_per_chunk=5)
+    assert set(whole[0]) == set(chunked[0]) == {"fitted", "icp", "fusion"}
+    assert chunked[0] == whole[0]
+    for a, b in zip(whole[1:], chunked[1:]):
+        pd.testing.assert_frame_equal(a.reset_index(drop=True), b.reset_index(drop=True))
+    assert all(b.rows_read > 0 for b in banded.values())
+    # the fused matrix by bands is fuse()'s matrix, diagonal zero
+    stats, w = [(1.1, 0.3), (1.9, 0.6)], [0.7, 0.4]
+    lazy = FusedMatrix([banded["fitted"], banded["icp"]], stats, w)
+    full = fuse([fitted, icp], stats, w)
+    assert np.array_equal(np.concatenate([lazy[r:r + 5] for r in range(0, 23, 5)]), full)
+    assert np.all(np.diag(full) == 0)
+    bad = fitted.copy()
+    bad[4, 17] = np.inf
+    with pytest.raises(RecognitionError, match="non-finite"):
+        summarise({"fitted": (_RowsOnly(bad), scans, "m")}, scans, rows_per_chunk=5)
+    with pytest.raises(RecognitionError, match="differ in size"):
+        FusedMatrix([fitted, icp[:5, :5]], stats)

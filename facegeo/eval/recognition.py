@@ -21,6 +21,12 @@ Protocols (docs/method.md section 6):
   to each subject's mean; the caller supplies the distance to the probe's own subject's mean
   computed without the probe (leave one out), see `leave_one_out_mean_distances`.
 
+Matrices too large for memory: every protocol also takes a matrix that is only read a band of
+rows at a time (``distances[r0:r1]``: a Zarr array of a matrix store, or `FusedMatrix`, the
+fusion of such matrices computed band by band). Identification then holds the probes x gallery
+block, verification the genuine scores and the compact ROC; the results are the same as from
+the matrix in memory.
+
 Ties are handled deterministically and pessimistically: a probe's rank counts every impostor
 gallery entry at a distance ``<=`` the genuine one as ranked ahead of it (so a constant
 distance matrix gives every probe rank ``n_gallery`` and a rank-1 rate of 0). In the ROC,
@@ -84,6 +90,47 @@ def _check_scans(scans: pd.DataFrame, n: int) -> pd.DataFrame:
     if len(dup):
         raise RecognitionError(f"scan table: duplicated scan_id {dup.iloc[0]!r}")
     return scans
+
+
+#: Rows of a matrix read at a time when it is not in memory (the matrix stores' chunk rows).
+ROWS_PER_CHUNK = 1024
+
+
+def _in_memory(distances) -> bool:
+    return isinstance(distances, (np.ndarray, list, tuple))
+
+
+def _check_banded(distances, name: str = "distances") -> int:
+    """The size n of a square matrix read by bands (its shape only: the bands are checked
+    as they are read)."""
+    shape = tuple(int(s) for s in getattr(distances, "shape", ()))
+    if len(shape) != 2 or shape[0] != shape[1]:
+        raise RecognitionError(f"{name}: expected a square matrix, got shape {shape}")
+    return shape[0]
+
+
+def _bands(distances, rows_per_chunk: int, name: str = "distances"
+           ) -> Iterator[tuple[int, np.ndarray]]:
+    """``(r0, distances[r0:r0 + rows_per_chunk])`` over the matrix, each band checked finite."""
+    n = _check_banded(distances, name)
+    if int(rows_per_chunk) < 1:
+        raise RecognitionError(f"rows_per_chunk must be at least 1, got {rows_per_chunk}")
+    for r0 in range(0, n, int(rows_per_chunk)):
+        r1 = min(n, r0 + int(rows_per_chunk))
+        yield r0, _check_matrix(distances[r0:r1], f"{name} rows {r0}-{r1 - 1}", square=False)
+
+
+def _submatrix(distances, rows: np.ndarray, cols: np.ndarray,
+               rows_per_chunk: int = ROWS_PER_CHUNK) -> np.ndarray:
+    """``distances[np.ix_(rows, cols)]`` of a matrix in memory, or of one read by bands (each
+    band checked finite); (len(rows), len(cols)) float."""
+    if _in_memory(distances):
+        return _check_matrix(distances)[np.ix_(rows, cols)]
+    out = np.empty((len(rows), len(cols)), dtype=np.float64)
+    for r0, band in _bands(distances, rows_per_chunk):
+        sel = np.flatnonzero((rows >= r0) & (rows < r0 + len(band)))
+        out[sel] = band[rows[sel] - r0][:, cols]
+    return out
 
 
 # --------------------------------------------------------------------------- ranks and CMC
@@ -167,17 +214,22 @@ def choose_gallery(scans: pd.DataFrame, gallery_expression: str = "neutral") -> 
 
 
 def identification(distances: np.ndarray, scans: pd.DataFrame,
-                   gallery_expression: str = "neutral") -> dict[str, Any]:
+                   gallery_expression: str = "neutral",
+                   rows_per_chunk: int = ROWS_PER_CHUNK) -> dict[str, Any]:
     """Closed-set identification, one gallery scan per subject, every other scan a probe.
 
     Parameters
     ----------
     distances : (n, n) float
-        Distances between all scans (rows and columns in the order of `scans`).
+        Distances between all scans (rows and columns in the order of `scans`): an array,
+        or anything read by bands of rows (``distances[r0:r1]``: a Zarr array,
+        `FusedMatrix`), of which only the probes x gallery block is held.
     scans : DataFrame
         ``n`` rows with columns ``scan_id``, ``subject``, ``expression``.
     gallery_expression : str
         Expression of the gallery scans.
+    rows_per_chunk : int
+        Rows read at a time from a matrix not in memory.
 
     Returns
     -------
@@ -186,8 +238,8 @@ def identification(distances: np.ndarray, scans: pd.DataFrame,
         subject, rank), ``gallery`` (list of gallery scan ids), ``n_gallery``, ``n_probes``,
         ``n_probes_excluded`` (probes of subjects without a gallery scan).
     """
-    d = _check_matrix(distances)
-    scans = _check_scans(scans, d.shape[0])
+    n = _check_matrix(distances).shape[0] if _in_memory(distances) else _check_banded(distances)
+    scans = _check_scans(scans, n)
     gallery = choose_gallery(scans, gallery_expression)
     gpos = gallery.to_numpy()
     gsubjects = gallery.index.to_numpy().astype(str)
@@ -200,7 +252,7 @@ def identification(distances: np.ndarray, scans: pd.DataFrame,
     if len(probes) == 0:
         raise RecognitionError("identification: no probe scans (every scan is in the gallery)")
     genuine = np.array([subject_col[s] for s in scans["subject"].to_numpy()[probes]])
-    ranks = genuine_ranks(d[np.ix_(probes, gpos)], genuine)
+    ranks = genuine_ranks(_submatrix(distances, probes, gpos, rows_per_chunk), genuine)
     cmc = cmc_curve(ranks, len(gpos))
     return {
         "rank1": float(cmc["rate"].iloc[0]),
@@ -545,20 +597,15 @@ def verification_in_chunks(distances, scans: pd.DataFrame, far_target: float = 0
     rows_per_chunk : int
         Rows read at a time (``rows_per_chunk x n`` floats).
     """
-    n = int(distances.shape[0])
-    if tuple(distances.shape) != (n, n):
-        raise RecognitionError(f"distances: expected a square matrix, got {distances.shape}")
+    n = _check_banded(distances)
     scans = _check_scans(scans, n)
     subjects = scans["subject"].astype(str).to_numpy()
     if rows_per_chunk < 1:
         raise RecognitionError(f"rows_per_chunk must be at least 1, got {rows_per_chunk}")
 
     def blocks():
-        for r0 in range(0, n, rows_per_chunk):
-            r1 = min(n, r0 + rows_per_chunk)
-            block = _check_matrix(distances[r0:r1], f"distances rows {r0}-{r1 - 1}",
-                                  square=False)
-            i, j = np.nonzero(np.arange(r0, r1)[:, None] < np.arange(n)[None, :])
+        for r0, block in _bands(distances, rows_per_chunk):
+            i, j = np.nonzero(np.arange(r0, r0 + len(block))[:, None] < np.arange(n)[None, :])
             yield block[i, j], subjects[r0 + i] == subjects[j]
 
     genuine = np.concatenate([sc[g] for sc, g in blocks()])
@@ -616,6 +663,58 @@ def z_normalise(distances: np.ndarray, mean: float, std: float) -> np.ndarray:
     return (np.asarray(distances, dtype=np.float64) - mean) / std
 
 
+class FusedMatrix:
+    """Score-level fusion (`fuse`) of matrices read a band of rows at a time:
+    ``fused[r0:r1]`` computes those rows of the fused matrix from the same rows of every
+    input, so that a fusion of matrices too large for memory is never held whole.
+
+    Parameters
+    ----------
+    matrices : sequence of (n, n) float
+        Arrays, or anything read by bands of rows (``m[r0:r1]``: Zarr arrays).
+    stats : sequence of (mean, std)
+        Impostor statistics of each input on a training set.
+    weights : sequence of float >= 0, optional
+        Weight of each z-score; all 1 (the plain sum) when omitted.
+    """
+
+    def __init__(self, matrices, stats, weights=None):
+        matrices = [_check_matrix(m, "fusion input") if _in_memory(m) else m for m in matrices]
+        if len(matrices) != len(stats) or not matrices:
+            raise RecognitionError("fusion: one (mean, std) per matrix is needed")
+        sizes = {_check_banded(m, "fusion input") for m in matrices}
+        if len(sizes) != 1:
+            raise RecognitionError(f"fusion: the matrices differ in size ({sorted(sizes)})")
+        if weights is None:
+            weights = [1.0] * len(matrices)
+        weights = [float(w) for w in weights]
+        if len(weights) != len(matrices) or not all(np.isfinite(w) and w >= 0
+                                                    for w in weights) \
+                or not any(w > 0 for w in weights):
+            raise RecognitionError(f"fusion: one finite weight >= 0 per matrix is needed (not "
+                                   f"all 0), got {weights}")
+        stats = [(float(m), float(s)) for m, s in stats]
+        for mean, std in stats:
+            z_normalise(np.zeros(0), mean, std)  # checks the statistics
+        self.matrices, self.stats, self.weights = matrices, stats, weights
+        self.shape = (sizes.pop(),) * 2
+
+    def __len__(self) -> int:
+        return self.shape[0]
+
+    def __getitem__(self, rows) -> np.ndarray:
+        if not isinstance(rows, slice) or rows.step not in (None, 1):
+            raise RecognitionError("a fused matrix is read by bands of rows (fused[r0:r1])")
+        r0, r1, _ = rows.indices(self.shape[0])
+        r1 = max(r0, r1)
+        out = sum(w * z_normalise(_check_matrix(m[r0:r1], f"fusion input rows {r0}-{r1 - 1}",
+                                                square=False), *st)
+                  for m, st, w in zip(self.matrices, self.stats, self.weights))
+        k = np.arange(r0, r1)
+        out[k - r0, k] = 0.0  # a scan against itself
+        return out
+
+
 def fuse(matrices, stats, weights=None) -> np.ndarray:
     """Score-level fusion: the weighted sum of the z-normalised distance matrices (docs/method.md
     section 7), each normalised by the (mean, std) of its impostor pairs on a training set.
@@ -631,27 +730,18 @@ def fuse(matrices, stats, weights=None) -> np.ndarray:
     Returns
     -------
     (n, n) float
-        With a zero diagonal (a scan against itself).
+        With a zero diagonal (a scan against itself). `FusedMatrix` gives the same rows a
+        band at a time.
     """
-    matrices = [_check_matrix(m, "fusion input") for m in matrices]
-    if len(matrices) != len(stats) or not matrices:
-        raise RecognitionError("fusion: one (mean, std) per matrix is needed")
-    if weights is None:
-        weights = [1.0] * len(matrices)
-    weights = [float(w) for w in weights]
-    if len(weights) != len(matrices) or not all(np.isfinite(w) and w >= 0 for w in weights) \
-            or not any(w > 0 for w in weights):
-        raise RecognitionError(f"fusion: one finite weight >= 0 per matrix is needed (not all "
-                               f"0), got {weights}")
-    out = sum(w * z_normalise(m, *st) for m, st, w in zip(matrices, stats, weights))
-    np.fill_diagonal(out, 0.0)
-    return out
+    fused = FusedMatrix(matrices, stats, weights)
+    return fused[0:fused.shape[0]]
 
 
 def evaluate(distances: np.ndarray, scans: pd.DataFrame, gallery_expression: str = "neutral",
-             far_target: float = 0.001
+             far_target: float = 0.001, rows_per_chunk: int = ROWS_PER_CHUNK
              ) -> tuple[dict[str, Any], pd.DataFrame, pd.DataFrame, pd.DataFrame]:
-    """Identification and verification of one distance matrix.
+    """Identification and verification of one distance matrix (in memory, or read by bands
+    of `rows_per_chunk` rows: a Zarr array, `FusedMatrix`; the same results).
 
     Returns
     -------
@@ -667,8 +757,9 @@ def evaluate(distances: np.ndarray, scans: pd.DataFrame, gallery_expression: str
     ranks : DataFrame
         ``scan_id``, ``subject``, ``rank`` of every probe.
     """
-    ident = identification(distances, scans, gallery_expression)
-    verif = verification(distances, scans, far_target)
+    ident = identification(distances, scans, gallery_expression, rows_per_chunk)
+    verif = (verification(distances, scans, far_target) if _in_memory(distances) else
+             verification_in_chunks(distances, scans, far_target, rows_per_chunk))
     summary = {
         "rank1": ident["rank1"],
         "rank1_by_expression": rank1_by_expression(ident["ranks"], scans),
@@ -1113,7 +1204,7 @@ def summarise(matrices: dict[str, tuple[np.ndarray, pd.DataFrame, str]], scans: 
               all_scans: pd.DataFrame | None = None, *, gallery_expression: str = "neutral",
               far_target: float = 0.001, metric_doc: dict | None = None,
               metric_file: str | None = None, karcher: pd.DataFrame | None = None,
-              karcher_source: str = "karcher distances"
+              karcher_source: str = "karcher distances", rows_per_chunk: int = ROWS_PER_CHUNK
               ) -> tuple[dict[str, Any], pd.DataFrame, pd.DataFrame, pd.DataFrame]:
     """Every recognition method of a run: the content of summary.json and its tables.
 
@@ -1129,7 +1220,8 @@ def summarise(matrices: dict[str, tuple[np.ndarray, pd.DataFrame, str]], scans: 
     ----------
     matrices : dict
         method -> ``(distances (n, n), its scan table, source)``; ``source`` (a file name)
-        names the matrix in errors.
+        names the matrix in errors. ``distances`` in memory, or read by bands of rows (the
+        Zarr array of a matrix store): then no matrix, fused or not, is held whole.
     scans : DataFrame
         The accepted scans (``scan_id``, ``subject``, ``expression``), in matrix order.
     all_scans : DataFrame, optional
@@ -1145,6 +1237,8 @@ def summarise(matrices: dict[str, tuple[np.ndarray, pd.DataFrame, str]], scans: 
         subject's Karcher mean (its own subject's without it).
     karcher_source : str
         Names `karcher` in errors.
+    rows_per_chunk : int
+        Rows read at a time from a matrix not in memory.
 
     Returns
     -------
@@ -1171,7 +1265,8 @@ def summarise(matrices: dict[str, tuple[np.ndarray, pd.DataFrame, str]], scans: 
     totals: dict[str, np.ndarray] = {}
 
     def add(method, matrix, extra=None):
-        s, cmc, roc, rank = evaluate(matrix, scans, gallery_expression, far_target)
+        s, cmc, roc, rank = evaluate(matrix, scans, gallery_expression, far_target,
+                                     rows_per_chunk)
         clash = sorted(set(extra or {}) & set(s))
         if clash:
             raise RecognitionError(f"summarise: the {method} record would overwrite the "
@@ -1194,7 +1289,8 @@ def summarise(matrices: dict[str, tuple[np.ndarray, pd.DataFrame, str]], scans: 
                 f"{source}: the {method} matrix lists {len(got)} scans in another order than "
                 f"the {len(accepted_ids)} accepted scans (first difference at position "
                 f"{first})")
-        totals[method] = np.asarray(matrix, dtype=np.float64)
+        totals[method] = np.asarray(matrix, dtype=np.float64) if _in_memory(matrix) \
+            else matrix
         add(method, totals[method])
     if metric_doc is not None and "fitted" in summary:
         summary["fitted"]["metric"] = {"file": None if metric_file is None else str(metric_file),
@@ -1202,7 +1298,10 @@ def summarise(matrices: dict[str, tuple[np.ndarray, pd.DataFrame, str]], scans: 
                                        "lambda": metric_doc.get("lambda")}
         rule = fusion_rule(metric_doc)
         if rule is not None and "icp" in totals:
-            fused = fuse([totals["fitted"], totals["icp"]], rule["stats"], rule["weights"])
+            fused = FusedMatrix([totals["fitted"], totals["icp"]], rule["stats"],
+                                rule["weights"])
+            if all(_in_memory(totals[k]) for k in ("fitted", "icp")):
+                fused = fused[0:fused.shape[0]]
             add("fusion", fused, {"protocol": rule["protocol"], **rule["record"]})
     if karcher is not None:
         table = pd.DataFrame(karcher)

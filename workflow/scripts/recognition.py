@@ -4,7 +4,8 @@ Methods: every matrix store in the inputs (paper, fitted when there is a fitted 
 fusion (fitted + icp under the metric file's fusion rule) when both are there, and karcher
 (identification against Karcher means, under the fitted metric when there is one); see
 facegeo.eval.recognition.summarise. Rates are over the accepted scans; failure to acquire and the
-rates with rejected scans counted as misses follow.
+rates with rejected scans counted as misses follow. The matrices are read from their stores a
+band of chunk rows at a time (fusion too): no matrix is held whole.
 """
 
 import json
@@ -17,16 +18,15 @@ smk = snakemake  # noqa: F821
 
 from facegeo.workflow.provenance import with_provenance  # noqa: E402
 from facegeo.eval.recognition import summarise  # noqa: E402
-from facegeo.io.store import open_matrix  # noqa: E402
+from facegeo.io.store import MATRIX_CHUNK, open_matrix  # noqa: E402
 
 scans = read_table(smk.input.scans, all_text=True)
 all_scans = read_table(smk.input.all_scans, all_text=True)
 matrices = {}
 for key, path in smk.input.items():
     if key.startswith("matrix_"):
-        with step("recognition", f"read {key}"):  # the total only, not the parts
-            total, mscans = open_matrix(path, "total")
-            total = total[...]
+        # the total only (not the parts), opened: read a band of chunk rows at a time
+        total, mscans = open_matrix(path, "total")
         matrices[key[len("matrix_"):]] = (total, mscans, str(path))
 metric = str(smk.input.metric) if "metric" in smk.input.keys() else None
 karcher = (read_table(smk.input.karcher)
@@ -36,7 +36,8 @@ with step("recognition", f"methods {', '.join(matrices)}"):
         matrices, scans, all_scans, gallery_expression=smk.params.gallery_expression,
         far_target=float(smk.params.far_target),
         metric_doc=json.loads(Path(metric).read_text()) if metric else None,
-        metric_file=metric, karcher=karcher, karcher_source=str(smk.input.get("karcher")))
+        metric_file=metric, karcher=karcher, karcher_source=str(smk.input.get("karcher")),
+        rows_per_chunk=MATRIX_CHUNK)
 if metric and "fusion" not in summary:
     print("fusion not reported: no icp matrix, or the metric file has no fusion rule "
           "(written by the workflow's fit)")
