@@ -1,5 +1,5 @@
-# Smoke test: 3 subjects x 3 expressions, few levels and points; end to end in a few minutes
-# on 2 cores (run by .ci/smoke).
+# Smoke test: 3 subjects x 3 expressions, few levels and points, the metric trained on 4 other
+# subjects x 2 expressions; end to end in about a minute on 2 cores (run by .ci/smoke).
 
 dataset:
   kind: synthetic
