@@ -581,7 +581,7 @@ def verification(distances: np.ndarray, scans: pd.DataFrame,
 
 
 def verification_in_chunks(distances, scans: pd.DataFrame, far_target: float = 0.001,
-                           rows_per_chunk: int = 1024) -> dict[str, Any]:
+                           rows_per_chunk: int = ROWS_PER_CHUNK) -> dict[str, Any]:
     """`verification` of a matrix read a block of rows at a time (e.g. a Zarr array of a
     matrix store too large for memory): the same result, holding the genuine scores, one
     block of rows and the compact ROC.
@@ -600,8 +600,6 @@ def verification_in_chunks(distances, scans: pd.DataFrame, far_target: float = 0
     n = _check_banded(distances)
     scans = _check_scans(scans, n)
     subjects = scans["subject"].astype(str).to_numpy()
-    if rows_per_chunk < 1:
-        raise RecognitionError(f"rows_per_chunk must be at least 1, got {rows_per_chunk}")
 
     def blocks():
         for r0, block in _bands(distances, rows_per_chunk):
@@ -1298,10 +1296,9 @@ def summarise(matrices: dict[str, tuple[np.ndarray, pd.DataFrame, str]], scans: 
                                        "lambda": metric_doc.get("lambda")}
         rule = fusion_rule(metric_doc)
         if rule is not None and "icp" in totals:
-            fused = FusedMatrix([totals["fitted"], totals["icp"]], rule["stats"],
-                                rule["weights"])
-            if all(_in_memory(totals[k]) for k in ("fitted", "icp")):
-                fused = fused[0:fused.shape[0]]
+            inputs = [totals["fitted"], totals["icp"]]
+            fused = (fuse if all(_in_memory(m) for m in inputs) else FusedMatrix)(
+                inputs, rule["stats"], rule["weights"])
             add("fusion", fused, {"protocol": rule["protocol"], **rule["record"]})
     if karcher is not None:
         table = pd.DataFrame(karcher)
