@@ -191,6 +191,20 @@ def edge_length_stats(mesh: Mesh) -> dict[str, float]:
 # --------------------------------------------------------------------------- cleaning
 
 
+def _has_duplicated_triangles(F: np.ndarray, n: int) -> bool:
+    """Whether two triangles of `F` (m, 3) share their three vertices, in any order (what
+    open3d's ``remove_duplicated_triangles`` removes; its pass costs about 1 us a triangle
+    where there is nothing to remove)."""
+    if len(F) < 2:
+        return False
+    S = np.sort(np.asarray(F, dtype=np.int64), axis=1)
+    keys = (S[:, 0] * n + S[:, 1]) * n + S[:, 2] if n < 2 ** 20 else None
+    if keys is None:   # keys would overflow int64: compare the sorted rows
+        return len(np.unique(S, axis=0)) < len(S)
+    keys.sort()
+    return bool((keys[1:] == keys[:-1]).any())
+
+
 def _clean(V: np.ndarray, F: np.ndarray, name: str):
     o3d = open3d()
     m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(V),
@@ -200,7 +214,8 @@ def _clean(V: np.ndarray, F: np.ndarray, name: str):
     m.remove_duplicated_vertices()
     report["duplicated_vertices"] = nv - len(m.vertices)
     nt1 = len(m.triangles)
-    m.remove_duplicated_triangles()
+    if _has_duplicated_triangles(np.asarray(m.triangles), len(m.vertices)):
+        m.remove_duplicated_triangles()
     report["duplicated_triangles"] = nt1 - len(m.triangles)
     nt1 = len(m.triangles)
     m.remove_degenerate_triangles()
@@ -215,7 +230,10 @@ def _clean(V: np.ndarray, F: np.ndarray, name: str):
     m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(V),
                                   o3d.utility.Vector3iVector(F.astype(np.int32)))
     nt1 = len(m.triangles)
-    m.remove_non_manifold_edges()
+    # open3d's pass costs about 7 us a triangle even where no edge holds three triangles (the
+    # usual scan): run it only where the edge table finds one
+    if len(F) and _topology.edge_table(F, len(V)).count.max() > 2:
+        m.remove_non_manifold_edges()
     report["non_manifold_triangles"] = nt1 - len(m.triangles)
     nv1 = len(m.vertices)
     m.remove_unreferenced_vertices()
