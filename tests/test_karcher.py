@@ -112,5 +112,14 @@ def test_mean_with_missing_levels():
                                rtol=1e-4)
     np.testing.assert_allclose(res.distances,
                                [fs.distance(res.mean, f).total for f in holed], rtol=1e-3)
-    with pytest.raises(GeometryError, match="missing in every face"):
-        karcher.karcher_mean([with_missing(f, [2]) for f in faces[:2]])
+    # a level missing in every face is missing in the mean; the others are the mean of the
+    # faces without that level
+    both = karcher.karcher_mean([with_missing(f, [2, 3]) for f in faces[:3]])
+    assert both.converged and both.mean.valid.tolist() == [True, True, False, False]
+    np.testing.assert_array_equal(both.mean.length[2:], both.mean.length[1])  # placeholders
+    np.testing.assert_allclose(both.mean.length[:2],
+                               np.mean([f.length[:2] for f in faces[:3]], axis=0), rtol=1e-4)
+    d = [fs.distance(both.mean, f).total for f in faces[:3]]
+    np.testing.assert_allclose(both.distances, d, rtol=1e-3)
+    with pytest.raises(GeometryError, match="every level is missing"):
+        karcher.karcher_mean([with_missing(f, [0, 1, 2, 3]) for f in faces[:2]])

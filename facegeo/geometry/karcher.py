@@ -40,7 +40,7 @@ from facegeo.geometry import curve_space as cs
 from facegeo.geometry import face_space as fs
 from facegeo.geometry.curve_space import GeodesicParams, resolve_params
 from facegeo.core.errors import GeometryError
-from facegeo.geometry.face import Face
+from facegeo.geometry.face import Face, fill_missing
 from facegeo.core.tolerances import CURVE_LOG_TOL
 
 __all__ = ["KarcherResult", "karcher_mean", "variance"]
@@ -228,9 +228,10 @@ def karcher_mean(faces: Sequence[Face], weights=fs.DEFAULT_WEIGHTS, *, step: flo
     metric = fs.resolve_metric(weights, faces[0].n_levels, faces[0].n_samples)
     w = metric.weights
     valid = _masks(faces)
-    if not valid.any(axis=0).all():
-        k = int(np.flatnonzero(~valid.any(axis=0))[0])
-        raise GeometryError(f"karcher_mean: level {k} is missing in every face")
+    if not valid.any():
+        raise GeometryError("karcher_mean: every level is missing in every face")
+    # a level missing in every face (a subject whose scans all stop short of it) is missing
+    # in the mean: no face pulls on it, so its placeholder is filled again at the end
     # per face: its levels' factors in d^2 (0 where it misses a level, the others rescaled);
     # the gradient of V in each part at level k sums f_i weighted by the face's factor over
     # the metric's own (1 when every level is valid)
@@ -304,6 +305,9 @@ def karcher_mean(faces: Sequence[Face], weights=fs.DEFAULT_WEIGHTS, *, step: flo
         variances.append(var)
         gnorms.append(gnorm)
     mu.valid = valid.any(axis=0)
+    if not mu.valid.all():
+        mu.start, mu.velocity, mu.length = fill_missing(mu.valid, mu.start, mu.velocity,
+                                                        mu.length)
     if masked is not None:
         mu.sample_valid = count > 0
     mu.points = mu.curve_points()
