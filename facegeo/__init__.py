@@ -9,7 +9,8 @@ The subpackages, from the bottom layer up (a module imports only from its own la
 below; ``tests/test_layering.py`` checks it):
 
 - `facegeo.core`: errors, tolerances, atomic writes, progress
-- `facegeo.geometry`: the curve space C, the face space H, Karcher means (pure numpy)
+- `facegeo.geometry`: the curve space C, the face space H, Karcher means, the elastic metric
+  and radial faces (pure numpy)
 - `facegeo.mesh`: meshes, topology, pre-processing, landmarks, surface distances
 - `facegeo.io`: mesh formats and the stores
 - `facegeo.curves`, `facegeo.data`, `facegeo.eval`: scan to face; data sets; recognition,
@@ -40,6 +41,14 @@ _EXPORTS = {
     "geodesic": "facegeo.geometry.face_space",
     "pairwise_distances": "facegeo.geometry.face_space",
     "karcher_mean": "facegeo.geometry.karcher",
+    "RadialFace": "facegeo.geometry.radial_face",
+    "RadialMetric": "facegeo.geometry.radial_face",
+    "radial_distance": "facegeo.geometry.radial_face",
+    "radial_distance_block": "facegeo.geometry.radial_face",
+    "radial_karcher_mean": "facegeo.geometry.radial_face",
+    "read_radial_face": "facegeo.io.store",
+    "write_radial_face": "facegeo.io.store",
+    "radial_face_from_canonical": "facegeo.curves.radial",
     "fit_metric": "facegeo.eval.metric_learning",
 }
 

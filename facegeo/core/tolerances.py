@@ -163,3 +163,8 @@ PARTIAL_MIN_VALID_FRACTION = 0.5
 #: the projections of a stored geodesic path and its shooting vector), they get this weight
 #: relative to their own.
 PARTIAL_SAMPLE_WEIGHT = 1e-3
+
+#: Radial faces (`facegeo.geometry.radial_face`): two faces are compared curve by curve only
+#: when their curve angles agree to within this (radians); the angles are computed the same
+#: way for every face (``2 pi k / K``), so they agree to rounding or not at all.
+RADIAL_ANGLE_TOL = 1e-9

@@ -1,1 +1,2 @@
-"""From a scan to its facial curves: level-curve extraction and the scan-to-face pipeline."""
+"""From a scan to its facial curves: level-curve extraction and the scan-to-face pipeline;
+radial curves, their restoration and the radial face of a canonical mesh."""

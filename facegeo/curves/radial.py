@@ -45,6 +45,10 @@ Quality filter: a curve is *missing* (``valid = False``, with a reason) when its
 A missing curve still holds finite placeholder points (the part that exists, resampled over
 its own length, or the start point repeated), so that arrays stay NaN-free; every distance
 must use only the curves valid in both faces.
+
+`radial_face_from_canonical` turns a canonical mesh into a
+`facegeo.geometry.radial_face.RadialFace` (extraction, optional restoration, provenance
+attributes), the radial counterpart of `facegeo.curves.pipeline.face_from_canonical`.
 """
 
 from __future__ import annotations
@@ -57,11 +61,13 @@ import numpy as np
 from facegeo.core.errors import RadialCurveError
 from facegeo.curves.levels import level_set_graph
 from facegeo.geometry.elastic import resample_polyline
+from facegeo.geometry.radial_face import FAMILY, RadialFace
 from facegeo.mesh import topology as _topology
 from facegeo.mesh.base import Mesh
 
 __all__ = ["RadialCurves", "RadialCurve", "START_TOL", "radial_angles", "radial_curve",
-           "radial_directions", "extract_radial_curves", "mirror_index", "REASONS"]
+           "radial_directions", "extract_radial_curves", "mirror_index", "REASONS",
+           "RESTORE_METHODS", "radial_face_from_canonical"]
 
 #: Default number of radial curves, samples per curve and length (mm).
 DEFAULT_N_RADIAL = 40
@@ -77,6 +83,10 @@ SMOOTHING_REACH = 3.0
 
 #: Reasons a curve is missing, in the order they are checked along the curve.
 REASONS = ("no start", "hole", "rim", "non-manifold", "leaves the half-plane")
+
+#: Restorations `radial_face_from_canonical` can apply by name (a fitted
+#: `facegeo.curves.restore.RadialCurveModel` may be passed instead).
+RESTORE_METHODS = (None, "mirror")
 
 
 def radial_angles(n: int) -> np.ndarray:
@@ -424,3 +434,87 @@ def extract_radial_curves(mesh: Mesh, n_radial: int = DEFAULT_N_RADIAL,
         valid=np.array([c.valid for c in curves], dtype=bool),
         reasons=[c.reason for c in curves],
         available=np.array([c.available for c in curves]), max_length=L)
+
+
+def radial_face_from_canonical(mesh_canonical: Mesh, n_radial: int = DEFAULT_N_RADIAL,
+                               max_length: float = DEFAULT_LENGTH,
+                               n_samples: int = DEFAULT_N_SAMPLES, smoothing: float = 0.0,
+                               restore=None, attrs: dict[str, Any] | None = None, *,
+                               topology: _topology.MeshTopology | None = None) -> RadialFace:
+    """The radial face of a mesh in the canonical frame: `extract_radial_curves`, then
+    optionally a restoration of the missing curves.
+
+    Parameters
+    ----------
+    mesh_canonical : Mesh
+        In the canonical frame (tip at the origin), mm.
+    n_radial : int
+        ``K``: curves at ``alpha_k = 2 pi k / K``.
+    max_length : float, mm
+        ``L``.
+    n_samples : int
+        ``N``: points per curve (at least 3, for the elastic metric).
+    smoothing : float, mm
+        Gaussian smoothing of each section along its arc length (0: exact sections).
+    restore : None, "mirror" or RadialCurveModel
+        None: missing curves stay missing; ``"mirror"``: `facegeo.curves.restore.restore_mirror`;
+        a fitted `facegeo.curves.restore.RadialCurveModel` (same angles, ``N`` and ``L``):
+        its `restore` (``"pca"``).
+    attrs : dict, optional
+        The face's own attributes (``scan_id``, ``subject``, ``expression``, provenance),
+        copied; the keys below are added.
+    topology : MeshTopology, optional
+        Precomputed ``MeshTopology.of(mesh_canonical)``.
+
+    Returns
+    -------
+    RadialFace
+        ``attrs`` adds ``family`` (``"radial"``), ``parameters`` (``n_radial``,
+        ``max_length``, ``n_samples``, ``smoothing``, ``restore``), ``missing`` (the count of
+        curves missing as extracted, by reason, every one of `REASONS`), ``n_missing``,
+        ``n_restored`` (restored curves, by ``"mirror"`` / ``"pca"`` and in all) and
+        ``reasons`` (per curve, ``""`` for curves extracted whole, even once restored).
+
+    Raises
+    ------
+    RadialCurveError
+        Bad arguments, an unknown `restore`, a model that does not fit the curves, or
+        attributes that would overwrite the ones added.
+    """
+    from facegeo.curves import restore as _restore
+
+    if not (isinstance(n_samples, (int, np.integer)) and n_samples >= 3):
+        name = getattr(mesh_canonical, "name", "mesh")
+        raise RadialCurveError(f"{name}: a radial face needs n_samples >= 3 (the elastic "
+                               f"metric's minimum), got {n_samples!r}")
+    model = isinstance(restore, _restore.RadialCurveModel)
+    if not model and restore not in RESTORE_METHODS:
+        raise RadialCurveError(f"restore must be one of {list(RESTORE_METHODS)} or a "
+                               f"RadialCurveModel, got {restore!r}")
+    added = ("family", "parameters", "missing", "n_missing", "n_restored", "reasons")
+    base = dict(attrs or {})
+    clash = [k for k in added if k in base and not (k == "family" and base[k] == FAMILY)]
+    if clash:
+        raise RadialCurveError(f"attrs must not hold the keys that radial_face_from_canonical "
+                               f"adds: {clash}")
+    curves = extract_radial_curves(mesh_canonical, n_radial, max_length, n_samples,
+                                   topology=topology, smoothing=smoothing)
+    if restore == "mirror":
+        curves = _restore.restore_mirror(curves)
+    elif model:
+        curves = restore.restore(curves)
+    counts = curves.describe()
+    missing = {r: counts[r] for r in REASONS}
+    restored = {r: counts[f"restored ({r})"] for r in ("mirror", "pca")}
+    base.update({
+        "family": FAMILY,
+        "parameters": {"n_radial": int(len(curves.angles)), "max_length": float(curves.max_length),
+                       "n_samples": int(n_samples), "smoothing": float(smoothing),
+                       "restore": "pca" if model else restore},
+        "missing": missing,
+        "n_missing": int(sum(missing.values())),
+        "n_restored": {**restored, "total": int(sum(restored.values()))},
+        "reasons": list(curves.reasons),
+    })
+    return RadialFace(angles=curves.angles, points=curves.points, valid=curves.valid,
+                      max_length=curves.max_length, attrs=base, restored=list(curves.restored))

@@ -1,1 +1,2 @@
-"""Files: mesh formats (read and write) and the stores (faces, matrices, JSON, npz)."""
+"""Files: mesh formats (read and write) and the stores (faces, radial faces, matrices, JSON,
+npz)."""

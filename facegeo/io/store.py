@@ -26,6 +26,22 @@ stores): one ``(n, n)`` array per matrix, the scan table as attributes.
 the same arrays stacked along a first scan axis (``valid (n, K)`` bool among them, and
 ``sample_valid (n, K, N)`` when any face has one), plus ``frame (n, 4, 4)`` and
 ``nose_tip (n, 3)``, with the scan table as attributes.
+
+Radial faces (`facegeo.geometry.radial_face.RadialFace`) have stores of their own, told apart
+by the group attribute ``family = "radial"`` (level-curve stores have no ``family``); each
+reader refuses the other family's stores, naming the path. Per scan (`write_radial_face` /
+`read_radial_face`)::
+
+    angles    (K,)       float64  radians
+    points    (K, N, 3)  float64  mm, canonical frame, from the tip outwards
+    valid     (K,)       bool     curve present (False: missing, placeholder points)
+    attrs: family "radial", max_length (mm), restored (K str: "", "mirror", "pca"),
+           facegeo_version, and the face's own attributes
+
+Gathered (`write_radial_faces` / `read_radial_faces`): ``angles (K,)`` (shared),
+``points (n, K, N, 3)``, ``valid (n, K)``, ``max_length (n,)``; attributes ``family``,
+``scan_id``, ``subject``, ``expression`` (lists in stacking order), ``restored`` (n lists),
+``face_attrs`` (each face's attributes) and ``facegeo_version``.
 """
 
 from __future__ import annotations
@@ -45,6 +61,8 @@ from facegeo import __version__
 from facegeo.core.atomic import atomic_output
 from facegeo.core.errors import StoreError
 from facegeo.geometry.face import Face
+from facegeo.geometry.radial_face import FAMILY as RADIAL_FAMILY
+from facegeo.geometry.radial_face import RadialFace
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -112,6 +130,22 @@ def _open_group(path: Path, what: str):
             return zarr.open_consolidated(str(path), mode="r", zarr_format=3)
     except Exception as exc:  # zarr raises many types for damaged stores
         raise StoreError(f"{path}: cannot read {what} ({type(exc).__name__}: {exc})") from exc
+
+
+def _family(group) -> str:
+    """The store's ``family`` attribute: ``"radial"`` for radial-curve stores, ``"level"``
+    for the level-curve stores (which have none)."""
+    try:
+        return str(dict(group.attrs).get("family", "level"))
+    except Exception:  # unreadable attributes: the reader's own checks will say so
+        return "level"
+
+
+def _refuse_radial(path: Path, group, reader: str) -> None:
+    """Raise `StoreError` when a level-curve reader is given a radial-curve store."""
+    if _family(group) == RADIAL_FAMILY:
+        raise StoreError(f"{path}: a radial-curve store (family {RADIAL_FAMILY!r}), not a "
+                         f"level-curve store; read it with {reader}")
 
 
 def bridged_samples(face: Face) -> np.ndarray:
@@ -182,6 +216,7 @@ def read_face(path: str | os.PathLike) -> Face:
     """
     path = Path(path)
     group = _open_group(path, "curve store")
+    _refuse_radial(path, group, "read_radial_face")
     try:
         members = set(group.array_keys())
         missing = [name for name in REQUIRED_ARRAYS if name not in members]
@@ -263,6 +298,7 @@ def read_faces(path: str | os.PathLike, ids: list[str] | None = None) -> list[Fa
     """
     path = Path(path)
     group = _open_group(path, "faces store")
+    _refuse_radial(path, group, "read_radial_faces")
     attrs = dict(group.attrs)
     try:
         order = list(attrs["scan_id"])
@@ -391,3 +427,196 @@ def read_matrices(path: str | os.PathLike
         raise StoreError(f"{path}: matrix store lacks attributes {missing}")
     scans = pd.DataFrame({c: attrs.pop(c) for c in SCAN_COLUMNS})
     return matrices, scans, attrs
+
+
+# --------------------------------------------------------------------------------------------
+# radial-curve stores
+
+#: Group attributes of a per-scan radial store that are not the face's own attributes.
+RADIAL_RESERVED = ("max_length", "restored")
+
+
+def _require_radial(path: Path, group, reader: str) -> None:
+    """Raise `StoreError` unless the store is of the radial family."""
+    family = _family(group)
+    if family != RADIAL_FAMILY:
+        what = ("no family attribute" if family == "level"
+                else f"family {family!r}, not {RADIAL_FAMILY!r}")
+        raise StoreError(f"{path}: a level-curve store ({what}), not a radial-curve store; "
+                         f"read it with {reader}")
+
+
+def write_radial_face(path: str | os.PathLike, face: RadialFace, overwrite: bool = True) -> Path:
+    """Write a radial face to a Zarr store at `path`, atomically (module docstring).
+
+    Parameters
+    ----------
+    path : path-like
+        Destination folder (conventionally ``<scan_id>.zarr``).
+    face : RadialFace
+        Its ``attrs`` become the store's attributes, with ``max_length``, ``restored`` and
+        ``facegeo_version`` added (``family`` is ``"radial"``).
+    overwrite : bool
+        Replace an existing store at `path`.
+
+    Returns
+    -------
+    Path
+        The written store.
+
+    Raises
+    ------
+    StoreError
+        Not a RadialFace, an existing store without `overwrite`, or attributes that use a
+        reserved name (``max_length``, ``restored``).
+    """
+    path = Path(path)
+    if not isinstance(face, RadialFace):
+        raise StoreError(f"{path}: write_radial_face needs a RadialFace, got "
+                         f"{type(face).__name__}")
+    if path.exists() and not overwrite:
+        raise StoreError(f"{path}: store already exists")
+    clash = [k for k in RADIAL_RESERVED if k in face.attrs]
+    if clash:
+        raise StoreError(f"{path}: the face's attributes use the store's reserved names {clash}")
+    arrays = {"angles": face.angles, "points": face.points,
+              VALID: np.asarray(face.valid, dtype=bool)}
+    # the store's own keys last, in a fixed order, so that a face read back writes the same
+    # bytes
+    attrs = {k: v for k, v in face.attrs.items() if k not in ("family", "facegeo_version")}
+    attrs.update(family=RADIAL_FAMILY, max_length=float(face.max_length),
+                 restored=list(face.restored), facegeo_version=__version__)
+    with atomic_output(path, directory=True) as tmp:
+        _write_group(tmp, arrays, attrs)
+    return path
+
+
+def read_radial_face(path: str | os.PathLike) -> RadialFace:
+    """Read a store written by `write_radial_face` back into a `RadialFace`.
+
+    Raises
+    ------
+    StoreError
+        When `path` is missing or damaged, is a level-curve store, is a gathered radial
+        store (`read_radial_faces`), or lacks an array or attribute.
+    """
+    path = Path(path)
+    group = _open_group(path, "radial curve store")
+    _require_radial(path, group, "read_face")
+    try:
+        members = set(group.array_keys())
+        attrs = json.loads(json.dumps(dict(group.attrs)))
+        if "max_length" in members:
+            raise StoreError(f"{path}: a gathered store of radial faces; read it with "
+                             f"read_radial_faces")
+        missing = [name for name in ("angles", "points", VALID) if name not in members]
+        missing += [name for name in RADIAL_RESERVED if name not in attrs]
+        if missing:
+            raise StoreError(f"{path}: not a complete radial curve store, missing {missing}")
+        data = {name: np.asarray(group[name][...]) for name in ("angles", "points", VALID)}
+    except StoreError:
+        raise
+    except Exception as exc:
+        raise StoreError(f"{path}: cannot read radial curve store ({type(exc).__name__}: "
+                         f"{exc})") from exc
+    max_length = attrs.pop("max_length")
+    restored = attrs.pop("restored")
+    try:
+        return RadialFace(angles=data["angles"], points=data["points"], valid=data[VALID],
+                          max_length=max_length, attrs=attrs, restored=restored)
+    except Exception as exc:
+        raise StoreError(f"{path}: inconsistent radial curve store: {exc}") from exc
+
+
+def write_radial_faces(path: str | os.PathLike, faces: list[RadialFace]) -> Path:
+    """Stack radial faces into one store, atomically (module docstring).
+
+    Parameters
+    ----------
+    path : path-like
+    faces : list of RadialFace
+        At least one; all with the same ``(K, N)`` and the same angles (bit for bit); each
+        with ``scan_id`` (unique), ``subject`` and ``expression`` attributes.
+
+    Returns
+    -------
+    Path
+        The written store.
+    """
+    path = Path(path)
+    if not faces:
+        raise StoreError(f"{path}: no faces to gather")
+    bad = [i for i, f in enumerate(faces) if not isinstance(f, RadialFace)]
+    if bad:
+        raise StoreError(f"{path}: faces {bad[:5]} are not RadialFace")
+    shapes = sorted({f.points.shape for f in faces})
+    if len(shapes) != 1:
+        raise StoreError(f"{path}: faces disagree in (K, N, 3): {shapes}")
+    if any(not np.array_equal(f.angles, faces[0].angles) for f in faces):
+        raise StoreError(f"{path}: faces disagree in their curve angles")
+    for f in faces:
+        missing = [k for k in SCAN_COLUMNS if k not in f.attrs]
+        if missing:
+            raise StoreError(f"{path}: face {f.attrs.get('scan_id', '?')!r} lacks {missing}")
+    ids = [f.attrs["scan_id"] for f in faces]
+    dup = sorted({str(s) for s in ids if ids.count(s) > 1})
+    if dup:
+        raise StoreError(f"{path}: scan ids {dup[:5]} occur more than once")
+    arrays = {"angles": faces[0].angles,
+              "points": np.stack([f.points for f in faces]),
+              VALID: np.stack([np.asarray(f.valid, dtype=bool) for f in faces]),
+              "max_length": np.array([f.max_length for f in faces], dtype=np.float64)}
+    attrs: dict[str, Any] = {key: [f.attrs[key] for f in faces] for key in SCAN_COLUMNS}
+    attrs.update(family=RADIAL_FAMILY, restored=[list(f.restored) for f in faces],
+                 face_attrs=[dict(f.attrs) for f in faces], facegeo_version=__version__)
+    with atomic_output(path, directory=True) as tmp:
+        _write_group(tmp, arrays, attrs)
+    return path
+
+
+def read_radial_faces(path: str | os.PathLike, ids: list[str] | None = None) -> list[RadialFace]:
+    """Radial faces from a store written by `write_radial_faces`: all, or those with `ids`,
+    in that order, each with the attributes it was written with.
+
+    Raises
+    ------
+    StoreError
+        When `path` is missing or damaged, is a level-curve store, is a per-scan radial store
+        (`read_radial_face`), lacks an array or attribute, or has no scan of `ids`.
+    """
+    path = Path(path)
+    group = _open_group(path, "radial faces store")
+    _require_radial(path, group, "read_faces")
+    try:
+        members = set(group.array_keys())
+        attrs = json.loads(json.dumps(dict(group.attrs)))
+        if "max_length" not in members and "points" in members:
+            raise StoreError(f"{path}: a per-scan radial store; read it with read_radial_face")
+        missing = [n for n in ("angles", "points", VALID, "max_length") if n not in members]
+        missing += [n for n in ("scan_id", "restored", "face_attrs") if n not in attrs]
+        if missing:
+            raise StoreError(f"{path}: not a complete radial faces store, missing {missing}")
+        order = list(attrs["scan_id"])
+        pos = {s: k for k, s in enumerate(order)}
+        unknown = [s for s in (ids or []) if s not in pos]
+        if unknown:
+            raise StoreError(f"{path}: no scans {unknown[:5]} in the store")
+        idx = [pos[s] for s in (ids if ids is not None else order)]
+        angles = np.asarray(group["angles"][...])
+        data = {name: np.asarray(group[name][...])[idx] for name in ("points", VALID,
+                                                                      "max_length")}
+    except StoreError:
+        raise
+    except Exception as exc:
+        raise StoreError(f"{path}: cannot read radial faces store ({type(exc).__name__}: "
+                         f"{exc})") from exc
+    faces = []
+    for j, k in enumerate(idx):
+        try:
+            faces.append(RadialFace(angles=angles.copy(), points=data["points"][j],
+                                    valid=data[VALID][j], max_length=float(data["max_length"][j]),
+                                    attrs=attrs["face_attrs"][k], restored=attrs["restored"][k]))
+        except Exception as exc:
+            raise StoreError(f"{path}: inconsistent radial faces store at scan "
+                             f"{order[k]!r}: {exc}") from exc
+    return faces
