@@ -26,6 +26,11 @@ dataset:
     spikes: 0.0005
     neck_length: 80
 
+# Partial levels: a level that a hidden cheek, an opening or the scan's edge cuts keeps the
+# arcs the scan has (the gaps bridged, their samples invalid); max_level is the default's 80 mm.
+curves:
+  partial_levels: true
+
 # The fitted metric: trained on 20 other ICT identities (seed 101) scanned by the same range
 # scanner (the same keys), never on the 20 tested.
 metric:

@@ -242,3 +242,48 @@ def test_fit_metric_fits_a_fusion_rule_on_out_of_fold_training_pairs():
     assert all(0 <= c["heldout_partial_auc"] <= 1 for c in cv["grid"])
     with pytest.raises(MetricError, match="ICP training pairs"):
         fm.fit_metric(faces, subjects, n_folds=4, impostor_sample=30, icp={"mean": 1.0})
+
+
+def test_features_of_incomplete_faces_fill_unknowns_as_the_distance_renormalises():
+    """A missing level takes its pair's mean over the common levels; a bridged sample its
+    level's mean over the samples valid in both; a partial level's length the mean over the
+    levels closed in both; pairs of complete faces keep their features."""
+    rng = np.random.default_rng(3)
+    ident = synthetic_face(1, k_levels=K, n=N)
+    faces = [expression_face(ident, rng, name=f"f{i}") for i in range(3)]
+    pairs = np.array([[0, 1], [0, 2], [1, 2]])
+    full = fm.pair_features(faces, pairs, n_arcs=4)
+    valid = np.ones(K, dtype=bool)
+    valid[4] = False                                   # face 0 lacks level 4
+    smask = np.ones((K, N), dtype=bool)
+    smask[2, 10:30] = False                            # face 1's level 2 has a gap
+    holed = [fs.Face(levels=f.levels, start=f.start, velocity=f.velocity, length=f.length,
+                     attrs=dict(f.attrs), valid=v, sample_valid=m)
+             for f, v, m in zip(faces, (valid, None, None), (None, smask, None))]
+    feat = fm.pair_features(holed, pairs, n_arcs=4)
+    dl = fs.level_step(faces[0])
+    # pair (0, 2): level 4 is the mean of the other levels, the rest unchanged
+    others = np.flatnonzero(np.arange(K) != 4)
+    for part in ("start", "velocity", "length"):
+        np.testing.assert_allclose(feat[part][1, others], full[part][1, others], rtol=1e-12)
+        np.testing.assert_allclose(feat[part][1, 4], full[part][1, others].mean(axis=0),
+                                   rtol=1e-12)
+    # pair (1, 2): level 2's velocity with the gap's samples at the mean of the others
+    ang2 = cs.sphere_angle(faces[1].velocity[2], faces[2].velocity[2]) ** 2
+    filled = np.where(smask[2], ang2, ang2[smask[2]].mean())
+    arcs = fm.arc_index(N, 4)
+    expected = np.bincount(arcs, weights=filled, minlength=4) * dl * TWO_PI / N
+    np.testing.assert_allclose(feat["velocity"][2, 2], expected, rtol=1e-12)
+    assert feat["velocity"][2, 2].sum() == pytest.approx(dl * TWO_PI * ang2[smask[2]].mean(),
+                                                         rel=1e-12)
+    # its length at level 2 (partial in face 1) is the mean over the closed levels
+    closed = np.flatnonzero(np.arange(K) != 2)
+    assert feat["length"][2, 2] == pytest.approx(full["length"][2, closed].mean(), rel=1e-12)
+    np.testing.assert_allclose(feat["start"][2], full["start"][2], rtol=1e-12)
+    # a fit takes every face, complete or not, and says which were incomplete
+    more = [expression_face(synthetic_face(s, k_levels=K, n=N), rng, name=f"s{s}_{e}")
+            for s in (2, 3, 4) for e in range(3)]
+    fit = fm.fit_metric(holed + more, [x for x in "aaabbbcccddd"], lambdas=(1e-3,),
+                        n_folds=2)
+    assert fit.record["training"]["incomplete_faces"] == ["f0", "f1"]
+    assert fit.record["training"]["n_scans"] == 12

@@ -92,6 +92,15 @@ NOSE_AMBIGUITY_RATIO = 1.15
 #: the lip; the 240 training scans of seed 101 never come within this factor).
 NOSE_BRIDGE_CHECK_RATIO = 1.5
 
+#: Nose tip: a tip is the most prominent point of the face around it. Within
+#: NOSE_PROMINENCE_RADIUS mm of an accepted tip, at most NOSE_PROMINENCE_AREA mm^2 of surface
+#: may stand more than NOSE_PROMINENCE_MARGIN mm beyond it along its frontal direction (range
+#: scans with the mouth open and the head turned, where a chin out-scored the nose: 230-270
+#: mm^2 up to 6 mm beyond the chin within 40-60 mm; at true tips none beyond 0.7 mm).
+NOSE_PROMINENCE_RADIUS = 50.0
+NOSE_PROMINENCE_MARGIN = 2.0
+NOSE_PROMINENCE_AREA = 20.0
+
 #: Nose tip: the candidate whose straighter profile side turns less by at least this much
 #: (radians) is the nose; below it the bridge test is undecided and the score decides.
 NOSE_BRIDGE_MIN_CONTRAST = 0.8

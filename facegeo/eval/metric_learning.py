@@ -184,6 +184,11 @@ def pair_features(faces: Sequence[Face], pairs: np.ndarray, n_arcs: int = 8,
     onehot = np.zeros((n, n_arcs))
     onehot[np.arange(n), arcs] = 1.0
     a, b = pairs[:, 0], pairs[:, 1]
+    valid = np.stack([np.asarray(f.valid, dtype=bool) for f in faces])
+    smask, partial = fs._sample_masks(faces)
+    if smask is not None or not valid.all():
+        return _masked_features(start, vel, length, valid, smask, partial, a, b, dl, onehot,
+                                int(chunk))
     out_v = np.empty((len(pairs), k_levels, n_arcs))
     for s in range(0, len(pairs), int(chunk)):
         e = min(s + int(chunk), len(pairs))
@@ -192,6 +197,46 @@ def pair_features(faces: Sequence[Face], pairs: np.ndarray, n_arcs: int = 8,
     return {"start": dl * np.sum((start[a] - start[b]) ** 2, axis=-1),
             "velocity": out_v,
             "length": dl * (length[a] - length[b]) ** 2}
+
+
+def _impute_levels(x: np.ndarray, known: np.ndarray) -> np.ndarray:
+    """Each pair's unknown entries (P, K, ...) replaced by the mean of its known ones over the
+    levels (axis 1), per trailing index; 0 where none is known."""
+    k = known.reshape(known.shape + (1,) * (x.ndim - known.ndim))
+    total = np.where(k, x, 0.0).sum(axis=1, keepdims=True)
+    count = np.broadcast_to(k, x.shape).sum(axis=1, keepdims=True)
+    mean = np.where(count > 0, total / np.maximum(count, 1), 0.0)
+    return np.where(k, x, mean)
+
+
+def _masked_features(start, vel, length, valid, smask, partial, a, b, dl, onehot, chunk):
+    """`pair_features` of faces with missing levels or partial levels, as the distance
+    renormalises them (`facegeo.geometry.face_space`): an unknown entry takes the mean of the
+    known ones of its pair, so that a feature is what it would be with every sample there.
+
+    A level counts for a pair where it is valid in both faces (with at least
+    ``PARTIAL_MIN_VALID_FRACTION N`` samples valid in both where partial); within it, the
+    velocity of a sample invalid in either face is the mean over its level's common samples;
+    a level that does not count takes, per part and arc, the mean over the pair's levels that
+    do; the length part also treats a level partial in either face as unknown.
+    """
+    n_pairs, (k_levels, n) = len(a), vel.shape[1:3]
+    n_arcs = onehot.shape[1]
+    common = fs._pair_common(valid, smask, partial, a, b)               # (P, K)
+    out_v = np.empty((n_pairs, k_levels, n_arcs))
+    for s0 in range(0, n_pairs, chunk):
+        e = min(s0 + chunk, n_pairs)
+        ang2 = cs.sphere_angle(vel[a[s0:e]], vel[b[s0:e]]) ** 2            # (c, K, N)
+        if smask is not None:
+            both = smask[a[s0:e]] & smask[b[s0:e]]
+            cnt = both.sum(axis=-1, keepdims=True)
+            mean = np.where(both, ang2, 0.0).sum(axis=-1, keepdims=True) / np.maximum(cnt, 1)
+            ang2 = np.where(both, ang2, mean)
+        out_v[s0:e] = ang2 @ onehot * (dl * cs.TWO_PI / n)
+    closed = common if partial is None else common & ~(partial[a] | partial[b])
+    return {"start": dl * _impute_levels(np.sum((start[a] - start[b]) ** 2, axis=-1), common),
+            "velocity": _impute_levels(out_v, common),
+            "length": dl * _impute_levels((length[a] - length[b]) ** 2, closed)}
 
 
 def _design(feat: dict[str, np.ndarray], scale2: np.ndarray) -> np.ndarray:
@@ -340,14 +385,10 @@ def _fit_metric(faces, subjects, expressions, *, n_arcs, lambdas, n_folds, seed,
     subjects = np.asarray([str(s) for s in subjects])
     if len(subjects) != len(faces):
         raise MetricError(f"fit: {len(faces)} faces but {len(subjects)} subject labels")
-    # a training face with missing levels has no features there, and one with partial levels
-    # (bridged samples, Face.sample_valid) none on its bridges: it is left out of the fit
-    full = np.array([bool(np.all(f.valid)) and not f.partial_levels.any() for f in faces])
-    partial = [str(f.attrs.get("scan_id", i)) for i, f in enumerate(faces) if not full[i]]
-    faces = [f for f, ok in zip(faces, full) if ok]
-    subjects = subjects[full]
-    if expressions is not None:
-        expressions = [e for e, ok in zip(expressions, full) if ok]
+    # a training face with missing or partial levels takes part: its pairs' unknown features
+    # are filled as the distance renormalises them (`_masked_features`)
+    incomplete = [str(f.attrs.get("scan_id", i)) for i, f in enumerate(faces)
+                  if not (bool(np.all(f.valid)) and not f.partial_levels.any())]
     n_sub = len(set(subjects.tolist()))
     if n_sub < 2:
         raise MetricError(f"fit: needs at least 2 training subjects, got {n_sub}")
@@ -447,7 +488,7 @@ def _fit_metric(faces, subjects, expressions, *, n_arcs, lambdas, n_folds, seed,
         "training": {**(training or {}), "n_scans": len(faces), "n_subjects": n_sub,
                      "expressions": sorted(set(map(str, expressions))) if expressions
                      is not None else None,
-                     "left_out_missing_levels": partial,
+                     "incomplete_faces": incomplete,
                      "n_pairs": int(len(y)), "n_genuine": int(y.sum()),
                      "n_impostor": int((~y).sum())},
     }

@@ -19,9 +19,16 @@ Nose tip (paper section 2.2, "a combination of the location and the curvature"):
    ``h >= NOSE_CAP_FRACTION * max h``; the tip is the candidate of largest `g`, refined to
    the maximum of a quadric fitted to the surface around it (sub-vertex, so repeatable) and
    projected onto the mesh.
-4. Failure: a surface without a cap (``max h < NOSE_MIN_CAP_HEIGHT``, e.g. a flat sheet) or
+4. Prominence: a tip is the most prominent point of the face around it; where more than
+   `NOSE_PROMINENCE_AREA` mm^2 within `NOSE_PROMINENCE_RADIUS` mm stands more than
+   `NOSE_PROMINENCE_MARGIN` mm beyond the chosen candidate along its frontal direction (a
+   chin or a lip that out-scored the nose, as on range scans with the mouth open and the
+   head turned), the runner-up is taken when it lies on that surface and passes the same
+   test, and the scan is refused otherwise.
+5. Failure: a surface without a cap (``max h < NOSE_MIN_CAP_HEIGHT``, e.g. a flat sheet),
    with a second candidate far from the first whose protrusion is within
-   `NOSE_AMBIGUITY_MARGIN` mm raises `LandmarkError`.
+   `NOSE_AMBIGUITY_MARGIN` mm, or whose candidates all fail the prominence test raises
+   `LandmarkError`.
 
 Symmetry plane: the face within `SYMMETRY_RADIUS` mm of the tip is mirrored across candidate
 planes through the tip (normals from the principal axes of the face across `d`, and their
@@ -56,7 +63,9 @@ from facegeo.core.tolerances import (FRAME_RADIUS, MIN_SURFACE_VERTICES, NOSE_AM
                                 NOSE_AMBIGUITY_SEPARATION, NOSE_BOUNDARY_MARGIN,
                                 NOSE_BRIDGE_CHECK_RATIO, NOSE_BRIDGE_MIN_CONTRAST,
                                 NOSE_CAP_FRACTION, NOSE_CAP_SCALE, NOSE_CURVATURE_RADIUS,
-                                NOSE_MIN_CAP_HEIGHT, NOSE_REFINE_RADIUS, SYMMETRY_ICP_POINTS,
+                                NOSE_MIN_CAP_HEIGHT, NOSE_PROMINENCE_AREA,
+                                NOSE_PROMINENCE_MARGIN, NOSE_PROMINENCE_RADIUS,
+                                NOSE_REFINE_RADIUS, SYMMETRY_ICP_POINTS,
                                 SYMMETRY_RADIUS,
                                 UP_MIN_TURNING_CONTRAST, UP_PROFILE_LENGTH,
                                 UP_PROFILE_STEP)
@@ -162,8 +171,9 @@ def find_nose_tip(mesh: Mesh, details: bool = False):
     Raises
     ------
     LandmarkError
-        When the mesh has no triangles, has no cap-shaped protrusion (a flat sheet), or has
-        two well separated candidates of similar protrusion.
+        When the mesh has no triangles, has no cap-shaped protrusion (a flat sheet), has
+        two well separated candidates of similar protrusion, or its candidates have surface
+        standing beyond them (the prominence test of the module docstring).
     """
     _check_mesh(mesh)
     V, F = mesh.vertices, mesh.triangles.astype(np.int64)
@@ -229,11 +239,37 @@ def find_nose_tip(mesh: Mesh, details: bool = False):
     # the tip: climb the protrusion along d from the nose candidate to its local maximum
     j = _hill_climb(F, len(V), g, j)
     margin = ratio
+    beyond = _beyond(V, j, d)
+    if mass[beyond].sum() > NOSE_PROMINENCE_AREA:
+        # a chin or a lip that out-scored the nose has the nose standing beyond it: the
+        # runner-up is the tip when it is that surface and nothing stands beyond it
+        area = float(mass[beyond].sum())
+        ok = k >= 0 and bool(beyond[k])
+        if ok:
+            dk = _frontal_direction(V, mass, N, V[k], FRAME_RADIUS)
+            gk = (V - c) @ dk
+            k = _hill_climb(F, len(V), gk, k)
+            ok = not mass[_beyond(V, k, dk)].sum() > NOSE_PROMINENCE_AREA
+        if not ok:
+            raise LandmarkError(
+                f"{name}: no nose found: the best candidate (vertex {j}) has {area:.0f} mm^2 "
+                f"of surface within {NOSE_PROMINENCE_RADIUS:g} mm standing more than "
+                f"{NOSE_PROMINENCE_MARGIN:g} mm beyond it (a nose tip is the most prominent "
+                "point around it), and no other candidate is that surface's top")
+        j, d, margin = k, dk, 1.0 / ratio
     point = _refine_tip(V, F, j, d)
     vertex = int(_kd_tree(V).query(point)[1])
     if details:
         return NoseTip(point, vertex, d, float(h[j]), margin, bridge)
     return point, vertex
+
+
+def _beyond(V: np.ndarray, vertex: int, d: np.ndarray) -> np.ndarray:
+    """(n,) bool: the vertices within `NOSE_PROMINENCE_RADIUS` mm of `vertex` that stand
+    more than `NOSE_PROMINENCE_MARGIN` mm beyond it along the frontal direction `d`."""
+    X = V - V[vertex]
+    near = np.einsum("ij,ij->i", X, X) <= NOSE_PROMINENCE_RADIUS ** 2
+    return near & (X @ d > NOSE_PROMINENCE_MARGIN)
 
 
 def _bridge_turning(mesh: Mesh, N: np.ndarray, mass: np.ndarray, vertex: int) -> float:

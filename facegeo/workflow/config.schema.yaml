@@ -280,7 +280,8 @@ properties:
           in both faces (facegeo.curves.levels.partial_isoline, docs/method.md section 7).
           Off (absent or false): a level with a gap is missing, as are the levels beyond it.
           Needs extraction isoline; not with distance.mode refine (the lower bounds do not
-          take partial levels); the metric fit leaves out training faces with partial levels.
+          take partial levels); the metric fit takes faces with partial or missing levels, their
+          pairs' unknown features filled as the distance renormalises them.
           Give max_level a number with it: auto still takes where each scan's level sets stop
           being closed loops.
         type: boolean
