@@ -185,6 +185,37 @@ def test_ict_upper_lip_as_prominent_as_the_nose_is_told_apart_by_the_bridge(mode
         assert nose + NOSE_BRIDGE_MIN_CONTRAST <= lip, expression  # ... and decided
 
 
+def test_ict_chin_that_outscores_the_nose_gives_way_by_prominence(model):
+    """Identity 2 of `facegeo morph` seed 0, mouth open, range-scanned at 30 degrees of yaw:
+    the cap score takes the chin (37 mm from the landmark; the bridge test does not run, the
+    score being 1.53 times the nose's), which has 230 mm^2 of surface standing up to 6 mm
+    beyond it; the prominence test takes the runner-up, the nose, instead. A surface whose
+    only candidate has surface standing beyond it is refused."""
+    from facegeo.data.morphable import morph_scan
+    from facegeo.data.range_scanner import RangeScannerSettings
+
+    scan, _ = morph_scan(model, 0, 2, "open",
+                         scanner=RangeScannerSettings(yaw=(30.0, 30.0), pitch=(0.0, 0.0)))
+    mesh, _ = preprocess(scan.mesh, PreprocessOptions())
+    tip = find_nose_tip(mesh, details=True)
+    assert np.linalg.norm(tip.point - scan.nose_tip) <= 5.0
+    assert tip.margin < 1.0                  # the score preferred the other candidate
+
+
+def test_a_cap_beside_a_higher_dome_is_refused():
+    """A small bump beside a taller, broad dome: the bump is the cap-shaped candidate, but the
+    dome stands beyond it, and no other candidate is a cap: refused, not accepted."""
+    xs = np.arange(-80.0, 80.01, 1.5)
+
+    def z(x, y):
+        return (8.0 * np.exp(-(x ** 2 + (y + 20.0) ** 2) / (2 * 5.0 ** 2))
+                + 16.0 * np.exp(-(x ** 2 + (y - 22.0) ** 2) / (2 * 22.0 ** 2)))
+
+    V, F = grid_mesh(xs, xs, z=z)
+    with pytest.raises(LandmarkError, match="most prominent"):
+        find_nose_tip(Mesh(V, F, name="dome"))
+
+
 def test_ict_canonical_frame_is_pose_invariant(model):
     rng = np.random.default_rng(7)
     V = sample_face(model, rng, "smile")

@@ -100,6 +100,9 @@ NOSE_BRIDGE_CHECK_RATIO = 1.5
 NOSE_PROMINENCE_RADIUS = 50.0
 NOSE_PROMINENCE_MARGIN = 2.0
 NOSE_PROMINENCE_AREA = 20.0
+#: ... and the runner-up replaces such a candidate only when it scores at least 1 / this of it
+#: (the chin above: 1 / 1.53); a surface standing beyond a much better cap is refused.
+NOSE_PROMINENCE_MAX_RATIO = 3.0
 
 #: Nose tip: the candidate whose straighter profile side turns less by at least this much
 #: (radians) is the nose; below it the bridge test is undecided and the score decides.

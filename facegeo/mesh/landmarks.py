@@ -23,8 +23,9 @@ Nose tip (paper section 2.2, "a combination of the location and the curvature"):
    `NOSE_PROMINENCE_AREA` mm^2 within `NOSE_PROMINENCE_RADIUS` mm stands more than
    `NOSE_PROMINENCE_MARGIN` mm beyond the chosen candidate along its frontal direction (a
    chin or a lip that out-scored the nose, as on range scans with the mouth open and the
-   head turned), the runner-up is taken when it lies on that surface and passes the same
-   test, and the scan is refused otherwise.
+   head turned), the runner-up is taken when it lies on that surface, scores at least
+   ``1 / NOSE_PROMINENCE_MAX_RATIO`` of it and passes the same test; else the scan is
+   refused.
 5. Failure: a surface without a cap (``max h < NOSE_MIN_CAP_HEIGHT``, e.g. a flat sheet),
    with a second candidate far from the first whose protrusion is within
    `NOSE_AMBIGUITY_MARGIN` mm, or whose candidates all fail the prominence test raises
@@ -64,7 +65,8 @@ from facegeo.core.tolerances import (FRAME_RADIUS, MIN_SURFACE_VERTICES, NOSE_AM
                                 NOSE_BRIDGE_CHECK_RATIO, NOSE_BRIDGE_MIN_CONTRAST,
                                 NOSE_CAP_FRACTION, NOSE_CAP_SCALE, NOSE_CURVATURE_RADIUS,
                                 NOSE_MIN_CAP_HEIGHT, NOSE_PROMINENCE_AREA,
-                                NOSE_PROMINENCE_MARGIN, NOSE_PROMINENCE_RADIUS,
+                                NOSE_PROMINENCE_MARGIN, NOSE_PROMINENCE_MAX_RATIO,
+                                NOSE_PROMINENCE_RADIUS,
                                 NOSE_REFINE_RADIUS, SYMMETRY_ICP_POINTS,
                                 SYMMETRY_RADIUS,
                                 UP_MIN_TURNING_CONTRAST, UP_PROFILE_LENGTH,
@@ -244,7 +246,7 @@ def find_nose_tip(mesh: Mesh, details: bool = False):
         # a chin or a lip that out-scored the nose has the nose standing beyond it: the
         # runner-up is the tip when it is that surface and nothing stands beyond it
         area = float(mass[beyond].sum())
-        ok = k >= 0 and bool(beyond[k])
+        ok = k >= 0 and bool(beyond[k]) and ratio <= NOSE_PROMINENCE_MAX_RATIO
         if ok:
             dk = _frontal_direction(V, mass, N, V[k], FRAME_RADIUS)
             gk = (V - c) @ dk
@@ -255,7 +257,8 @@ def find_nose_tip(mesh: Mesh, details: bool = False):
                 f"{name}: no nose found: the best candidate (vertex {j}) has {area:.0f} mm^2 "
                 f"of surface within {NOSE_PROMINENCE_RADIUS:g} mm standing more than "
                 f"{NOSE_PROMINENCE_MARGIN:g} mm beyond it (a nose tip is the most prominent "
-                "point around it), and no other candidate is that surface's top")
+                "point around it), and no other candidate within a factor "
+                f"{NOSE_PROMINENCE_MAX_RATIO:g} of its score is that surface's top")
         j, d, margin = k, dk, 1.0 / ratio
     point = _refine_tip(V, F, j, d)
     vertex = int(_kd_tree(V).query(point)[1])
