@@ -31,6 +31,13 @@ dataset:
 curves:
   partial_levels: true
 
+# The ICP baseline on the face within 70 mm of the nose tip, each direction's largest 30% of
+# closest-point distances left out (what one scan sees and the other does not): chosen on the
+# training identities (bench/baseline_crop.py; docs/results.md "Range scans").
+baseline:
+  crop_radius: 70
+  trim: 0.3
+
 # The fitted metric: trained on 20 other ICT identities (seed 101) scanned by the same range
 # scanner (the same keys), never on the 20 tested.
 metric:

@@ -109,3 +109,41 @@ def test_bad_input():
     tiny = Mesh(np.zeros((3, 3)), np.array([[0, 1, 2]]), name="tiny.ply")
     with pytest.raises(BaselineError, match="tiny.ply"):
         prepare(tiny)
+
+
+def test_crop_keeps_the_face_round_the_tip_and_trim_ignores_what_one_scan_lacks():
+    """Cropping: what lies beyond crop_radius of the tip (the origin of the canonical frame)
+    is not used, so a neck that moves does not change the distance. Trimming: a scan whose
+    copy lacks a region (a hidden cheek) is at distance ~0 once that region's share of the
+    closest-point distances is trimmed, and at a clear distance without the trim; the pair
+    distance stays symmetric."""
+    face = face_like(nx=60, ny=72)
+    v = face.vertices
+    tip = v[np.argmax(v[:, 2])]
+    face = Mesh(v - tip, face.triangles, name="face")
+    r = np.linalg.norm(face.vertices, axis=1)
+    neck = face.vertices.copy()
+    neck[r > 80.0, 2] -= 15.0                               # the far part moved away
+    moved_far = Mesh(neck, face.triangles, name="neck moved")
+    plain, cropped = BaselineParams(), BaselineParams(crop_radius=75.0)
+    assert pair_distance(face, moved_far, plain) > 1.0
+    assert pair_distance(face, moved_far, cropped) < 1e-6
+    assert len(prepare(face, cropped).vertices) == int((r <= 75.0).sum())
+    # a copy without the triangles of one side beyond 45 mm (its vertices unreferenced are
+    # dropped): about 10% of the face
+    x = face.vertices[:, 0]
+    keep_v = ~((x > 45.0) & (r > 45.0))
+    share = 1.0 - keep_v.mean()
+    assert 0.05 < share < 0.2
+    new = -np.ones(len(x), dtype=np.int64)
+    new[keep_v] = np.arange(int(keep_v.sum()))
+    tri = face.triangles[keep_v[face.triangles].all(axis=1)]
+    part = Mesh(face.vertices[keep_v], new[tri], name="part")
+    trimmed = BaselineParams(trim=min(0.45, share + 0.1))
+    whole = pair_distance(face, part, plain)
+    assert whole > 0.5
+    assert pair_distance(face, part, trimmed) < min(0.1, 0.1 * whole)   # mm, 2.4 mm grid
+    assert pair_distance(face, part, trimmed) == pair_distance(part, face, trimmed)
+    for bad in ({"crop_radius": 0.0}, {"trim": 0.5}, {"trim": -0.1}):
+        with pytest.raises(BaselineError):
+            BaselineParams(**bad)

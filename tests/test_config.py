@@ -286,13 +286,21 @@ def test_every_count_in_the_schema_has_an_upper_bound():
 
 def test_later_keys_at_their_library_defaults_name_the_old_folders():
     from facegeo.curves.pipeline import CurveOptions
+    from facegeo.eval.icp import BaselineParams
     from facegeo.mesh.preprocess import PreprocessOptions
 
     assert fc.LATER_KEYS == {"curves": {"partial_levels": CurveOptions().partial_levels},
                              "preprocess": {"min_edge_length":
-                                            PreprocessOptions().min_edge_length}}
+                                            PreprocessOptions().min_edge_length},
+                             "baseline": {"crop_radius": BaselineParams().crop_radius,
+                                          "trim": BaselineParams().trim}}
     cfg = fc.validate(_load("config.yaml"))
     assert cfg["preprocess"]["min_edge_length"] == 2.0
     floor = fc.validate(fc.merge(cfg, {"preprocess": {"min_edge_length": 1.0}}))
     assert fc.stage_hash(floor, "frames") != fc.stage_hash(cfg, "frames")
     assert "min_edge_length" not in fc.stage_values(cfg, "frames")["preprocess"]
+    # the baseline's crop and trim: left out at their defaults, in the hash when set
+    assert not {"crop_radius", "trim"} & set(fc.stage_values(cfg, "icp")["baseline"])
+    cropped = fc.validate(fc.merge(cfg, {"baseline": {"crop_radius": 70.0, "trim": 0.2}}))
+    assert fc.stage_hash(cropped, "icp") != fc.stage_hash(cfg, "icp")
+    assert fc.stage_values(cropped, "icp")["baseline"]["trim"] == 0.2

@@ -20,7 +20,10 @@ For two meshes ``a`` and ``b``:
    coarse-to-fine schedule of correspondence distances (mm).
 3. **Distance**: the symmetric mean closest-point distance between the aligned vertex sets
    (scipy ``cKDTree``), ``(mean_{x in a} min_{y in b} |x - y| + mean_{y in b} min_{x in a}
-   |x - y|) / 2``, in mm, over every vertex. A rigid motion keeps distances, so both halves
+   |x - y|) / 2``, in mm, over every vertex (with `BaselineParams.crop_radius`, every vertex
+   within that distance of the nose tip; with `BaselineParams.trim`, each mean leaves out that
+   fraction of its largest distances, for scans that see different parts of the face). A
+   rigid motion keeps distances, so both halves
    use the trees built once per mesh (`prepare`): the moved source against the target's
    tree, the target moved back by the inverse against the source's tree.
 
@@ -106,6 +109,14 @@ class BaselineParams:
         gives no triangles to compute vertex normals from.
     seed : int
         Seed of the subsample.
+    crop_radius : float or None, mm
+        Keep only the vertices within this distance of the mesh's anchor (the nose tip given
+        to `prepare`, else the origin: the nose tip of a canonical frame): the face, without
+        the neck, the ears or the hair a range scanner also sees. None: every vertex.
+    trim : float in [0, 0.5)
+        The distance leaves out this fraction of each direction's largest closest-point
+        distances (a trimmed mean): what one scan sees and the other does not (a cheek
+        hidden by the pose, an open mouth) does not count. 0: the plain mean.
     """
 
     init: str = "canonical"
@@ -116,6 +127,8 @@ class BaselineParams:
     n_starts: int = 2
     normal_neighbours: int = 20
     seed: int = 0
+    crop_radius: float | None = None
+    trim: float = 0.0
 
     def __post_init__(self) -> None:
         if self.init not in INITS:
@@ -132,6 +145,11 @@ class BaselineParams:
                 raise BaselineError(f"baseline.{name}: must be at least 1")
         if self.n_starts > len(_AXIS_MAPS):
             raise BaselineError(f"baseline.n_starts: at most {len(_AXIS_MAPS)}")
+        if self.crop_radius is not None and not float(self.crop_radius) > 0:
+            raise BaselineError(f"baseline.crop_radius: must be a positive number of mm or "
+                                f"null, got {self.crop_radius!r}")
+        if not 0.0 <= float(self.trim) < 0.5:
+            raise BaselineError(f"baseline.trim: must lie in [0, 0.5), got {self.trim!r}")
 
 
 @dataclass
@@ -145,6 +163,7 @@ class PreparedMesh:
     centre: np.ndarray              # (3,) mm: anchor or centroid
     axes: np.ndarray                # (3, 3) columns: principal axes, right-handed
     name: str = "<mesh>"
+    trim: float = 0.0               # BaselineParams.trim: the distances' trimmed fraction
     _cloud: Any = field(default=None, repr=False)
 
     def cloud(self):
@@ -174,12 +193,19 @@ def prepare(mesh: Mesh, params: BaselineParams | None = None,
     """
     params = params or BaselineParams()
     v = np.asarray(mesh.vertices, dtype=np.float64)
-    if len(v) < 4:
-        raise BaselineError(f"{mesh.name}: needs at least 4 vertices for ICP, has {len(v)}")
     if mesh.n_triangles:
         normals = vertex_normals(mesh.vertices, mesh.triangles)
     else:
         normals = None
+    if params.crop_radius is not None:
+        tip = np.zeros(3) if anchor is None else np.asarray(anchor, dtype=np.float64).reshape(3)
+        keep = np.linalg.norm(v - tip, axis=1) <= float(params.crop_radius)
+        v = v[keep]
+        normals = None if normals is None else normals[keep]
+    if len(v) < 4:
+        raise BaselineError(f"{mesh.name}: needs at least 4 vertices for ICP, has {len(v)}"
+                            + ("" if params.crop_radius is None else
+                               f" within crop_radius {params.crop_radius:g} mm"))
     rng = np.random.default_rng(params.seed)
     if len(v) > params.max_points:
         idx = np.sort(rng.choice(len(v), size=params.max_points, replace=False))
@@ -209,7 +235,7 @@ def prepare(mesh: Mesh, params: BaselineParams | None = None,
         axes[:, 2] *= -1
     return PreparedMesh(vertices=v, tree=cKDTree(v), sample=sample,
                         sample_normals=sample_normals, centre=centre, axes=axes,
-                        name=mesh.name)
+                        name=mesh.name, trim=float(params.trim))
 
 
 def _apply(matrix: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -328,7 +354,7 @@ def aligned_distance(source: PreparedMesh, target: PreparedMesh, transform: np.n
     m = np.asarray(transform, dtype=np.float64)
     st, _ = target.tree.query(_apply(m, source.vertices))
     ts, _ = source.tree.query(_apply(_inverse(m), target.vertices))
-    return float(0.5 * (st.mean() + ts.mean()))
+    return float(0.5 * (_mean(st, source.trim) + _mean(ts, target.trim)))
 
 
 def sample_score(source: PreparedMesh, target: PreparedMesh, transform: np.ndarray) -> float:
@@ -341,7 +367,15 @@ def sample_score(source: PreparedMesh, target: PreparedMesh, transform: np.ndarr
     m = np.asarray(transform, dtype=np.float64)
     st, _ = target.tree.query(_apply(m, source.sample))
     ts, _ = source.tree.query(_apply(_inverse(m), target.sample))
-    return float(0.5 * (st.mean() + ts.mean()))
+    return float(0.5 * (_mean(st, source.trim) + _mean(ts, target.trim)))
+
+
+def _mean(d: np.ndarray, trim: float) -> float:
+    """Mean of distances `d` (n,), leaving out the largest ``trim`` fraction."""
+    if trim <= 0.0:
+        return float(d.mean())
+    keep = max(1, int(np.ceil((1.0 - trim) * len(d))))
+    return float(np.partition(d, keep - 1)[:keep].mean())
 
 
 def _starts(source: PreparedMesh, target: PreparedMesh, params: BaselineParams) -> list[np.ndarray]:

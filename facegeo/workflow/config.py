@@ -280,7 +280,8 @@ AUTO_STAGE_SIZES = {("scans_per_job",): 8, ("baseline", "block_size"): 20,
 #: out, so an existing config names the folders it named before. (``min_edge_length``: inputs
 #: coarser than 2 mm, every data set facegeo generates with the mesh scanner, are
 #: pre-processed byte for byte as before.)
-LATER_KEYS = {"curves": {"partial_levels": False}, "preprocess": {"min_edge_length": 2.0}}
+LATER_KEYS = {"curves": {"partial_levels": False}, "preprocess": {"min_edge_length": 2.0},
+              "baseline": {"crop_radius": None, "trim": 0.0}}
 
 #: Keys of the ``baseline`` section that only the registered mode reads.
 REGISTERED_KEYS = ("mode", "registered")
@@ -323,7 +324,8 @@ def stage_values(config: dict, stage: str) -> dict:
         if section not in config:
             continue
         if section == "baseline" and key is None:
-            out[section] = baseline_options(config)
+            out[section] = {k: v for k, v in baseline_options(config).items()
+                            if not (k in LATER_KEYS[section] and v == LATER_KEYS[section][k])}
         elif section == "dataset" and key is None and isinstance(config[section], dict):
             out[section] = dataset_options(config[section])
         elif section in LATER_KEYS and key is None and isinstance(config[section], dict):

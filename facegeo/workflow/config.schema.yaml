@@ -534,6 +534,24 @@ properties:
         maximum: 24
         default: 2
       seed: {type: integer, minimum: 0, maximum: 4294967295, default: 0}
+      crop_radius:
+        description: >
+          Keep only the vertices within this distance (mm) of the nose tip (the origin of
+          the canonical frame) for ICP and the distance: the face without the neck, the ears
+          or the hair a range scanner also sees. null: every vertex.
+        type: [number, "null"]
+        exclusiveMinimum: 0
+        maximum: 1000
+        default: null
+      trim:
+        description: >
+          The distance leaves out this fraction of each direction's largest closest-point
+          distances (a trimmed mean), so that what one scan sees and the other does not (a
+          cheek hidden by the pose, an open mouth) does not count. 0: the plain mean.
+        type: number
+        minimum: 0
+        exclusiveMaximum: 0.5
+        default: 0.0
       block_size:
         description: >
           Rows (and columns) of the baseline matrix per job; auto: chosen from the number of
