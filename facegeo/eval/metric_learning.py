@@ -410,53 +410,9 @@ def _fit_metric(faces, subjects, expressions, *, n_arcs, lambdas, n_folds, seed,
     groups = np.concatenate([np.zeros(k_levels, int), np.ones(k_levels * n_arcs, int),
                              np.full(k_levels, 2)])
 
-    # cross-validation over subjects: folds of at least 2 subjects each (so that every
-    # held-out fold has impostor pairs); in each fold the regularisation path from the largest
-    # strength down, warm-started
-    from facegeo.eval.recognition import equal_error_rate, partial_auc, roc_curve, vr_at_far
-
-    lambdas = sorted((float(v) for v in lambdas), reverse=True)
-    if not lambdas or min(lambdas) < 0:
-        raise MetricError(f"fit: lambdas must be a non-empty list of numbers >= 0, got {lambdas}")
-    folds = _subject_folds(subjects, max(2, min(int(n_folds), n_sub // 2)), seed)
-    scores: dict[float, list] = {lam: [] for lam in lambdas}
-    # out-of-fold fitted distance of each within-fold pair, z-normalised on the fold's
-    # impostor pairs (for the fusion rule)
-    oof = {lam: np.full(len(y), np.nan) for lam in lambdas}
-    for held in folds:
-        test_s = np.isin(subjects, held)
-        tr = ~test_s[i] & ~test_s[j]
-        te = test_s[i] & test_s[j]
-        if not (y[tr].any() and (~y[tr]).any() and y[te].any() and (~y[te]).any()):
-            continue
-        init = None
-        for lam in lambdas:
-            b, beta, _u, _f, init = _fit_logistic(x[tr], y[tr], groups, lam, init=init,
-                                                  max_iter=PATH_MAX_ITER)
-            d_te = np.sqrt(np.maximum(x[te] @ beta, 0.0))
-            imp_te = d_te[~y[te]]
-            oof[lam][te] = (d_te - imp_te.mean()) / max(float(imp_te.std(ddof=1)), 1e-300)
-            roc = roc_curve(x[te] @ beta, y[te])
-            scores[lam].append((partial_auc(roc, SELECTION_MAX_FAR), equal_error_rate(roc),
-                                vr_at_far(roc, 0.001),
-                                _balanced_logloss(x[te], y[te], b, beta)))
-    cv = []
-    for lam in lambdas:
-        m = np.mean(scores[lam], axis=0) if scores[lam] else np.full(4, np.nan)
-        cv.append({"lambda": lam, "heldout_partial_auc": float(m[0]),
-                   "heldout_eer": float(m[1]), "heldout_vr_at_far_0.001": float(m[2]),
-                   "heldout_logloss": float(m[3]), "folds": len(scores[lam])})
-    valid = [c for c in cv if math.isfinite(c["heldout_partial_auc"])]
-    if not valid:
-        raise MetricError("fit: no cross-validation fold has both genuine and impostor pairs "
-                          "(too few training subjects)")
-    # the largest held-out partial AUC; ties go to the stronger regularisation
-    best = max(valid, key=lambda c: (c["heldout_partial_auc"], c["lambda"]))
-    lam = best["lambda"]
-    init = None
-    for lam_path in [v for v in lambdas if v >= lam]:
-        b, beta, u, loss, init = _fit_logistic(x, y, groups, lam_path, init=init,
-                                               max_iter=PATH_MAX_ITER)
+    sel = _cross_validated_fit(x, y, groups, subjects, i, j, lambdas, n_folds, seed)
+    lam, b, beta, u, loss = sel["lambda"], sel["b"], sel["beta"], sel["u"], sel["loss"]
+    cv, folds, oof = sel["cv"], sel["folds"], sel["oof"]
 
     # the metric
     beta_s = beta[:k_levels]
@@ -509,6 +465,87 @@ def _fit_metric(faces, subjects, expressions, *, n_arcs, lambdas, n_folds, seed,
         record["fusion"] = _fusion_from_icp(icp, ids, pairs, y, oof[lam], record)
     record["fit_seconds"] = time.perf_counter() - t0
     return MetricFit(metric, record)
+
+
+def _cross_validated_fit(x: np.ndarray, y: np.ndarray, groups: np.ndarray,
+                         subjects: np.ndarray, i: np.ndarray, j: np.ndarray, lambdas,
+                         n_folds: int, seed: int) -> dict[str, Any]:
+    """`_fit_logistic` over the regularisation path with the strength chosen by
+    cross-validation over subjects, then refitted on every pair.
+
+    Parameters
+    ----------
+    x : (P, F) float
+        Scaled features of the training pairs ``(i[p], j[p])``.
+    y : (P,) bool
+        Genuine pairs.
+    groups : (F,) int
+        The group of each feature (the penalty pulls a group toward equal weights).
+    subjects : (n,) str
+        Subject of each training face.
+    i, j : (P,) int
+        The pairs' faces.
+    lambdas : sequence of float
+    n_folds, seed : int
+
+    Returns
+    -------
+    dict
+        ``lambda``, ``b``, ``beta`` (F,), ``u``, ``loss`` of the final fit; ``cv`` (the
+        grid's held-out scores), ``folds``; ``oof``: per strength, each within-fold pair's
+        out-of-fold distance z-scored on the fold's impostor pairs (NaN elsewhere).
+    """
+    n_sub = len(set(subjects.tolist()))
+    # cross-validation over subjects: folds of at least 2 subjects each (so that every
+    # held-out fold has impostor pairs); in each fold the regularisation path from the largest
+    # strength down, warm-started
+    from facegeo.eval.recognition import equal_error_rate, partial_auc, roc_curve, vr_at_far
+
+    lambdas = sorted((float(v) for v in lambdas), reverse=True)
+    if not lambdas or min(lambdas) < 0:
+        raise MetricError(f"fit: lambdas must be a non-empty list of numbers >= 0, got {lambdas}")
+    folds = _subject_folds(subjects, max(2, min(int(n_folds), n_sub // 2)), seed)
+    scores: dict[float, list] = {lam: [] for lam in lambdas}
+    # out-of-fold fitted distance of each within-fold pair, z-normalised on the fold's
+    # impostor pairs (for the fusion rule)
+    oof = {lam: np.full(len(y), np.nan) for lam in lambdas}
+    for held in folds:
+        test_s = np.isin(subjects, held)
+        tr = ~test_s[i] & ~test_s[j]
+        te = test_s[i] & test_s[j]
+        if not (y[tr].any() and (~y[tr]).any() and y[te].any() and (~y[te]).any()):
+            continue
+        init = None
+        for lam in lambdas:
+            b, beta, _u, _f, init = _fit_logistic(x[tr], y[tr], groups, lam, init=init,
+                                                  max_iter=PATH_MAX_ITER)
+            d_te = np.sqrt(np.maximum(x[te] @ beta, 0.0))
+            imp_te = d_te[~y[te]]
+            oof[lam][te] = (d_te - imp_te.mean()) / max(float(imp_te.std(ddof=1)), 1e-300)
+            roc = roc_curve(x[te] @ beta, y[te])
+            scores[lam].append((partial_auc(roc, SELECTION_MAX_FAR), equal_error_rate(roc),
+                                vr_at_far(roc, 0.001),
+                                _balanced_logloss(x[te], y[te], b, beta)))
+    cv = []
+    for lam in lambdas:
+        m = np.mean(scores[lam], axis=0) if scores[lam] else np.full(4, np.nan)
+        cv.append({"lambda": lam, "heldout_partial_auc": float(m[0]),
+                   "heldout_eer": float(m[1]), "heldout_vr_at_far_0.001": float(m[2]),
+                   "heldout_logloss": float(m[3]), "folds": len(scores[lam])})
+    valid = [c for c in cv if math.isfinite(c["heldout_partial_auc"])]
+    if not valid:
+        raise MetricError("fit: no cross-validation fold has both genuine and impostor pairs "
+                          "(too few training subjects)")
+    # the largest held-out partial AUC; ties go to the stronger regularisation
+    best = max(valid, key=lambda c: (c["heldout_partial_auc"], c["lambda"]))
+    lam = best["lambda"]
+    init = None
+    for lam_path in [v for v in lambdas if v >= lam]:
+        b, beta, u, loss, init = _fit_logistic(x, y, groups, lam_path, init=init,
+                                               max_iter=PATH_MAX_ITER)
+
+    return {"lambda": lam, "b": b, "beta": beta, "u": u, "loss": loss, "cv": cv,
+            "folds": folds, "oof": oof}
 
 
 def _fusion_from_icp(icp: dict, ids, pairs, y, oof_z, record) -> dict:
