@@ -74,15 +74,22 @@ def test_interrupted_run_resumes_without_redoing_finished_jobs(tmp_path):
     killed = time.time_ns()
     proc.wait()
     # batches certainly finished (and recorded by Snakemake) well before the kill, with the
-    # per-scan files they wrote
+    # per-scan files they wrote (a frames batch: the pre-processed and canonical files; a
+    # curves batch: the curve stores; not the files of a later stage's batch that was
+    # running at the kill, which is redone)
+    from facegeo.workflow.jobs import curve_path, frame_paths
+
     done = {}
-    for status in batches.glob("*.csv"):
-        if status.stat().st_mtime_ns < killed - 3_000_000_000:
-            done[status] = status.stat().st_mtime_ns
-            for line in status.read_text().splitlines()[1:]:
-                scan = line.split(",")[0]
-                for path in (tmp_path / "results").glob(f"*/{scan}.*"):
-                    done[path] = path.stat().st_mtime_ns
+    results = tmp_path / "results"
+    for stage, outputs in (("frames", lambda scan: frame_paths(results, scan).values()),
+                           ("curves", lambda scan: [curve_path(results, scan)])):
+        for status in (results / "batches" / stage).glob("*.csv"):
+            if status.stat().st_mtime_ns < killed - 3_000_000_000:
+                done[status] = status.stat().st_mtime_ns
+                for line in status.read_text().splitlines()[1:]:
+                    for path in map(Path, outputs(line.split(",")[0])):
+                        if path.exists():
+                            done[path] = path.stat().st_mtime_ns
     assert done, "nothing finished before the kill"
     assert not (tmp_path / "results" / "report.html").exists()
     # a SIGKILL leaves Snakemake's lock behind; --unlock removes it, then the run resumes
