@@ -141,11 +141,19 @@ def _family(group) -> str:
         return "level"
 
 
-def _refuse_radial(path: Path, group, reader: str) -> None:
-    """Raise `StoreError` when a level-curve reader is given a radial-curve store."""
-    if _family(group) == RADIAL_FAMILY:
-        raise StoreError(f"{path}: a radial-curve store (family {RADIAL_FAMILY!r}), not a "
-                         f"level-curve store; read it with {reader}")
+def _check_family(path: Path, group, radial: bool, reader: str) -> None:
+    """Raise `StoreError` when the store is not of the family its reader reads (radial
+    curves when `radial`, else level curves), naming the reader that would read it."""
+    family = _family(group)
+    if (family == RADIAL_FAMILY) == radial:
+        return
+    if radial:
+        what = ("no family attribute" if family == "level"
+                else f"family {family!r}, not {RADIAL_FAMILY!r}")
+        raise StoreError(f"{path}: a level-curve store ({what}), not a radial-curve store; "
+                         f"read it with {reader}")
+    raise StoreError(f"{path}: a radial-curve store (family {RADIAL_FAMILY!r}), not a "
+                     f"level-curve store; read it with {reader}")
 
 
 def bridged_samples(face: Face) -> np.ndarray:
@@ -216,7 +224,7 @@ def read_face(path: str | os.PathLike) -> Face:
     """
     path = Path(path)
     group = _open_group(path, "curve store")
-    _refuse_radial(path, group, "read_radial_face")
+    _check_family(path, group, False, "read_radial_face")
     try:
         members = set(group.array_keys())
         missing = [name for name in REQUIRED_ARRAYS if name not in members]
@@ -298,7 +306,7 @@ def read_faces(path: str | os.PathLike, ids: list[str] | None = None) -> list[Fa
     """
     path = Path(path)
     group = _open_group(path, "faces store")
-    _refuse_radial(path, group, "read_radial_faces")
+    _check_family(path, group, False, "read_radial_faces")
     attrs = dict(group.attrs)
     try:
         order = list(attrs["scan_id"])
@@ -436,16 +444,6 @@ def read_matrices(path: str | os.PathLike
 RADIAL_RESERVED = ("max_length", "restored")
 
 
-def _require_radial(path: Path, group, reader: str) -> None:
-    """Raise `StoreError` unless the store is of the radial family."""
-    family = _family(group)
-    if family != RADIAL_FAMILY:
-        what = ("no family attribute" if family == "level"
-                else f"family {family!r}, not {RADIAL_FAMILY!r}")
-        raise StoreError(f"{path}: a level-curve store ({what}), not a radial-curve store; "
-                         f"read it with {reader}")
-
-
 def write_radial_face(path: str | os.PathLike, face: RadialFace, overwrite: bool = True) -> Path:
     """Write a radial face to a Zarr store at `path`, atomically (module docstring).
 
@@ -502,7 +500,7 @@ def read_radial_face(path: str | os.PathLike) -> RadialFace:
     """
     path = Path(path)
     group = _open_group(path, "radial curve store")
-    _require_radial(path, group, "read_face")
+    _check_family(path, group, True, "read_face")
     try:
         members = set(group.array_keys())
         attrs = json.loads(json.dumps(dict(group.attrs)))
@@ -586,7 +584,7 @@ def read_radial_faces(path: str | os.PathLike, ids: list[str] | None = None) -> 
     """
     path = Path(path)
     group = _open_group(path, "radial faces store")
-    _require_radial(path, group, "read_faces")
+    _check_family(path, group, True, "read_faces")
     try:
         members = set(group.array_keys())
         attrs = json.loads(json.dumps(dict(group.attrs)))

@@ -242,10 +242,10 @@ def find_nose_tip(mesh: Mesh, details: bool = False):
     j = _hill_climb(F, len(V), g, j)
     margin = ratio
     beyond = _beyond(V, j, d)
-    if mass[beyond].sum() > NOSE_PROMINENCE_AREA:
+    area = float(mass[beyond].sum())
+    if area > NOSE_PROMINENCE_AREA:
         # a chin or a lip that out-scored the nose has the nose standing beyond it: the
         # runner-up is the tip when it is that surface and nothing stands beyond it
-        area = float(mass[beyond].sum())
         ok = k >= 0 and bool(beyond[k]) and ratio <= NOSE_PROMINENCE_MAX_RATIO
         if ok:
             dk = _frontal_direction(V, mass, N, V[k], FRAME_RADIUS)
