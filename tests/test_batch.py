@@ -92,6 +92,16 @@ def test_frames_and_curves_batches_match_the_one_scan_pipeline(tmp_path):
         np.testing.assert_allclose(face.points, direct.points, atol=1e-3)
         assert np.array_equal(face.valid, direct.valid)
         assert face.attrs["scan_id"] == r.scan_id
+    # the status tables change when (and only when) the scans' files do: the same work
+    # elsewhere gives the same digests, another L other ones
+    again = fb.curves_batch(curve_rows, tmp_path / "fr", tmp_path / "cr2", max_level=50.0,
+                            curves=cfg, **quiet)
+    other = fb.curves_batch(curve_rows, tmp_path / "fr", tmp_path / "cr3", max_level=40.0,
+                            curves=cfg, **quiet)
+    assert [s["digest"] for s in again] == [s["digest"] for s in status]
+    digests = [(s["digest"], o["digest"]) for s, o in zip(status, other)]
+    assert [a != b for a, b in digests] == [True, False, True]
+    assert len({s["digest"] for s in status}) == 3
 
 
 def test_frames_batch_rejects_a_file_past_max_bytes_at_the_read_step(tmp_path):
@@ -163,13 +173,19 @@ def test_batches_of_subject_means_write_what_each_subject_alone_writes(tmp_path)
     assert [s["subject"] for s in status] == ["a", "b"]
     assert [s["n_scans"] for s in status] == [3, 3]
     loo = fb.leave_one_out_batch(store, subjects, tmp_path / "batch", equal, **opts)
-    assert loo == [{"subject": "a", "n_scans": 3, "n_means": 3},
-                   {"subject": "b", "n_scans": 3, "n_means": 3}]
+    assert [{k: v for k, v in s.items() if k != "digest"} for s in loo] == [
+        {"subject": "a", "n_scans": 3, "n_means": 3}, {"subject": "b", "n_scans": 3, "n_means": 3}]
+    alone_status = []
     for subject, ids in subjects:
-        fb.subject_means_batch(store, [(subject, ids)], tmp_path / "alone", equal, **opts)
-        fb.leave_one_out_batch(store, [(subject, ids)], tmp_path / "alone", equal, **opts)
+        alone_status += fb.subject_means_batch(store, [(subject, ids)], tmp_path / "alone",
+                                               equal, **opts)
+        alone_status += fb.leave_one_out_batch(store, [(subject, ids)], tmp_path / "alone",
+                                               equal, **opts)
     batch, alone = _tree(tmp_path / "batch"), _tree(tmp_path / "alone")
     assert batch == alone
+    # the status rows stand for the files: same files, same digests; each subject its own
+    assert sorted(s["digest"] for s in status + loo) == sorted(s["digest"] for s in alone_status)
+    assert len({s["digest"] for s in status + loo}) == 4
     assert {"means/a.json", "means/b.ply", "means/loo/a/a_x.json",
             "means/loo/b/b_y.ply"} <= set(batch)
     mean = read_face(fb.mean_paths(tmp_path / "batch", "b")["store"])

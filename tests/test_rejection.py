@@ -52,8 +52,10 @@ def test_scan_guard_rejects_passes_on_and_stops(tmp_path):
         raise LandmarkError("s.ply: no nose found")
     for path in outputs:
         assert read_rejection(path)["step"] == "frame"
+    from facegeo.workflow.jobs import outputs_digest
+
     assert job.status == {"scan_id": "s", "status": "rejected", "step": "frame",
-                          "reason": "s.ply: no nose found"}
+                          "reason": "s.ply: no nose found", "digest": outputs_digest(outputs)}
     # a later stage passes the marker on, whatever its own step
     later = [tmp_path / "t.zarr"]
     with scan_guard("s", later, **quiet) as job:
@@ -73,8 +75,10 @@ def test_scan_guard_rejects_passes_on_and_stops(tmp_path):
             raise LandmarkError("no nose")
     assert not (tmp_path / "v.json").exists()
     with scan_guard("w", [tmp_path / "w.json"], **quiet) as job:
-        pass
-    assert job.status == {"scan_id": "w", "status": "ok", "step": "", "reason": ""}
+        (tmp_path / "w.json").write_text("{}")
+    assert job.status == {"scan_id": "w", "status": "ok", "step": "", "reason": "",
+                          "digest": outputs_digest([tmp_path / "w.json"])}
+    assert job.status["digest"] != outputs_digest([tmp_path / "missing.json"])
 
 
 def test_max_level_auto_is_a_coverage_percentile():

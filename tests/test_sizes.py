@@ -199,8 +199,9 @@ def test_training_scans_are_batched_as_the_evaluated_scans(tmp_path):
 def test_training_statuses_list_the_framed_scans_and_why_the_others_are_not(tmp_path):
     import pandas as pd
 
-    for b, rows in enumerate([[("a", "ok", "", ""), ("b", "rejected", "frame", "no nose tip")],
-                              [("c", "ok", "", "")]]):
+    for b, rows in enumerate([[("a", "ok", "", "", "d1"),
+                               ("b", "rejected", "frame", "no nose tip", "d2")],
+                              [("c", "ok", "", "", "d3")]]):
         pd.DataFrame(rows, columns=list(fb.STATUS_COLUMNS)).to_csv(tmp_path / f"{b}.csv",
                                                                    index=False)
     framed, skipped = fb.train_statuses([tmp_path / "0.csv", tmp_path / "1.csv"])

@@ -170,3 +170,24 @@ def test_refine_mode_reports_what_exact_mode_reports(smoke_run, tmp_path):
         bound = np.ones(exact["total"].shape, dtype=bool)
         bound[i, j] = bound[j, i] = False
         assert (refined["total"][bound] <= exact["total"][bound]).all()
+
+
+@SLOW
+def test_changed_max_level_regathers_the_faces_before_the_means(smoke_run, tmp_path):
+    """A finished smoke folder run again with another curves.max_level: the curves rerun, and
+    so does the gathered faces store (after the `accepted` checkpoint), before the means read
+    it; the means and distances are of the new faces."""
+    from facegeo.io.store import read_faces
+
+    cfg = tmp_path / "max_level.yaml"
+    cfg.write_text("curves:\n  max_level: 50.0\n")
+    run = copy_of_run(smoke_run, tmp_path / "run")
+    r = snakemake(run, "results/means/_all.zarr", "results/distances.zarr", "--cores", "2",
+                  "--configfile", str(ROOT / "config" / "smoke.yaml"), str(cfg), timeout=900)
+    out = r.stdout + r.stderr
+    assert r.returncode == 0, out
+    assert "rule curves:" in out and "rule gather_faces:" in out
+    assert out.index("rule gather_faces:") < out.index("rule mean_subject:")
+    faces = read_faces(run / "results" / "faces.zarr")
+    assert {f.max_level for f in faces} == {50.0}
+    assert {f.max_level for f in read_faces(smoke_run / "results" / "faces.zarr")} != {50.0}

@@ -35,7 +35,7 @@ from facegeo.workflow.rejection import read_rejection, rejection_reason, write_r
 from facegeo.io.store import save_npz, write_json
 
 __all__ = ["FRAME_OUTPUTS", "CURVE_OUTPUTS", "MEAN_OUTPUTS", "LOO_OUTPUT", "frame_paths",
-           "curve_path", "mean_paths", "loo_path", "batches", "subject_batches", "blocks",
+           "curve_path", "outputs_digest", "mean_paths", "loo_path", "batches", "subject_batches", "blocks",
            "block_ids", "STATUS_COLUMNS", "MEAN_STATUS_COLUMNS", "LOO_STATUS_COLUMNS",
            "ScanGuard", "scan_guard", "frames_batch", "curves_batch", "write_mean",
            "subject_means_batch", "leave_one_out_means", "leave_one_out_batch",
@@ -48,8 +48,10 @@ FRAME_OUTPUTS = {"preprocessed_mesh": "preprocessed/{scan}.ply",
                  "canonical_mesh": "canonical/{scan}.ply",
                  "canonical_arrays": "canonical/{scan}.npz",
                  "canonical_summary": "canonical/{scan}.json"}
-#: Columns of a batch's status table (one row per scan, `ScanGuard.status`).
-STATUS_COLUMNS = ("scan_id", "status", "step", "reason")
+#: Columns of a batch's status table (one row per scan, `ScanGuard.status`); ``digest`` is
+#: `outputs_digest` of the scan's outputs, so that the table (the job's one tracked output)
+#: changes whenever they do.
+STATUS_COLUMNS = ("scan_id", "status", "step", "reason", "digest")
 #: Per-scan output of the curves stage, below the curves root.
 CURVE_OUTPUTS = {"store": "curves/{scan}.zarr"}
 #: Per-subject outputs of the Karcher means (rule mean_subject), below the combination's root.
@@ -58,9 +60,30 @@ MEAN_OUTPUTS = {"store": "means/{subject}.zarr", "mesh": "means/{subject}.ply",
 #: A subject's folder of leave-one-out means (rule mean_loo), below the combination's root.
 LOO_OUTPUT = "means/loo/{subject}"
 #: Columns of a batch of subject means' status table (one row per subject).
-MEAN_STATUS_COLUMNS = ("subject", "n_scans", "iterations", "converged")
+MEAN_STATUS_COLUMNS = ("subject", "n_scans", "iterations", "converged", "digest")
 #: Columns of a batch of leave-one-out means' status table (one row per subject).
-LOO_STATUS_COLUMNS = ("subject", "n_scans", "n_means")
+LOO_STATUS_COLUMNS = ("subject", "n_scans", "n_means", "digest")
+
+
+def outputs_digest(paths: Sequence[str | os.PathLike]) -> str:
+    """A digest (16 hex digits, BLAKE2b) of the contents of `paths`: files, and folders (a
+    Zarr store) file by file in sorted order; a missing path counts as empty.
+
+    The status table of a batch is its job's one tracked output; the per-scan files it
+    stands for are not tracked. Snakemake skips a job whose inputs were rewritten with the
+    same bytes (it compares checksums of small files), so a job downstream of a batch must
+    see the table change when the files do, even when every scan's status stays ``ok``.
+    """
+    import hashlib
+
+    digest = hashlib.blake2b(digest_size=8)
+    for path in map(Path, paths):
+        files = (sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir()
+                 else [path] if path.is_file() else [])
+        for f in files:
+            digest.update(str(f.relative_to(path.parent)).encode() + b"\0")
+            digest.update(f.read_bytes())
+    return digest.hexdigest()
 
 
 def frame_paths(root: str | os.PathLike, scan: str) -> dict[str, str]:
@@ -216,7 +239,7 @@ class ScanGuard:
 
     def __init__(self, scan: str):
         self.scan, self.step = scan, "start"
-        self.status = dict(zip(STATUS_COLUMNS, (scan, "ok", "", "")))
+        self.status = dict(zip(STATUS_COLUMNS, (scan, "ok", "", "", "")))
 
     def upstream(self, *paths) -> None:
         """Stop here, passing the marker on, when any of `paths` is a rejection marker."""
@@ -265,6 +288,7 @@ def scan_guard(scan: str, outputs: Sequence[str | os.PathLike],
         content = write_rejected(files, folders, scan, guard.step, rejection_reason(exc))
         guard.status.update(status="rejected", step=guard.step, reason=content["reason"])
         log(f"scan {scan}: rejected at step {guard.step!r}: {content['reason']}")
+    guard.status["digest"] = outputs_digest(outputs)
 
 
 def frames_batch(rows: Sequence[Mapping[str, Any]], root: str | os.PathLike, *,
@@ -341,6 +365,7 @@ def frames_batch(rows: Sequence[Mapping[str, Any]], root: str | os.PathLike, *,
                 "largest_valid_level": float(safety * crit.level),
             })
             log(f"scan {scan}: critical level {crit.level:.2f} mm ({crit.describe()})")
+        job.status["digest"] = outputs_digest(pre_outputs + frame_outputs)
         statuses.append(job.status)
     return statuses
 
@@ -509,9 +534,9 @@ def subject_means_batch(store: str | os.PathLike,
         log(f"{label}: {len(members)} faces, {result.iterations} iterations, converged "
             f"{result.converged}, variance {result.variance[0]:.4g} -> "
             f"{result.variance[-1]:.4g}")
-        statuses.append(dict(zip(MEAN_STATUS_COLUMNS, (subject, len(members),
-                                                       int(result.iterations),
-                                                       bool(result.converged)))))
+        statuses.append(dict(zip(MEAN_STATUS_COLUMNS, (
+            subject, len(members), int(result.iterations), bool(result.converged),
+            outputs_digest(mean_paths(root, subject).values())))))
     return statuses
 
 
@@ -541,7 +566,8 @@ def leave_one_out_batch(store: str | os.PathLike,
             log(traceback.format_exc().rstrip())
             raise RuntimeError(f"subject {subject}: leave-one-out Karcher means failed: "
                                f"{type(exc).__name__}: {exc}") from exc
-        statuses.append(dict(zip(LOO_STATUS_COLUMNS, (subject, len(members), len(ids)))))
+        statuses.append(dict(zip(LOO_STATUS_COLUMNS, (
+            subject, len(members), len(ids), outputs_digest([loo_path(root, subject)])))))
     return statuses
 
 

@@ -331,11 +331,6 @@ def params_curve_stores(wildcards):
     return {s: fgbatch.curve_path(root, s) for s in scan_ids(wildcards)}
 
 
-def params_accepted_stores(wildcards):
-    root = curves_root(wildcards)
-    return [fgbatch.curve_path(root, s) for s in accepted_ids(wildcards)]
-
-
 # ---------------------------------------------------------------------------- blocks
 
 

@@ -68,10 +68,15 @@ checkpoint accepted:
         "../scripts/accepted.py"
 
 
+# gather_faces takes the accepted table as a plain input and every scan's store as a param
+# (nothing from the checkpoint's .get()): a job whose params ask the checkpoint is re-created
+# when the checkpoint finishes, and Snakemake (9.x) does not always schedule it then, so a
+# run that changed the curves would go on with the old faces.zarr.
 rule gather_faces:
     input:
         scans="{cr}/data/accepted.csv",
         table=scans_path,
+        batches=input_curve_batches,
     output:
         store=directory("{cr}/faces.zarr"),
     log:
@@ -80,7 +85,7 @@ rule gather_faces:
         "benchmarks/{cr}/gather_faces.tsv"
     priority: PRIORITY["gather_faces"]
     params:
-        stores=params_accepted_stores,
+        stores=params_curve_stores,
     script:
         "../scripts/gather_faces.py"
 

@@ -8,11 +8,8 @@ smk = snakemake  # noqa: F821
 from facegeo.io.store import read_face  # noqa: E402
 
 scans = read_table(smk.input.scans, all_text=True)
-by_id = {}
-for path in smk.params.stores:
-    face = read_face(path)
-    by_id[face.attrs["scan_id"]] = face
+stores = dict(smk.params.stores)  # every scan id -> its curve store (or rejection marker)
 with step("gather", str(smk.output.store)):
-    faces = [by_id[s] for s in scans["scan_id"]]
+    faces = [read_face(stores[s]) for s in scans["scan_id"]]
     write_faces(smk.output.store, faces)
 print(f"{len(faces)} faces, velocity {faces[0].velocity.shape}")
