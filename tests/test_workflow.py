@@ -191,3 +191,43 @@ def test_changed_max_level_regathers_the_faces_before_the_means(smoke_run, tmp_p
     faces = read_faces(run / "results" / "faces.zarr")
     assert {f.max_level for f in faces} == {50.0}
     assert {f.max_level for f in read_faces(smoke_run / "results" / "faces.zarr")} != {50.0}
+
+
+@SLOW
+def test_radial_curves_add_their_methods_on_the_same_scans(smoke_run, tmp_path):
+    """The smoke folder run again with radial.enabled: the scans' radial curves, their
+    equal-weight and fitted matrices (symmetric, zero diagonal, the accepted scans in order),
+    the fusions with the level curves and ICP, and their figures; nothing before the curves
+    reruns."""
+    import json
+
+    from facegeo.io.store import read_matrices, read_radial_faces
+    from facegeo.io.tables import read_table
+
+    cfg = tmp_path / "radial.yaml"
+    cfg.write_text("radial:\n  enabled: true\n  n_radial: 12\n  points: 30\n")
+    run = copy_of_run(smoke_run, tmp_path / "run")
+    r = snakemake(run, "--cores", "2", "--configfile", str(ROOT / "config" / "smoke.yaml"),
+                  str(cfg), timeout=900)
+    out = r.stdout + r.stderr
+    assert r.returncode == 0, out
+    assert "rule frames:" not in out and "rule curves:" not in out
+    results = run / "results"
+    accepted = read_table(results / "data" / "accepted.csv", all_text=True)
+    faces = read_radial_faces(results / "radial_faces.zarr")
+    assert [f.attrs["scan_id"] for f in faces] == accepted["scan_id"].tolist()
+    assert {f.n_curves for f in faces} == {12}
+    for method in ("radial", "radial_fitted"):
+        matrices, scans, attrs = read_matrices(results / f"distances_{method}.zarr")
+        d = matrices["total"]
+        assert scans["scan_id"].tolist() == accepted["scan_id"].tolist()
+        assert np.array_equal(d, d.T) and (np.diag(d) == 0).all()
+        assert (d[~np.eye(len(d), dtype=bool)] > 0).all()
+        assert (results / "figures" / f"distance_matrix_{method}.png").stat().st_size > 0
+    summary = json.loads((results / "recognition" / "summary.json").read_text())
+    assert {"radial", "radial_fitted", "fusion_radial", "fusion_all"} <= set(summary)
+    assert summary["fusion_all"]["methods"] == ["fitted", "radial_fitted", "icp"]
+    doc = json.loads((results / "metric" / "radial_fitted.json").read_text())
+    assert len(doc["weights"]) == 12 and doc["training"]["n_subjects"] == 4
+    report = (results / "report.html").read_text()
+    assert "fusion_all" in report and "per-angle weights fitted on the training" in report

@@ -17,16 +17,26 @@ so the fit costs one elastic distance per curve pair of the training set.
 
 from __future__ import annotations
 
+import json
+import os
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from facegeo.core.errors import MetricError
 from facegeo.eval.metric_learning import LAMBDA_GRID, _cross_validated_fit
-from facegeo.geometry.radial_face import RadialFace, RadialMetric, radial_distance_block
+from facegeo.geometry.radial_face import (RadialFace, RadialMetric, combine_curve_distances,
+                                          radial_distance_block)
 
-__all__ = ["fit_radial_metric", "radial_pair_features"]
+__all__ = ["fit_radial_metric", "radial_pair_features", "impostor_stats",
+           "fit_radial_metric_file", "write_radial_metric", "read_radial_metric",
+           "RADIAL_FORMAT"]
+
+#: ``format`` of a radial metric file (`write_radial_metric`).
+RADIAL_FORMAT = "facegeo-radial-metric"
+RADIAL_VERSION = 1
 
 
 def radial_pair_features(per_curve: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -136,3 +146,113 @@ def fit_radial_metric(faces: Sequence[RadialFace], subjects: Sequence[str], *,
                                           for n, f in enumerate(faces) if not f.all_valid]},
     }
     return RadialMetric(weights, name=name, info=record), record
+
+
+def impostor_stats(distances: np.ndarray, subjects: Sequence[str]) -> dict[str, float]:
+    """Mean and standard deviation of a face distance over the impostor pairs of a set.
+
+    Parameters
+    ----------
+    distances : (F, F) float
+        Symmetric; NaN entries (no common curve) are left out.
+    subjects : (F,) str
+
+    Returns
+    -------
+    dict
+        ``mean``, ``std`` (ddof 1) and ``n_pairs``: the z-normalisation of a score-level
+        fusion (`facegeo.eval.recognition.fuse`).
+    """
+    d = np.asarray(distances, dtype=np.float64)
+    subjects = np.asarray([str(s) for s in subjects])
+    if d.shape != (len(subjects), len(subjects)):
+        raise MetricError(f"impostor_stats: distances must be ({len(subjects)}, "
+                          f"{len(subjects)}), got {d.shape}")
+    i, j = np.triu_indices(len(subjects), k=1)
+    x = d[i, j][(subjects[i] != subjects[j]) & np.isfinite(d[i, j])]
+    if len(x) < 2 or not float(x.std(ddof=1)) > 0:
+        raise MetricError(f"impostor_stats: needs at least 2 impostor pairs whose distances "
+                          f"vary, got {len(x)}")
+    return {"mean": float(x.mean()), "std": float(x.std(ddof=1)), "n_pairs": int(len(x))}
+
+
+def fit_radial_metric_file(faces: Sequence[RadialFace], subjects: Sequence[str], *,
+                           n_folds: int = 4, seed: int = 0, **elastic_options
+                           ) -> dict[str, Any]:
+    """Everything a run needs from its training faces, as one JSON-ready document: the
+    fitted per-angle weights (`fit_radial_metric`) and, for the fusions, the impostor
+    statistics (`impostor_stats`) of the equal-weight and of the fitted radial distance.
+
+    One per-curve distance matrix of the training faces serves all three (its cost: one
+    elastic distance per curve pair).
+    """
+    faces = list(faces)
+    per_curve = radial_distance_block(faces, per_curve=True, **elastic_options)
+    metric, record = fit_radial_metric(faces, subjects, n_folds=n_folds, seed=seed,
+                                       per_curve=per_curve)
+    uniform = combine_curve_distances(per_curve)
+    fitted = combine_curve_distances(per_curve, metric)
+    record["impostor_stats"] = {"radial": impostor_stats(uniform, subjects),
+                                "radial_fitted": impostor_stats(fitted, subjects)}
+    return radial_metric_document(metric, faces[0].angles, record)
+
+
+def radial_metric_document(metric: RadialMetric, angles, record: dict | None = None
+                           ) -> dict[str, Any]:
+    """The JSON document of a radial metric over curves at `angles` (radians)."""
+    from facegeo import __version__
+
+    doc = {"format": RADIAL_FORMAT, "version": RADIAL_VERSION, **metric.as_dict(),
+           "angles": [float(a) for a in np.asarray(angles)], "facegeo_version": __version__}
+    doc.pop("info", None)
+    doc.update(record or {})
+    return doc
+
+
+def write_radial_metric(path: str | os.PathLike, doc: dict[str, Any]) -> Path:
+    """Write a radial metric document (`radial_metric_document`) atomically."""
+    from facegeo.core.atomic import write_text
+
+    read_radial_metric_doc(doc, str(path))  # refuse to write what could not be read back
+    write_text(path, json.dumps(doc, indent=1, allow_nan=False) + "\n")
+    return Path(path)
+
+
+def read_radial_metric_doc(doc: dict, where: str = "radial metric"
+                           ) -> tuple[RadialMetric, np.ndarray, dict]:
+    """(metric, angles (K,) radians, the document) from a parsed radial metric file."""
+    if not isinstance(doc, dict) or doc.get("format") != RADIAL_FORMAT:
+        raise MetricError(f"{where}: not a facegeo radial metric file (format must be "
+                          f"{RADIAL_FORMAT!r})")
+    if doc.get("version") != RADIAL_VERSION:
+        raise MetricError(f"{where}: radial metric file version {doc.get('version')!r} is not "
+                          f"supported (expected {RADIAL_VERSION})")
+    try:
+        weights = np.array(doc["weights"], dtype=np.float64)
+        angles = np.array(doc["angles"], dtype=np.float64)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise MetricError(f"{where}: missing or malformed key ({type(exc).__name__}: {exc})") \
+            from None
+    if angles.shape != weights.shape or not np.isfinite(angles).all():
+        raise MetricError(f"{where}: 'angles' must list one angle per weight "
+                          f"({weights.shape[0] if weights.ndim else 0})")
+    try:
+        metric = RadialMetric(weights, name=str(doc.get("name", "fitted")),
+                              info={k: doc[k] for k in ("training", "criterion", "lambda")
+                                    if k in doc})
+    except Exception as exc:  # the metric's own checks, named here
+        raise MetricError(f"{where}: {exc}") from None
+    return metric, angles, doc
+
+
+def read_radial_metric(path: str | os.PathLike) -> tuple[RadialMetric, np.ndarray, dict]:
+    """Read a radial metric file: (metric, angles (K,) radians, the whole document)."""
+    path = Path(path)
+    try:
+        doc = json.loads(path.read_text())
+    except OSError as exc:
+        raise MetricError(f"{path}: cannot read radial metric file ({exc.strerror or exc})") \
+            from None
+    except json.JSONDecodeError as exc:
+        raise MetricError(f"{path}: not valid JSON ({exc.msg}, line {exc.lineno})") from None
+    return read_radial_metric_doc(doc, str(path))

@@ -46,7 +46,7 @@ reported with it so that a reader can judge.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -1198,11 +1198,45 @@ def fusion_rule(metric_doc: dict | None) -> dict[str, Any] | None:
                 "icp": {k: icp_stats[k] for k in ("mean", "std", "n_pairs") if k in icp_stats}}}}
 
 
+def radial_fusions(metric_doc: dict | None, radial_doc: dict | None) -> list[dict[str, Any]]:
+    """The fusions of the radial-curve distance with the level-curve one (and ICP) that a
+    run's two metric files allow (`summarise`'s ``fusions``).
+
+    ``fusion_radial`` is ``z_fitted + z_radial_fitted``, ``fusion_all`` adds ``z_icp``: each
+    distance z-normalised by its mean and standard deviation over training impostor pairs
+    (the level metric file's `fusion_rule` statistics for fitted and icp, the radial file's
+    ``impostor_stats`` for radial_fitted), equal weights (nothing fitted on the fused scores,
+    so no training pair is used twice).
+
+    Returns
+    -------
+    list of dict
+        Empty when either file lacks the statistics.
+    """
+    rule = fusion_rule(metric_doc)
+    stats = (radial_doc or {}).get("impostor_stats", {}).get("radial_fitted")
+    if rule is None or not stats:
+        return []
+    radial = (float(stats["mean"]), float(stats["std"]))
+    fitted, icp = rule["stats"]
+    plain = ("each distance z-normalised by its mean and standard deviation over training "
+             "impostor pairs, summed with equal weights")
+    return [
+        {"name": "fusion_radial", "methods": ["fitted", "radial_fitted"],
+         "stats": [fitted, radial], "weights": [1.0, 1.0],
+         "protocol": "z_fitted + z_radial_fitted: " + plain},
+        {"name": "fusion_all", "methods": ["fitted", "radial_fitted", "icp"],
+         "stats": [fitted, radial, icp], "weights": [1.0, 1.0, 1.0],
+         "protocol": "z_fitted + z_radial_fitted + z_icp: " + plain},
+    ]
+
+
 def summarise(matrices: dict[str, tuple[np.ndarray, pd.DataFrame, str]], scans: pd.DataFrame,
               all_scans: pd.DataFrame | None = None, *, gallery_expression: str = "neutral",
               far_target: float = 0.001, metric_doc: dict | None = None,
               metric_file: str | None = None, karcher: pd.DataFrame | None = None,
-              karcher_source: str = "karcher distances", rows_per_chunk: int = ROWS_PER_CHUNK
+              karcher_source: str = "karcher distances", rows_per_chunk: int = ROWS_PER_CHUNK,
+              fusions: Sequence[Mapping[str, Any]] = ()
               ) -> tuple[dict[str, Any], pd.DataFrame, pd.DataFrame, pd.DataFrame]:
     """Every recognition method of a run: the content of summary.json and its tables.
 
@@ -1237,6 +1271,10 @@ def summarise(matrices: dict[str, tuple[np.ndarray, pd.DataFrame, str]], scans: 
         Names `karcher` in errors.
     rows_per_chunk : int
         Rows read at a time from a matrix not in memory.
+    fusions : sequence of mappings
+        Further score-level fusions, evaluated after ``fusion``: each ``name``, ``methods``
+        (matrices of `matrices`), ``stats`` (one (mean, std) per method), ``weights`` and
+        ``protocol``; one whose methods are not all in `matrices` is skipped.
 
     Returns
     -------
@@ -1300,6 +1338,20 @@ def summarise(matrices: dict[str, tuple[np.ndarray, pd.DataFrame, str]], scans: 
             fused = (fuse if all(_in_memory(m) for m in inputs) else FusedMatrix)(
                 inputs, rule["stats"], rule["weights"])
             add("fusion", fused, {"protocol": rule["protocol"], **rule["record"]})
+    for extra in fusions:
+        if not all(m in totals for m in extra["methods"]):
+            continue
+        if extra["name"] in summary:
+            raise RecognitionError(f"summarise: fusion {extra['name']!r} would overwrite a "
+                                   f"method of that name")
+        inputs = [totals[m] for m in extra["methods"]]
+        fused = (fuse if all(_in_memory(m) for m in inputs) else FusedMatrix)(
+            inputs, [tuple(map(float, st)) for st in extra["stats"]],
+            [float(w) for w in extra["weights"]])
+        add(extra["name"], fused, {"protocol": extra["protocol"],
+                                   "methods": list(extra["methods"]),
+                                   "stats": [list(map(float, st)) for st in extra["stats"]],
+                                   "weights": [float(w) for w in extra["weights"]]})
     if karcher is not None:
         table = pd.DataFrame(karcher)
         missing = [c for c in ("scan_id", "subject") if c not in table.columns]

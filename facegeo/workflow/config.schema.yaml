@@ -307,6 +307,59 @@ properties:
         type: string
         enum: [isoline, strip]
 
+  radial:
+    description: >
+      Radial curves under the elastic metric (Drira et al. 2013; facegeo.curves.radial,
+      facegeo.geometry.radial_face), beside the level curves: per accepted scan n_radial
+      curves from the nose tip in the canonical frame, each compared by the elastic (SRVF)
+      distance; the recognition methods radial (equal weights), radial_fitted (per-angle
+      weights fitted on the metric's training identities, when there is a training set) and
+      the fusions fusion_radial (fitted level + fitted radial) and fusion_all (the two and
+      ICP), each z-normalised by its training impostor pairs. Off unless enabled.
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      enabled:
+        description: Extract radial curves and report the radial methods.
+        type: boolean
+        default: false
+      n_radial:
+        description: Number of radial curves K, at angles 2 pi k / K (0 up the nose bridge).
+        type: integer
+        minimum: 4
+        maximum: 720
+        default: 40
+      points:
+        description: Samples N per radial curve (arc-length).
+        type: integer
+        minimum: 8
+        maximum: 2000
+        default: 100
+      max_length:
+        description: >
+          Length L of each curve, mm; null: the level curves' L (canonical/max_level.json).
+          A curve that stops short of L (a hole, the scan's rim) is missing.
+        anyOf:
+          - {type: number, exclusiveMinimum: 0, maximum: 1000}
+          - {type: "null"}
+        default: null
+      smoothing:
+        description: Gaussian smoothing of each section along its arc, mm (0 exact sections).
+        type: number
+        minimum: 0
+        maximum: 20
+        default: 0.0
+      restore:
+        description: >
+          Missing curves: null keeps them missing (distances use the curves valid in both
+          faces); mirror restores a curve from its mirror partner across the symmetry plane
+          (facegeo.curves.restore.restore_mirror). The count restored is in each store.
+        anyOf:
+          - {type: string, enum: [mirror]}
+          - {type: "null"}
+        default: null
+
   geodesic:
     description: >
       Path straightening in the curve space C (facegeo.geometry.curve_space.GeodesicParams). null

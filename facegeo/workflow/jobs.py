@@ -674,7 +674,7 @@ def max_level_from_summaries(paths, requested: float | str,
 
 #: The numba kernel modules `warm_kernels` compiles, in the order the workflow needs them.
 KERNEL_MODULES = ("facegeo.mesh._kernels", "facegeo.geometry._curve_kernels",
-                  "facegeo.geometry._bound_kernels")
+                  "facegeo.geometry._bound_kernels", "facegeo.geometry._elastic_kernels")
 
 
 def kernel_sources() -> list[str]:
@@ -695,7 +695,8 @@ def may_be_dense(dataset: Mapping[str, Any] | None) -> bool:
     return dataset.get("kind") == "folder" or scanner.get("kind") == "range"
 
 
-def warm_kernels(log=print, bounds: bool = True, decimate: bool = True) -> dict:
+def warm_kernels(log=print, bounds: bool = True, decimate: bool = True,
+                 elastic: bool = True) -> dict:
     """Compile the numba kernels once, before the jobs that use them start, by running the
     real code on two tiny synthetic scans: pre-processing (the remesher's kernels), then
     curves, distances under the paper's and a weighted metric, a Karcher mean and a geodesic
@@ -717,6 +718,9 @@ def warm_kernels(log=print, bounds: bool = True, decimate: bool = True) -> dict:
         Also compile the decimation of dense scans (`may_be_dense`), when the mesh module is
         compiled now (about 20 s of CPU); otherwise the first job with a dense scan compiles
         it.
+    elastic : bool
+        Also compile the elastic metric's kernels (radial curves, config ``radial``); a run
+        without radial curves never uses them.
 
     Returns
     -------
@@ -729,7 +733,7 @@ def warm_kernels(log=print, bounds: bool = True, decimate: bool = True) -> dict:
 
     from facegeo.core.jit import compiling
 
-    mesh, curves, bound_module = KERNEL_MODULES
+    mesh, curves, bound_module, elastic_module = KERNEL_MODULES
     files = dict(zip(KERNEL_MODULES, kernel_sources()))
     out = {"modules": {}, "cpu_s": {}, "numba": numba.__version__}
 
@@ -749,14 +753,32 @@ def warm_kernels(log=print, bounds: bool = True, decimate: bool = True) -> dict:
         if need_curves:
             _warm_geometry(faces)
         done(curves, need_curves, t0)
-    if not bounds:
-        return out
-    t0 = time.process_time()
-    with compiling(files[bound_module]) as need_bounds:
-        if need_bounds:
-            _warm_bounds()
-        done(bound_module, need_bounds, t0)
+    if elastic:
+        t0 = time.process_time()
+        with compiling(files[elastic_module]) as need_elastic:
+            if need_elastic:
+                _warm_elastic()
+            done(elastic_module, need_elastic, t0)
+    if bounds:
+        t0 = time.process_time()
+        with compiling(files[bound_module]) as need_bounds:
+            if need_bounds:
+                _warm_bounds()
+            done(bound_module, need_bounds, t0)
     return out
+
+
+def _warm_elastic() -> None:
+    """The elastic distance of two small open curves, and of two closed ones."""
+    from facegeo.geometry import elastic
+
+    s = np.linspace(0.0, 1.0, 12)
+    a = np.stack([s, np.sin(3.0 * s), np.zeros_like(s)], axis=-1)
+    b = np.stack([s, np.sin(3.0 * s + 0.3), 0.1 * s], axis=-1)
+    elastic.distance(a[None], b[None])
+    t = np.linspace(0.0, 2.0 * np.pi, 12, endpoint=False)
+    ring = np.stack([np.cos(t), np.sin(t), np.zeros_like(t)], axis=-1)
+    elastic.distance(ring[None], (ring * [1.0, 0.7, 1.0])[None], closed=True)
 
 
 def _warm_bounds() -> None:

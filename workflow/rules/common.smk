@@ -32,6 +32,7 @@ from facegeo.viz import selection as fgselection
 from facegeo.viz.report import read_caption
 from facegeo.workflow import config as fgconfig
 from facegeo.workflow import jobs as fgbatch
+from facegeo.workflow import radial as fgradial
 from facegeo.workflow import sizes as fgsizes
 
 validate(config, schema="../schemas/config.schema.yaml")
@@ -99,6 +100,7 @@ ANY_DENSE = any(
     for ds in (c.config["dataset"], c.config["metric"]["train"])
 )
 ANY_METRIC = any(metric_file(rr) is not None for rr in RUNS)
+ANY_RADIAL = any(c.config["radial"]["enabled"] for c in PLAN)
 
 
 def _alternatives(values):
@@ -544,6 +546,79 @@ def input_curves_batch(wildcards):
     }
 
 
+# ---------------------------------------------------------------------------- radial
+
+
+def radial_enabled(rr):
+    """True when the combination extracts radial curves (config radial.enabled)."""
+    return bool(RUNS[rr].config["radial"]["enabled"])
+
+
+def radial_metric_file(rr):
+    """The fitted radial weights of the combination (None without a training set)."""
+    if not radial_enabled(rr) or TRAIN[rr] is None:
+        return None
+    return f"{rr}/metric/radial_fitted.json"
+
+
+def input_radial_curve_batch(wildcards):
+    """The batch's level curves (their status table): a scan they rejected is passed on."""
+    return f"{curves_root(wildcards)}/batches/curves/{wildcards.batch}.csv"
+
+
+def input_radial_batches(wildcards):
+    return [
+        f"{wildcards.rr}/radial/batches/{b}.csv"
+        for b in range(len(scan_batches(wildcards)))
+    ]
+
+
+def params_radial_stores(wildcards):
+    """Every scan's radial store (a rejection marker for a rejected scan)."""
+    return {
+        s: fgradial.radial_path(wildcards.rr, s) for s in scan_ids(wildcards)
+    }
+
+
+def input_radial_blocks(wildcards):
+    size = job_sizes(run_config(wildcards), wildcards).distance_block
+    return [
+        f"{wildcards.rr}/distances_radial/blocks/{r}_{c}.npz"
+        for r, c in fgbatch.blocks(len(_accepted_table(wildcards)[2]), size)
+    ]
+
+
+def input_radial_matrix(wildcards):
+    out = {
+        "blocks": input_radial_blocks(wildcards),
+        "scans": accepted_path(wildcards),
+        "table": scans_path(wildcards),
+    }
+    if wildcards.radial_method == "radial_fitted":
+        out["metric"] = radial_metric_file(wildcards.rr)
+    return out
+
+
+def params_radial_options(wildcards):
+    """The options recorded in a radial matrix store."""
+    return {
+        "radial": run_config(wildcards)["radial"],
+        "metric": (
+            radial_metric_file(wildcards.rr)
+            if wildcards.radial_method == "radial_fitted"
+            else "uniform"
+        ),
+    }
+
+
+def input_radial_figure(wildcards):
+    return {wildcards.radial_method: f"{wildcards.rr}/distances_{wildcards.radial_method}.zarr"}
+
+
+def params_radial_figure_methods(wildcards):
+    return [wildcards.radial_method]
+
+
 def input_run_common(wildcards):
     """faces, the accepted table and the scan table of the job's combination."""
     cr = curves_root(wildcards)
@@ -674,6 +749,12 @@ def matrix_stores(rr):
             else {}
         ),
         "icp": f"{rr}/baseline.zarr",
+        **({"radial": f"{rr}/distances_radial.zarr"} if radial_enabled(rr) else {}),
+        **(
+            {"radial_fitted": f"{rr}/distances_radial_fitted.zarr"}
+            if radial_metric_file(rr) is not None
+            else {}
+        ),
     }
 
 
@@ -685,6 +766,8 @@ def input_recognition(wildcards):
     inputs["all_scans"] = scans_path(wildcards)
     inputs["rejected"] = f"{curves_root(wildcards)}/rejected.csv"
     inputs.update(input_metric(wildcards))
+    if radial_metric_file(rr) is not None:
+        inputs["radial_metric"] = radial_metric_file(rr)
     return inputs
 
 

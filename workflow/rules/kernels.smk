@@ -20,5 +20,6 @@ rule kernels:
     params:
         bounds=ANY_REFINE,
         decimate=ANY_DENSE,
+        elastic=ANY_RADIAL,
     script:
         "../scripts/kernels.py"

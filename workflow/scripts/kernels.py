@@ -9,5 +9,6 @@ smk = snakemake  # noqa: F821
 
 from facegeo.workflow.jobs import warm_kernels  # noqa: E402
 
-info = warm_kernels(bounds=bool(smk.params.bounds), decimate=bool(smk.params.decimate))
+info = warm_kernels(bounds=bool(smk.params.bounds), decimate=bool(smk.params.decimate),
+                    elastic=bool(smk.params.elastic))
 write_json(smk.output.json, {"numba": info["numba"], "modules": sorted(info["modules"])})

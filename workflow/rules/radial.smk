@@ -1,0 +1,137 @@
+# Radial curves under the elastic metric (config radial.enabled; Drira et al. 2013), beside
+# the level curves, on the same accepted scans:
+#   radial_curves       per batch of scans: n_radial curves from the nose tip of each canonical
+#                       mesh -> <rr>/radial/curves/<scan>.zarr; status <rr>/radial/batches/<b>.csv
+#   radial_gather       the accepted scans' radial faces stacked -> <rr>/radial_faces.zarr
+#   radial_block        per block of pairs: the per-curve elastic distances (R, C, K)
+#                       -> <rr>/distances_radial/blocks/<row>_<col>.npz
+#   radial_matrix       radial (equal weights) and radial_fitted (the fitted per-angle
+#                       weights) from the same blocks -> <rr>/distances_<method>.zarr
+#   radial_metric_fit   the training scans' radial faces (from their frames) and the weights
+#                       fitted on them, with the impostor statistics of the fusions
+#                       -> <rr>/metric/radial_fitted.json, <rr>/metric/train/radial_faces.zarr
+
+
+wildcard_constraints:
+    radial_method="radial|radial_fitted",
+
+
+rule radial_curves:
+    input:
+        curves=input_radial_curve_batch,
+        max_level=input_max_level,
+        scans=scans_path,
+    output:
+        status="{rr}/radial/batches/{batch}.csv",
+    log:
+        "logs/{rr}/radial/curves/{batch}.log",
+    benchmark:
+        "benchmarks/{rr}/radial/curves/{batch}.tsv"
+    priority: PRIORITY["radial_curves"]
+    params:
+        rows=params_curves_rows,
+        frames_root=frames_root,
+        curves_root=curves_root,
+        radial=stage_param("run", "radial"),
+        on_scan_error=stage_param("run", "on_scan_error"),
+    script:
+        "../scripts/radial_curves.py"
+
+
+rule radial_gather:
+    input:
+        batches=input_radial_batches,
+        scans=accepted_path,
+        table=scans_path,
+    output:
+        store=directory("{rr}/radial_faces.zarr"),
+    log:
+        "logs/{rr}/radial/gather.log",
+    benchmark:
+        "benchmarks/{rr}/radial/gather.tsv"
+    priority: PRIORITY["radial_gather"]
+    params:
+        stores=params_radial_stores,
+    script:
+        "../scripts/radial_gather.py"
+
+
+rule radial_block:
+    input:
+        faces="{rr}/radial_faces.zarr",
+        scans=accepted_path,
+    output:
+        block="{rr}/distances_radial/blocks/{row}_{col}.npz",
+    log:
+        "logs/{rr}/distances_radial/{row}_{col}.log",
+    benchmark:
+        "benchmarks/{rr}/distances_radial/{row}_{col}.tsv"
+    priority: PRIORITY["radial_block"]
+    threads: 1
+    params:
+        rows=params_distance_rows,
+        cols=params_distance_cols,
+    script:
+        "../scripts/radial_block.py"
+
+
+rule radial_matrix:
+    input:
+        unpack(input_radial_matrix),
+    output:
+        store=directory("{rr}/distances_{radial_method}.zarr"),
+    log:
+        "logs/{rr}/distances_{radial_method}_gather.log",
+    benchmark:
+        "benchmarks/{rr}/distances_{radial_method}_gather.tsv"
+    priority: PRIORITY["radial_matrix"]
+    params:
+        options=params_radial_options,
+    script:
+        "../scripts/radial_matrix.py"
+
+
+if ANY_TRAIN is not None:
+
+    rule radial_metric_fit:
+        input:
+            scans="{rr}/metric/train/scans.csv",
+            batches=input_train_frame_batches,
+            max_level=input_max_level,
+        output:
+            metric="{rr}/metric/radial_fitted.json",
+            store=directory("{rr}/metric/train/radial_faces.zarr"),
+        log:
+            "logs/{rr}/metric/radial_fit.log",
+        benchmark:
+            "benchmarks/{rr}/metric/radial_fit.tsv"
+        priority: PRIORITY["radial_metric_fit"]
+        params:
+            radial=stage_param("run", "radial"),
+            metric=stage_param("run", "metric"),
+            train=train_config,
+        script:
+            "../scripts/radial_metric_fit.py"
+
+
+# each radial method's distance matrix (the figure of figure_distance_matrices)
+rule figure_radial_matrix:
+    input:
+        unpack(input_radial_figure),
+    output:
+        png=report(
+            "{rr}/figures/distance_matrix_{radial_method}.png",
+            caption="../report/distance_matrix_radial.rst",
+            category="Distances",
+            labels={"method": "{radial_method}"},
+        ),
+        pdf="{rr}/figures/distance_matrix_{radial_method}.pdf",
+    log:
+        "logs/{rr}/figures/distance_matrix_{radial_method}.log",
+    benchmark:
+        "benchmarks/{rr}/figures/distance_matrix_{radial_method}.tsv"
+    params:
+        methods=params_radial_figure_methods,
+        expressions=params_expressions,
+    script:
+        "../scripts/figure_distance_matrix.py"
