@@ -31,6 +31,12 @@ dataset:
 curves:
   partial_levels: true
 
+# Radial curves under the elastic metric beside the level curves (Drira et al. 2013): 40
+# curves of 100 points up to the level curves' L; their per-angle weights are fitted on the
+# training identities below. Adds the methods radial, radial_fitted, fusion_radial, fusion_all.
+radial:
+  enabled: true
+
 # The ICP baseline on the face within 70 mm of the nose tip, each direction's largest 30% of
 # closest-point distances left out (what one scan sees and the other does not): chosen on the
 # training identities (bench/baseline_crop.py; docs/results.md "Range scans").
