@@ -173,3 +173,33 @@ def test_radial_fusions_z_normalise_and_sum_what_the_summary_reports():
     only = {m: matrices[m] for m in ("fitted", "icp")}
     assert "fusion_radial" not in rec.summarise(only, scans, metric_doc=metric_doc,
                                                 fusions=fusions)[0]
+
+
+def test_pair_distances_are_the_block_entries_and_the_pairs_fit_equals_the_full_fit(
+        training_faces):
+    """radial_pair_distances gives the entries of radial_distance_block; with room for every
+    pair, training_pairs lists all of them and the fit is the all-pairs fit; with less,
+    every genuine pair is kept and the impostors are a seeded sample."""
+    from facegeo.geometry.radial_face import radial_distance_block, radial_pair_distances
+
+    subjects = [f.attrs["subject"] for f in training_faces]
+    n = len(training_faces)
+    every = rm.training_pairs(subjects)
+    assert every.tolist() == np.stack(np.triu_indices(n, k=1), axis=1).tolist()
+    assert rm.training_pairs(subjects, 10 ** 6).tolist() == every.tolist()
+    block = radial_distance_block(training_faces, per_curve=True)
+    per = radial_pair_distances(training_faces, every)
+    np.testing.assert_array_equal(per, block[every[:, 0], every[:, 1]])
+    full = rm.fit_radial_metric(training_faces, subjects, n_folds=2, per_curve=block)[0]
+    paired = rm.fit_radial_metric(training_faces, subjects, n_folds=2, per_curve=per,
+                                  pairs=every)[0]
+    np.testing.assert_array_equal(full.weights, paired.weights)
+    few = rm.training_pairs(subjects, 12, seed=3)
+    sub = np.asarray(subjects)
+    genuine = sub[few[:, 0]] == sub[few[:, 1]]
+    assert len(few) == 12 and genuine.sum() == 4 and (few[:, 0] < few[:, 1]).all()
+    assert rm.training_pairs(subjects, 12, seed=3).tolist() == few.tolist()
+    assert rm.training_pairs(subjects, 12, seed=4).tolist() != few.tolist()
+    doc = rm.fit_radial_metric_file(training_faces, subjects, n_folds=2, max_pairs=20)
+    assert doc["training"]["n_pairs"] == 20 and doc["training"]["max_pairs"] == 20
+    assert doc["impostor_stats"]["radial"]["n_pairs"] == 16

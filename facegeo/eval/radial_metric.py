@@ -28,9 +28,9 @@ import numpy as np
 from facegeo.core.errors import MetricError
 from facegeo.eval.metric_learning import LAMBDA_GRID, _cross_validated_fit
 from facegeo.geometry.radial_face import (RadialFace, RadialMetric, combine_curve_distances,
-                                          radial_distance_block)
+                                          radial_distance_block, radial_pair_distances)
 
-__all__ = ["fit_radial_metric", "radial_pair_features", "impostor_stats",
+__all__ = ["fit_radial_metric", "radial_pair_features", "impostor_stats", "training_pairs",
            "fit_radial_metric_file", "write_radial_metric", "read_radial_metric",
            "RADIAL_FORMAT"]
 
@@ -66,8 +66,9 @@ def radial_pair_features(per_curve: np.ndarray) -> tuple[np.ndarray, np.ndarray]
 
 def fit_radial_metric(faces: Sequence[RadialFace], subjects: Sequence[str], *,
                       lambdas: Sequence[float] = LAMBDA_GRID, n_folds: int = 4, seed: int = 0,
-                      per_curve: np.ndarray | None = None, name: str = "fitted",
-                      **elastic_options) -> tuple[RadialMetric, dict[str, Any]]:
+                      per_curve: np.ndarray | None = None, pairs: np.ndarray | None = None,
+                      name: str = "fitted", **elastic_options
+                      ) -> tuple[RadialMetric, dict[str, Any]]:
     """Fit per-angle weights on training faces (genuine against impostor pairs).
 
     Parameters
@@ -82,7 +83,10 @@ def fit_radial_metric(faces: Sequence[RadialFace], subjects: Sequence[str], *,
         Folds over subjects (at least 2 subjects each) and their shuffling seed.
     per_curve : (F, F, K) float, optional
         The faces' per-curve distance matrix, when already computed; else computed here
-        (`radial_distance_block` with `elastic_options`).
+        (`radial_distance_block` with `elastic_options`). With `pairs`: (P, K), the
+        per-curve distances of those pairs.
+    pairs : (P, 2) int, optional
+        Fit on these pairs of faces only (`training_pairs`), default every pair.
     name : str
         The metric's name.
 
@@ -105,15 +109,26 @@ def fit_radial_metric(faces: Sequence[RadialFace], subjects: Sequence[str], *,
     n_sub = len(set(subjects.tolist()))
     if n_sub < 2:
         raise MetricError(f"radial fit: needs at least 2 training subjects, got {n_sub}")
-    if per_curve is None:
-        per_curve = radial_distance_block(faces, per_curve=True, **elastic_options)
-    per_curve = np.asarray(per_curve, dtype=np.float64)
     k = faces[0].n_curves
-    if per_curve.shape != (len(faces), len(faces), k):
-        raise MetricError(f"radial fit: per_curve must have shape {(len(faces), len(faces), k)}"
-                          f", got {per_curve.shape}")
-    i, j = np.triu_indices(len(faces), k=1)
-    feat, kept = radial_pair_features(per_curve[i, j])
+    if pairs is not None:
+        i, j = _check_pairs(pairs, len(faces))
+        if per_curve is None:
+            per_curve = radial_pair_distances(faces, np.stack([i, j], axis=1),
+                                              **elastic_options)
+        per_pair = np.asarray(per_curve, dtype=np.float64)
+        if per_pair.shape != (len(i), k):
+            raise MetricError(f"radial fit: per_curve must have shape {(len(i), k)} for "
+                              f"{len(i)} pairs, got {per_pair.shape}")
+    else:
+        if per_curve is None:
+            per_curve = radial_distance_block(faces, per_curve=True, **elastic_options)
+        per_curve = np.asarray(per_curve, dtype=np.float64)
+        if per_curve.shape != (len(faces), len(faces), k):
+            raise MetricError(f"radial fit: per_curve must have shape "
+                              f"{(len(faces), len(faces), k)}, got {per_curve.shape}")
+        i, j = np.triu_indices(len(faces), k=1)
+        per_pair = per_curve[i, j]
+    feat, kept = radial_pair_features(per_pair)
     i, j = i[kept], j[kept]
     y = subjects[i] == subjects[j]
     if not y.any():
@@ -169,31 +184,77 @@ def impostor_stats(distances: np.ndarray, subjects: Sequence[str]) -> dict[str, 
         raise MetricError(f"impostor_stats: distances must be ({len(subjects)}, "
                           f"{len(subjects)}), got {d.shape}")
     i, j = np.triu_indices(len(subjects), k=1)
-    x = d[i, j][(subjects[i] != subjects[j]) & np.isfinite(d[i, j])]
+    return _impostor_stats(d[i, j][subjects[i] != subjects[j]])
+
+
+def _impostor_stats(values: np.ndarray) -> dict[str, float]:
+    """`impostor_stats` of the distances of impostor pairs (NaN left out)."""
+    x = np.asarray(values, dtype=np.float64)
+    x = x[np.isfinite(x)]
     if len(x) < 2 or not float(x.std(ddof=1)) > 0:
         raise MetricError(f"impostor_stats: needs at least 2 impostor pairs whose distances "
                           f"vary, got {len(x)}")
     return {"mean": float(x.mean()), "std": float(x.std(ddof=1)), "n_pairs": int(len(x))}
 
 
+def _check_pairs(pairs, n: int) -> tuple[np.ndarray, np.ndarray]:
+    p = np.asarray(pairs)
+    if p.ndim != 2 or p.shape[1] != 2 or not np.issubdtype(p.dtype, np.integer):
+        raise MetricError(f"radial fit: pairs must be (P, 2) integers, got {p.shape} {p.dtype}")
+    if len(p) and not ((p >= 0).all() and (p < n).all() and (p[:, 0] != p[:, 1]).all()):
+        raise MetricError(f"radial fit: pairs must index 2 distinct faces of {n}")
+    return p[:, 0].astype(np.int64), p[:, 1].astype(np.int64)
+
+
+def training_pairs(subjects: Sequence[str], max_pairs: int | None = None,
+                   seed: int = 0) -> np.ndarray:
+    """The training pairs a radial fit computes: every genuine pair, and impostor pairs up to
+    `max_pairs` in all (every one when they fit, else a uniform sample drawn with `seed`).
+
+    Each pair costs one elastic distance per curve: at FRGC-like training sizes the
+    impostor pairs are far more than the fit needs.
+
+    Returns
+    -------
+    (P, 2) int
+        ``i < j``, in row-major order.
+    """
+    subjects = np.asarray([str(s) for s in subjects])
+    i, j = np.triu_indices(len(subjects), k=1)
+    genuine = subjects[i] == subjects[j]
+    keep = genuine.copy()
+    impostors = np.flatnonzero(~genuine)
+    room = len(impostors) if max_pairs is None else max(int(max_pairs) - int(genuine.sum()), 0)
+    if room >= len(impostors):
+        keep[impostors] = True
+    else:
+        keep[np.random.default_rng(seed).choice(impostors, size=room, replace=False)] = True
+    return np.stack([i[keep], j[keep]], axis=1)
+
+
 def fit_radial_metric_file(faces: Sequence[RadialFace], subjects: Sequence[str], *,
-                           n_folds: int = 4, seed: int = 0, **elastic_options
-                           ) -> dict[str, Any]:
+                           n_folds: int = 4, seed: int = 0, max_pairs: int | None = None,
+                           **elastic_options) -> dict[str, Any]:
     """Everything a run needs from its training faces, as one JSON-ready document: the
     fitted per-angle weights (`fit_radial_metric`) and, for the fusions, the impostor
     statistics (`impostor_stats`) of the equal-weight and of the fitted radial distance.
 
-    One per-curve distance matrix of the training faces serves all three (its cost: one
-    elastic distance per curve pair).
+    One set of per-curve distances of the training pairs (`training_pairs`: every genuine
+    pair, impostor pairs up to `max_pairs` in all, drawn with `seed`) serves all three; its
+    cost is one elastic distance per curve pair.
     """
     faces = list(faces)
-    per_curve = radial_distance_block(faces, per_curve=True, **elastic_options)
+    subjects = [str(s) for s in subjects]
+    pairs = training_pairs(subjects, max_pairs, seed)
+    per_pair = radial_pair_distances(faces, pairs, **elastic_options)
     metric, record = fit_radial_metric(faces, subjects, n_folds=n_folds, seed=seed,
-                                       per_curve=per_curve)
-    uniform = combine_curve_distances(per_curve)
-    fitted = combine_curve_distances(per_curve, metric)
-    record["impostor_stats"] = {"radial": impostor_stats(uniform, subjects),
-                                "radial_fitted": impostor_stats(fitted, subjects)}
+                                       per_curve=per_pair, pairs=pairs)
+    sub = np.asarray(subjects)
+    impostor = sub[pairs[:, 0]] != sub[pairs[:, 1]]
+    record["training"]["max_pairs"] = None if max_pairs is None else int(max_pairs)
+    record["impostor_stats"] = {
+        "radial": _impostor_stats(combine_curve_distances(per_pair)[impostor]),
+        "radial_fitted": _impostor_stats(combine_curve_distances(per_pair, metric)[impostor])}
     return radial_metric_document(metric, faces[0].angles, record)
 
 

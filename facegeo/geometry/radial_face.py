@@ -69,6 +69,7 @@ __all__ = [
     "radial_distance",
     "radial_distance_block",
     "radial_karcher_mean",
+    "radial_pair_distances",
     "resolve_radial_metric",
 ]
 
@@ -443,6 +444,54 @@ def radial_distance_block(faces_a: Sequence[RadialFace],
     if per_curve:
         return block
     return combine_curve_distances(block, m)
+
+
+def radial_pair_distances(faces: Sequence[RadialFace], pairs, *,
+                          params: elastic.ElasticParams | None = None, chunk: int | None = None,
+                          **overrides) -> np.ndarray:
+    """Per-curve elastic distances of listed pairs of faces (not a block of all pairs).
+
+    Parameters
+    ----------
+    faces : sequence of RadialFace
+        With the same ``K``, ``N`` and angles.
+    pairs : (P, 2) int
+        Indices into `faces`.
+    params, chunk, overrides
+        As `radial_distance_block`.
+
+    Returns
+    -------
+    (P, K) float, radians
+        NaN where a curve is not valid in both faces; 0 for a face paired with itself.
+    """
+    faces = _check_faces(faces, "radial_pair_distances")
+    _check_compatible(faces, "radial_pair_distances")
+    p = np.asarray(pairs)
+    if p.ndim != 2 or p.shape[1] != 2 or not np.issubdtype(p.dtype, np.integer) or (
+            len(p) and not ((p >= 0).all() and (p < len(faces)).all())):
+        raise GeometryError(f"radial_pair_distances: pairs must be (P, 2) indices into the "
+                            f"{len(faces)} faces, got shape {p.shape}")
+    if not faces or not len(p):
+        return np.zeros((len(p), faces[0].n_curves if faces else 0))
+    if chunk is not None and not (isinstance(chunk, (int, np.integer)) and chunk >= 1):
+        raise GeometryError(f"radial_pair_distances: chunk must be an integer >= 1, got "
+                            f"{chunk!r}")
+    valid = np.stack([f.valid for f in faces])
+    a, b = p[:, 0], p[:, 1]
+    both = valid[a] & valid[b]
+    per = np.full(both.shape, np.nan)
+    per[both & (a == b)[:, None]] = 0.0
+    pair_idx, k_idx = np.nonzero(both & (a != b)[:, None])
+    if len(pair_idx):
+        points = np.stack([f.points for f in faces])
+        c1, c2 = points[a[pair_idx], k_idx], points[b[pair_idx], k_idx]
+        step = len(pair_idx) if chunk is None else int(chunk)
+        per[pair_idx, k_idx] = np.concatenate([
+            elastic.distance(c1[s:s + step], c2[s:s + step], closed=False, params=params,
+                             **overrides)
+            for s in range(0, len(pair_idx), step)])
+    return per
 
 
 def radial_distance(a: RadialFace, b: RadialFace, metric=None, *, per_curve: bool = False,

@@ -350,6 +350,15 @@ properties:
         minimum: 0
         maximum: 20
         default: 0.0
+      train_pairs:
+        description: >
+          At most this many training pairs for the fitted per-angle weights: every genuine
+          pair, and impostor pairs drawn (seed metric.seed) to fill the rest; each pair costs
+          about 80 ms of CPU (40 curves of 100 points). null: every pair.
+        type: [integer, "null"]
+        minimum: 10
+        maximum: 100000000
+        default: 5000
       restore:
         description: >
           Missing curves: null keeps them missing (distances use the curves valid in both

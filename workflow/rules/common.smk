@@ -601,8 +601,10 @@ def input_radial_matrix(wildcards):
 
 def params_radial_options(wildcards):
     """The options recorded in a radial matrix store."""
+    radial = dict(run_config(wildcards)["radial"])
+    radial.pop("train_pairs", None)  # the fit's, recorded in its own file
     return {
-        "radial": run_config(wildcards)["radial"],
+        "radial": radial,
         "metric": (
             radial_metric_file(wildcards.rr)
             if wildcards.radial_method == "radial_fitted"

@@ -29,8 +29,10 @@ with step("radial curves", f"{len(rows)} training scans"):
                             options)
 cfg = dict(smk.params.metric)
 with step("radial fit", f"{len(faces)} training faces"):
+    pairs = smk.params.radial["train_pairs"]
     doc = fit_radial_metric_file(faces, [f.attrs["subject"] for f in faces],
-                                 n_folds=int(cfg["folds"]), seed=int(cfg["seed"]))
+                                 n_folds=int(cfg["folds"]), seed=int(cfg["seed"]),
+                                 max_pairs=None if pairs is None else int(pairs))
 doc["training"].update(dataset=dict(smk.params.train), skipped=skipped,
                        store=str(smk.output.store), options=options)
 write_radial_faces(smk.output.store, faces)
