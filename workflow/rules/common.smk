@@ -575,9 +575,7 @@ def input_radial_batches(wildcards):
 
 def params_radial_stores(wildcards):
     """Every scan's radial store (a rejection marker for a rejected scan)."""
-    return {
-        s: fgradial.radial_path(wildcards.rr, s) for s in scan_ids(wildcards)
-    }
+    return {s: fgradial.radial_path(wildcards.rr, s) for s in scan_ids(wildcards)}
 
 
 def input_radial_blocks(wildcards):
@@ -614,7 +612,9 @@ def params_radial_options(wildcards):
 
 
 def input_radial_figure(wildcards):
-    return {wildcards.radial_method: f"{wildcards.rr}/distances_{wildcards.radial_method}.zarr"}
+    return {
+        wildcards.radial_method: f"{wildcards.rr}/distances_{wildcards.radial_method}.zarr"
+    }
 
 
 def params_radial_figure_methods(wildcards):
