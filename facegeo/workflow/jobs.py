@@ -753,18 +753,15 @@ def warm_kernels(log=print, bounds: bool = True, decimate: bool = True,
         if need_curves:
             _warm_geometry(faces)
         done(curves, need_curves, t0)
-    if elastic:
+    for module, wanted, warm in ((elastic_module, elastic, _warm_elastic),
+                                 (bound_module, bounds, _warm_bounds)):
+        if not wanted:
+            continue
         t0 = time.process_time()
-        with compiling(files[elastic_module]) as need_elastic:
-            if need_elastic:
-                _warm_elastic()
-            done(elastic_module, need_elastic, t0)
-    if bounds:
-        t0 = time.process_time()
-        with compiling(files[bound_module]) as need_bounds:
-            if need_bounds:
-                _warm_bounds()
-            done(bound_module, need_bounds, t0)
+        with compiling(files[module]) as needed:
+            if needed:
+                warm()
+            done(module, needed, t0)
     return out
 
 
