@@ -195,17 +195,18 @@ def test_changed_max_level_regathers_the_faces_before_the_means(smoke_run, tmp_p
 
 @SLOW
 def test_radial_curves_add_their_methods_on_the_same_scans(smoke_run, tmp_path):
-    """The smoke folder run again with radial.enabled: the scans' radial curves, their
-    equal-weight and fitted matrices (symmetric, zero diagonal, the accepted scans in order),
-    the fusions with the level curves and ICP, and their figures; nothing before the curves
-    reruns."""
+    """The smoke folder run again with radial.enabled and the level curves also under the
+    elastic metric: the scans' radial curves, the equal-weight, fitted and elastic-level
+    matrices (symmetric, zero diagonal, the accepted scans in order), the fusions with the
+    level curves and ICP, and their figures; nothing before the curves reruns."""
     import json
 
     from facegeo.io.store import read_matrices, read_radial_faces
     from facegeo.io.tables import read_table
 
     cfg = tmp_path / "radial.yaml"
-    cfg.write_text("radial:\n  enabled: true\n  n_radial: 12\n  points: 30\n")
+    cfg.write_text("radial:\n  enabled: true\n  n_radial: 12\n  points: 30\n"
+                   "distance:\n  curve_metrics: [bending, elastic]\n")
     run = copy_of_run(smoke_run, tmp_path / "run")
     r = snakemake(run, "--cores", "2", "--configfile", str(ROOT / "config" / "smoke.yaml"),
                   str(cfg), timeout=900)
@@ -217,7 +218,7 @@ def test_radial_curves_add_their_methods_on_the_same_scans(smoke_run, tmp_path):
     faces = read_radial_faces(results / "radial_faces.zarr")
     assert [f.attrs["scan_id"] for f in faces] == accepted["scan_id"].tolist()
     assert {f.n_curves for f in faces} == {12}
-    for method in ("radial", "radial_fitted"):
+    for method in ("radial", "radial_fitted", "elastic"):
         matrices, scans, attrs = read_matrices(results / f"distances_{method}.zarr")
         d = matrices["total"]
         assert scans["scan_id"].tolist() == accepted["scan_id"].tolist()
@@ -225,7 +226,7 @@ def test_radial_curves_add_their_methods_on_the_same_scans(smoke_run, tmp_path):
         assert (d[~np.eye(len(d), dtype=bool)] > 0).all()
         assert (results / "figures" / f"distance_matrix_{method}.png").stat().st_size > 0
     summary = json.loads((results / "recognition" / "summary.json").read_text())
-    assert {"radial", "radial_fitted", "fusion_radial", "fusion_all"} <= set(summary)
+    assert {"elastic", "radial", "radial_fitted", "fusion_radial", "fusion_all"} <= set(summary)
     assert summary["fusion_all"]["methods"] == ["fitted", "radial_fitted", "icp"]
     doc = json.loads((results / "metric" / "radial_fitted.json").read_text())
     assert len(doc["weights"]) == 12 and doc["training"]["n_subjects"] == 4

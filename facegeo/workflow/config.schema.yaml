@@ -391,6 +391,19 @@ properties:
     additionalProperties: false
     default: {}
     properties:
+      curve_metrics:
+        description: >
+          The metrics the level curves are compared under. bending (always): the seed
+          paper's, path-straightening geodesics (paper, fitted, the means); elastic adds the
+          method `elastic`: each level closed in both faces compared as a closed curve by the
+          elastic (SRVF) shape distance with the start-point search, the face distance the
+          root mean square over those levels (facegeo.geometry.elastic_levels; a partial
+          level is left out). About 8 ms of CPU a level pair.
+        type: array
+        items: {type: string, enum: [bending, elastic]}
+        contains: {const: bending}
+        uniqueItems: true
+        default: [bending]
       weights:
         description: Weights of the start-point, velocity (shape) and length terms.
         type: object

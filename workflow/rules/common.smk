@@ -100,7 +100,11 @@ ANY_DENSE = any(
     for ds in (c.config["dataset"], c.config["metric"]["train"])
 )
 ANY_METRIC = any(metric_file(rr) is not None for rr in RUNS)
-ANY_RADIAL = any(c.config["radial"]["enabled"] for c in PLAN)
+# runs that use the elastic metric: radial curves, or the level curves under it
+ANY_RADIAL = any(
+    c.config["radial"]["enabled"] or "elastic" in c.config["distance"]["curve_metrics"]
+    for c in PLAN
+)
 
 
 def _alternatives(values):
@@ -578,10 +582,21 @@ def params_radial_stores(wildcards):
     return {s: fgradial.radial_path(wildcards.rr, s) for s in scan_ids(wildcards)}
 
 
+def elastic_enabled(rr):
+    """True when the level curves are also compared under the elastic metric."""
+    return "elastic" in RUNS[rr].config["distance"]["curve_metrics"]
+
+
 def input_radial_blocks(wildcards):
+    """The per-curve blocks of a radial or elastic matrix."""
+    folder = (
+        "distances_elastic"
+        if wildcards.radial_method == "elastic"
+        else "distances_radial"
+    )
     size = job_sizes(run_config(wildcards), wildcards).distance_block
     return [
-        f"{wildcards.rr}/distances_radial/blocks/{r}_{c}.npz"
+        f"{wildcards.rr}/{folder}/blocks/{r}_{c}.npz"
         for r, c in fgbatch.blocks(len(_accepted_table(wildcards)[2]), size)
     ]
 
@@ -599,9 +614,12 @@ def input_radial_matrix(wildcards):
 
 def params_radial_options(wildcards):
     """The options recorded in a radial matrix store."""
+    if wildcards.radial_method == "elastic":
+        return {"curves": "level", "metric": "uniform"}
     radial = dict(run_config(wildcards)["radial"])
     radial.pop("train_pairs", None)  # the fit's, recorded in its own file
     return {
+        "curves": "radial",
         "radial": radial,
         "metric": (
             radial_metric_file(wildcards.rr)
@@ -751,6 +769,7 @@ def matrix_stores(rr):
             else {}
         ),
         "icp": f"{rr}/baseline.zarr",
+        **({"elastic": f"{rr}/distances_elastic.zarr"} if elastic_enabled(rr) else {}),
         **({"radial": f"{rr}/distances_radial.zarr"} if radial_enabled(rr) else {}),
         **(
             {"radial_fitted": f"{rr}/distances_radial_fitted.zarr"}

@@ -7,13 +7,16 @@
 #                       -> <rr>/distances_radial/blocks/<row>_<col>.npz
 #   radial_matrix       radial (equal weights) and radial_fitted (the fitted per-angle
 #                       weights) from the same blocks -> <rr>/distances_<method>.zarr
+#   elastic_block       with distance.curve_metrics [bending, elastic]: the level curves'
+#                       per-level closed elastic distances -> <rr>/distances_elastic/blocks/;
+#                       radial_matrix makes <rr>/distances_elastic.zarr of them
 #   radial_metric_fit   the training scans' radial faces (from their frames) and the weights
 #                       fitted on them, with the impostor statistics of the fusions
 #                       -> <rr>/metric/radial_fitted.json, <rr>/metric/train/radial_faces.zarr
 
 
 wildcard_constraints:
-    radial_method="radial|radial_fitted",
+    radial_method="radial|radial_fitted|elastic",
 
 
 rule radial_curves:
@@ -75,6 +78,24 @@ rule radial_block:
         "../scripts/radial_block.py"
 
 
+rule elastic_block:
+    input:
+        unpack(input_run_common),
+    output:
+        block="{rr}/distances_elastic/blocks/{row}_{col}.npz",
+    log:
+        "logs/{rr}/distances_elastic/{row}_{col}.log",
+    benchmark:
+        "benchmarks/{rr}/distances_elastic/{row}_{col}.tsv"
+    priority: PRIORITY["radial_block"]
+    threads: 1
+    params:
+        rows=params_distance_rows,
+        cols=params_distance_cols,
+    script:
+        "../scripts/elastic_block.py"
+
+
 rule radial_matrix:
     input:
         unpack(input_radial_matrix),
@@ -114,14 +135,15 @@ if ANY_TRAIN is not None:
             "../scripts/radial_metric_fit.py"
 
 
-# each radial method's distance matrix (the figure of figure_distance_matrices)
+# the distance matrix of each method under the elastic metric (radial, radial_fitted,
+# elastic), as figure_distance_matrices draws the others
 rule figure_radial_matrix:
     input:
         unpack(input_radial_figure),
     output:
         png=report(
             "{rr}/figures/distance_matrix_{radial_method}.png",
-            caption="../report/distance_matrix_radial.rst",
+            caption="../report/distance_matrix_elastic_metric.rst",
             category="Distances",
             labels={"method": "{radial_method}"},
         ),
