@@ -467,7 +467,14 @@ def test_every_figure_has_one_caption_file_that_both_reports_read():
     pairs = re.findall(
         r'"\{rr\}/figures/([\w{}]+)\.png",\s*caption="\.\./report/(\w+)\.rst"', rules)
     named = {fig: cap for fig, cap in pairs}
-    assert len(named) == len(pairs) == 13
+    assert len(named) == len(pairs) == 14
+    # the methods under the elastic metric share one rule (a wildcard over them), so Snakemake's
+    # report gives them one caption; the HTML report reads each method's own
+    methods = re.search(r'radial_method="([\w|]+)"', rules).group(1).split("|")
+    assert methods == ["radial", "radial_fitted", "elastic"]
+    assert named.pop("distance_matrix_{radial_method}") == "distance_matrix_elastic_metric"
+    for fig in ["distance_matrix_elastic_metric"] + [f"distance_matrix_{m}" for m in methods]:
+        assert len(report.read_caption(root / "workflow" / "report" / f"{fig}.rst")) > 40
     for fig, cap in named.items():
         # one text per figure, named after it (each distance matrix its own)
         assert cap == fig
