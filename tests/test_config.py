@@ -154,6 +154,21 @@ def test_partial_levels_key_hash_and_what_it_cannot_go_with():
     with pytest.raises(ConfigError, match="partial_levels"):
         fc.validate(fc.merge(cfg, {"curves": {"partial_levels": "yes"}}))
 
+def test_pca_restoration_of_radial_curves_needs_a_training_set():
+    cfg = fc.validate(_load("config.yaml"))
+    assert cfg["radial"]["restore"] is None
+    on = {"radial": {"enabled": True, "restore": "pca"}}
+    if cfg["metric"].get("train") is None:
+        cfg = fc.merge(cfg, {"metric": {"train": {"seed": cfg["dataset"]["seed"] + 1}}})
+    assert fc.validate(fc.merge(cfg, on))["radial"]["restore"] == "pca"
+    with pytest.raises(ConfigError, match=r"radial\.restore: pca .*needs metric\.train"):
+        fc.validate(fc.merge(cfg, {**on, "metric": {"train": None}}))
+    # off, the key is not checked; an unknown method is refused by the schema
+    fc.validate(fc.merge(cfg, {"radial": {"restore": "pca"}, "metric": {"train": None}}))
+    with pytest.raises(ConfigError, match=r"radial\.restore"):
+        fc.validate(fc.merge(cfg, {"radial": {"restore": "median"}}))
+
+
 def test_baseline_options_are_those_of_the_mode():
     cfg = fc.validate(_load("config.yaml"))
     section = cfg["baseline"]

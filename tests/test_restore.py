@@ -7,7 +7,8 @@ import pytest
 
 from facegeo.core.errors import RadialCurveError
 from facegeo.curves import radial as rc
-from facegeo.curves.restore import RadialCurveModel, mirror_partners, restore_mirror
+from facegeo.curves.restore import (RadialCurveModel, curves_of_face, mirror_partners,
+                                    restore_face, restore_mirror)
 from facegeo.mesh.base import Mesh
 
 synth = pytest.importorskip("facegeo.data.synthetic")
@@ -96,3 +97,60 @@ def test_model_rejects_mismatches():
         model.restore(b)
     with pytest.raises(RadialCurveError, match="noise"):
         model.restore(a, noise=0.0)
+
+
+def test_a_stored_face_restores_as_its_extraction_does(tmp_path):
+    """restore_face on a face extracted unrestored (and written and read back) gives what
+    extracting with the restoration gives: the face records what restoring needs."""
+    from facegeo.io.store import read_radial_face, write_radial_face
+
+    train = [rc.radial_face_from_canonical(synthetic_face(s), K, L, N) for s in (10, 11, 12)]
+    model = RadialCurveModel.fit(train, n_components=2)
+    face = synthetic_face(5)
+    truth = rc.extract_radial_curves(face, K, L, N)
+    holed = punch(face, truth.points[4, int(45.0 / L * (N - 1))], 8.0)
+    raw = rc.radial_face_from_canonical(holed, K, L, N, attrs={"scan_id": "s5"})
+    assert raw.n_valid < K and raw.attrs["n_restored"]["total"] == 0
+    assert len(raw.attrs["available"]) == K
+    write_radial_face(tmp_path / "s5.zarr", raw)
+    back = read_radial_face(tmp_path / "s5.zarr")
+    for method in ("mirror", model):
+        direct = rc.radial_face_from_canonical(holed, K, L, N, restore=method,
+                                               attrs={"scan_id": "s5"})
+        later = restore_face(back, method)
+        np.testing.assert_array_equal(later.points, direct.points)
+        assert later.valid.tolist() == direct.valid.tolist()
+        assert later.restored == direct.restored
+        assert later.attrs["n_restored"] == direct.attrs["n_restored"]
+        assert later.attrs["parameters"] == direct.attrs["parameters"]
+        restored = sum(1 for r in later.restored if r)
+        assert later.attrs["n_restored"]["total"] == restored == later.n_valid - raw.n_valid
+        if method != "mirror":
+            assert later.valid.all()              # the model restores every missing curve
+    assert restore_face(back, None) is back
+    assert back.n_valid == raw.n_valid                          # the input is not changed
+    with pytest.raises(RadialCurveError, match="restore must be"):
+        restore_face(back, "median")
+    bare = type(back)(back.angles, back.points, back.valid, back.max_length,
+                      {"scan_id": "old"})
+    with pytest.raises(RadialCurveError, match="old: the face does not record"):
+        curves_of_face(bare)
+
+
+def test_model_saves_and_loads_and_names_a_bad_file(tmp_path):
+    train = [rc.extract_radial_curves(synthetic_face(s), 8, 50.0, 20) for s in (2, 3, 4)]
+    model = RadialCurveModel.fit(train, n_components=2)
+    path = model.save(tmp_path / "model.npz")
+    back = RadialCurveModel.load(path)
+    for name in ("angles", "mean", "components", "variances", "n_train"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(model, name))
+    assert back.max_length == model.max_length
+    assert [p.name for p in tmp_path.iterdir()] == ["model.npz"]      # no temporary left
+    (tmp_path / "junk.npz").write_bytes(b"not a zip")
+    with pytest.raises(RadialCurveError, match="junk.npz: cannot read"):
+        RadialCurveModel.load(tmp_path / "junk.npz")
+    np.savez(tmp_path / "other.npz", angles=np.zeros(3))
+    with pytest.raises(RadialCurveError, match="other.npz: not a facegeo radial curve model"):
+        RadialCurveModel.load(tmp_path / "other.npz")
+    with pytest.raises(RadialCurveError, match="missing.npz: cannot read"):
+        RadialCurveModel.load(tmp_path / "missing.npz")

@@ -195,8 +195,9 @@ def test_changed_max_level_regathers_the_faces_before_the_means(smoke_run, tmp_p
 
 @SLOW
 def test_radial_curves_add_their_methods_on_the_same_scans(smoke_run, tmp_path):
-    """The smoke folder run again with radial.enabled and the level curves also under the
-    elastic metric: the scans' radial curves, the equal-weight, fitted and elastic-level
+    """The smoke folder run again with radial.enabled (missing curves restored by the
+    training faces' PCA model) and the level curves also under the elastic metric: the
+    scans' radial curves, the equal-weight, fitted and elastic-level
     matrices (symmetric, zero diagonal, the accepted scans in order), the fusions with the
     level curves and ICP, and their figures; nothing before the curves reruns."""
     import json
@@ -205,7 +206,7 @@ def test_radial_curves_add_their_methods_on_the_same_scans(smoke_run, tmp_path):
     from facegeo.io.tables import read_table
 
     cfg = tmp_path / "radial.yaml"
-    cfg.write_text("radial:\n  enabled: true\n  n_radial: 12\n  points: 30\n"
+    cfg.write_text("radial:\n  enabled: true\n  n_radial: 12\n  points: 30\n  restore: pca\n"
                    "distance:\n  curve_metrics: [bending, elastic]\n")
     run = copy_of_run(smoke_run, tmp_path / "run")
     r = snakemake(run, "--cores", "2", "--configfile", str(ROOT / "config" / "smoke.yaml"),
@@ -218,6 +219,10 @@ def test_radial_curves_add_their_methods_on_the_same_scans(smoke_run, tmp_path):
     faces = read_radial_faces(results / "radial_faces.zarr")
     assert [f.attrs["scan_id"] for f in faces] == accepted["scan_id"].tolist()
     assert {f.n_curves for f in faces} == {12}
+    # restored by the PCA model of the training faces' curves (each face says how many)
+    assert {f.attrs["parameters"]["restore"] for f in faces} == {"pca"}
+    assert all(f.attrs["n_restored"]["total"] == f.attrs["n_missing"] for f in faces)
+    assert (results / "metric" / "radial_model.npz").stat().st_size > 0
     for method in ("radial", "radial_fitted", "elastic"):
         matrices, scans, attrs = read_matrices(results / f"distances_{method}.zarr")
         d = matrices["total"]

@@ -472,8 +472,10 @@ def radial_face_from_canonical(mesh_canonical: Mesh, n_radial: int = DEFAULT_N_R
         ``attrs`` adds ``family`` (``"radial"``), ``parameters`` (``n_radial``,
         ``max_length``, ``n_samples``, ``smoothing``, ``restore``), ``missing`` (the count of
         curves missing as extracted, by reason, every one of `REASONS`), ``n_missing``,
-        ``n_restored`` (restored curves, by ``"mirror"`` / ``"pca"`` and in all) and
-        ``reasons`` (per curve, ``""`` for curves extracted whole, even once restored).
+        ``n_restored`` (restored curves, by ``"mirror"`` / ``"pca"`` and in all),
+        ``reasons`` (per curve, ``""`` for curves extracted whole, even once restored) and
+        ``available`` (per curve the arc length its section reached, mm: what
+        `facegeo.curves.restore.restore_face` needs to restore the face later).
 
     Raises
     ------
@@ -491,7 +493,8 @@ def radial_face_from_canonical(mesh_canonical: Mesh, n_radial: int = DEFAULT_N_R
     if not model and restore not in RESTORE_METHODS:
         raise RadialCurveError(f"restore must be one of {list(RESTORE_METHODS)} or a "
                                f"RadialCurveModel, got {restore!r}")
-    added = ("family", "parameters", "missing", "n_missing", "n_restored", "reasons")
+    added = ("family", "parameters", "missing", "n_missing", "n_restored", "reasons",
+             "available")
     base = dict(attrs or {})
     clash = [k for k in added if k in base and not (k == "family" and base[k] == FAMILY)]
     if clash:
@@ -499,22 +502,19 @@ def radial_face_from_canonical(mesh_canonical: Mesh, n_radial: int = DEFAULT_N_R
                                f"adds: {clash}")
     curves = extract_radial_curves(mesh_canonical, n_radial, max_length, n_samples,
                                    topology=topology, smoothing=smoothing)
-    if restore == "mirror":
-        curves = _restore.restore_mirror(curves)
-    elif model:
-        curves = restore.restore(curves)
     counts = curves.describe()
     missing = {r: counts[r] for r in REASONS}
-    restored = {r: counts[f"restored ({r})"] for r in ("mirror", "pca")}
     base.update({
         "family": FAMILY,
         "parameters": {"n_radial": int(len(curves.angles)), "max_length": float(curves.max_length),
                        "n_samples": int(n_samples), "smoothing": float(smoothing),
-                       "restore": "pca" if model else restore},
+                       "restore": None},
         "missing": missing,
         "n_missing": int(sum(missing.values())),
-        "n_restored": {**restored, "total": int(sum(restored.values()))},
+        "n_restored": {"mirror": 0, "pca": 0, "total": 0},
         "reasons": list(curves.reasons),
+        "available": [float(a) for a in curves.available],
     })
-    return RadialFace(angles=curves.angles, points=curves.points, valid=curves.valid,
+    face = RadialFace(angles=curves.angles, points=curves.points, valid=curves.valid,
                       max_length=curves.max_length, attrs=base, restored=list(curves.restored))
+    return _restore.restore_face(face, restore)

@@ -3,7 +3,10 @@ curve, or from a statistical model of the curves at that angle fitted on trainin
 
 Both take `facegeo.curves.radial.RadialCurves` and return a copy in which the restored curves
 are marked ``valid`` with ``restored = "mirror"`` or ``"pca"`` (their ``reasons`` say why they
-were missing). Restoration works in the canonical frame, on the curves' points.
+were missing); `restore_face` does the same to a stored `facegeo.geometry.radial_face.RadialFace`
+(which records each curve's reason and available length), so that a workflow can restore
+its faces once the model is fitted. Restoration works in the canonical frame, on the curves'
+points.
 
 Mirror (`restore_mirror`)
     The face is nearly symmetric about ``x = 0``: a missing curve at ``alpha`` whose partner
@@ -21,14 +24,24 @@ Model (`RadialCurveModel`)
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, replace
+from pathlib import Path
 
 import numpy as np
 
 from facegeo.core.errors import RadialCurveError
 from facegeo.curves.radial import RadialCurves
+from facegeo.geometry.radial_face import RadialFace
 
-__all__ = ["RadialCurveModel", "restore_mirror", "mirror_partners", "DEFAULT_NOISE"]
+__all__ = ["RadialCurveModel", "restore_mirror", "restore_face", "curves_of_face",
+           "mirror_partners", "DEFAULT_NOISE", "DEFAULT_COMPONENTS", "MODEL_FORMAT"]
+
+#: Principal components per angle of a fitted model.
+DEFAULT_COMPONENTS = 5
+
+#: The ``format`` entry of a saved model (`RadialCurveModel.save`).
+MODEL_FORMAT = "facegeo-radial-curve-model-v1"
 
 #: Noise (mm) of the observed samples in the model fit.
 DEFAULT_NOISE = 0.5
@@ -115,8 +128,11 @@ class RadialCurveModel:
     n_train: np.ndarray
 
     @classmethod
-    def fit(cls, faces: list[RadialCurves], n_components: int = 5) -> "RadialCurveModel":
-        """Fit on the valid, not restored, curves of training faces (same angles, N, L).
+    def fit(cls, faces: list[RadialCurves | RadialFace],
+            n_components: int = DEFAULT_COMPONENTS) -> "RadialCurveModel":
+        """Fit on the valid, not restored, curves of training faces (same angles, N, L):
+        `RadialCurves` or `RadialFace`, anything with ``angles``, ``points``, ``valid``,
+        ``restored`` and ``max_length``.
 
         Raises
         ------
@@ -197,3 +213,107 @@ class RadialCurveModel:
             out.valid[k] = True
             out.restored[k] = "pca"
         return out
+
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write the model to a ``.npz`` file at `path`, atomically."""
+        from facegeo.core.atomic import atomic_output
+
+        path = Path(path)
+        with atomic_output(path) as tmp:
+            with open(tmp, "wb") as fh:
+                np.savez(fh, format=np.array(MODEL_FORMAT), angles=self.angles,
+                         max_length=np.float64(self.max_length), mean=self.mean,
+                         components=self.components, variances=self.variances,
+                         n_train=self.n_train)
+        return path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> "RadialCurveModel":
+        """Read a model written by `save`.
+
+        Raises
+        ------
+        RadialCurveError
+            Naming `path`: unreadable, not a model file, or arrays of inconsistent shapes.
+        """
+        path = Path(path)
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                if "format" not in z.files or str(z["format"]) != MODEL_FORMAT:
+                    raise RadialCurveError(f"{path}: not a facegeo radial curve model "
+                                           f"(format must be {MODEL_FORMAT!r})")
+                arrays = {k: z[k] for k in ("angles", "max_length", "mean", "components",
+                                            "variances", "n_train")}
+        except RadialCurveError:
+            raise
+        except (OSError, ValueError, KeyError, EOFError) as exc:
+            raise RadialCurveError(f"{path}: cannot read radial curve model "
+                                   f"({type(exc).__name__}: {exc})") from None
+        K = arrays["angles"].shape[0] if arrays["angles"].ndim == 1 else -1
+        mean, comps = arrays["mean"], arrays["components"]
+        if (K < 1 or mean.ndim != 3 or mean.shape[0] != K or mean.shape[2] != 3
+                or comps.ndim != 4 or comps.shape[0] != K or comps.shape[2:] != mean.shape[1:]
+                or arrays["variances"].shape != comps.shape[:2]
+                or arrays["n_train"].shape != (K,)):
+            raise RadialCurveError(f"{path}: radial curve model arrays of inconsistent shapes")
+        return cls(arrays["angles"].astype(np.float64), float(arrays["max_length"]),
+                   mean.astype(np.float64), comps.astype(np.float64),
+                   arrays["variances"].astype(np.float64), arrays["n_train"].astype(np.int64))
+
+
+def curves_of_face(face: RadialFace) -> RadialCurves:
+    """The `RadialCurves` of a radial face, from its points and the per-curve ``reasons``
+    and ``available`` lengths its attributes record (`radial_face_from_canonical`).
+
+    Raises
+    ------
+    RadialCurveError
+        The face's attributes do not record them (one per curve).
+    """
+    K = len(face.angles)
+    reasons, available = face.attrs.get("reasons"), face.attrs.get("available")
+    name = face.attrs.get("scan_id", "radial face")
+    if (not isinstance(reasons, list) or len(reasons) != K or not isinstance(available, list)
+            or len(available) != K):
+        raise RadialCurveError(f"{name}: the face does not record each curve's reason and "
+                               f"available length (attributes 'reasons' and 'available', "
+                               f"{K} each); extract its curves again to restore them")
+    return RadialCurves(face.angles.copy(), face.points.copy(), np.asarray(face.valid).copy(),
+                        [str(r) for r in reasons], np.asarray(available, dtype=np.float64),
+                        float(face.max_length), list(face.restored))
+
+
+def restore_face(face: RadialFace, restore) -> RadialFace:
+    """The face with its missing curves restored.
+
+    Parameters
+    ----------
+    face : RadialFace
+        As `facegeo.curves.radial.radial_face_from_canonical` makes it.
+    restore : None, "mirror" or RadialCurveModel
+        None returns the face unchanged; ``"mirror"``: `restore_mirror`; a model: its
+        `RadialCurveModel.restore` (``"pca"``).
+
+    Returns
+    -------
+    RadialFace
+        A new face; its ``attrs`` ``parameters.restore`` and ``n_restored`` (by method and in
+        all) say what was restored.
+    """
+    if restore is None:
+        return face
+    if restore == "mirror":
+        method, fill = "mirror", restore_mirror
+    elif isinstance(restore, RadialCurveModel):
+        method, fill = "pca", restore.restore
+    else:
+        raise RadialCurveError(f"restore must be None, 'mirror' or a RadialCurveModel, got "
+                               f"{restore!r}")
+    curves = fill(curves_of_face(face))
+    counts = curves.describe()
+    restored = {r: counts[f"restored ({r})"] for r in ("mirror", "pca")}
+    attrs = dict(face.attrs)
+    attrs["parameters"] = {**attrs.get("parameters", {}), "restore": method}
+    attrs["n_restored"] = {**restored, "total": int(sum(restored.values()))}
+    return RadialFace(angles=curves.angles, points=curves.points, valid=curves.valid,
+                      max_length=curves.max_length, attrs=attrs, restored=list(curves.restored))

@@ -162,6 +162,12 @@ def validate(config: dict, schema: dict | None = None, name: str = "config") -> 
     if curves.get("partial_levels") and curves.get("extraction") != "isoline":
         raise ConfigError(f"{name}: invalid config at curves.partial_levels: partial levels "
                           f"need curves.extraction isoline, not {curves.get('extraction')!r}")
+    radial = data.get("radial") or {}
+    if (radial.get("enabled") and radial.get("restore") == "pca"
+            and (data.get("metric") or {}).get("train") is None):
+        raise ConfigError(f"{name}: invalid config at radial.restore: pca restores missing "
+                          "curves from a model fitted on training faces and needs metric.train "
+                          "(or use mirror)")
     return data
 
 

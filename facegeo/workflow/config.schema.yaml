@@ -363,9 +363,12 @@ properties:
         description: >
           Missing curves: null keeps them missing (distances use the curves valid in both
           faces); mirror restores a curve from its mirror partner across the symmetry plane
-          (facegeo.curves.restore.restore_mirror). The count restored is in each store.
+          (facegeo.curves.restore.restore_mirror); pca continues the part of the curve that
+          exists with a per-angle PCA model of the training faces' curves (the paper's
+          restoration, facegeo.curves.restore.RadialCurveModel; needs metric.train). The
+          count restored is in each face's attributes.
         anyOf:
-          - {type: string, enum: [mirror]}
+          - {type: string, enum: [mirror, pca]}
           - {type: "null"}
         default: null
 

@@ -20,7 +20,8 @@ import numpy as np
 
 from facegeo.workflow.jobs import curve_path, frame_paths, outputs_digest, scan_guard
 
-__all__ = ["RADIAL_OUTPUT", "radial_path", "radial_options", "radial_batch",
+__all__ = ["RADIAL_OUTPUT", "radial_path", "radial_options", "restore_faces",
+           "fit_curve_model", "radial_batch",
            "radial_faces_of", "radial_block", "combine_block", "MISSING_DISTANCE"]
 
 #: Per-scan radial store below the combination's root.
@@ -37,12 +38,38 @@ def radial_path(root: str | os.PathLike, scan: str) -> str:
 
 def radial_options(radial: Mapping[str, Any], max_level: float) -> dict[str, Any]:
     """`facegeo.curves.radial.radial_face_from_canonical` keywords from the config's
-    ``radial`` section; ``max_length`` null takes the level curves' L (`max_level`, mm)."""
+    ``radial`` section; ``max_length`` null takes the level curves' L (`max_level`, mm).
+    With ``restore: pca`` the curves are extracted unrestored: the model is fitted on the
+    training faces afterwards and applied by `restore_faces`."""
     length = radial.get("max_length")
+    restore = radial.get("restore")
     return {"n_radial": int(radial["n_radial"]), "n_samples": int(radial["points"]),
             "max_length": float(max_level if length is None else length),
             "smoothing": float(radial.get("smoothing") or 0.0),
-            "restore": radial.get("restore")}
+            "restore": None if restore == "pca" else restore}
+
+
+def restore_faces(faces: Sequence, model_path: str | os.PathLike | None) -> list:
+    """The faces with their missing curves restored by the PCA model at `model_path`
+    (`facegeo.curves.restore.RadialCurveModel.save`); None returns them unchanged."""
+    if model_path is None:
+        return list(faces)
+    from facegeo.curves.restore import RadialCurveModel, restore_face
+
+    model = RadialCurveModel.load(model_path)
+    return [restore_face(f, model) for f in faces]
+
+
+def fit_curve_model(faces: Sequence, path: str | os.PathLike) -> str:
+    """Fit the per-angle PCA model of radial curves on training `faces` and save it at
+    `path`; a one-line summary."""
+    from facegeo.curves.restore import RadialCurveModel
+
+    model = RadialCurveModel.fit(list(faces))
+    model.save(path)
+    return (f"PCA model of {len(model.angles)} angles x {model.components.shape[1]} "
+            f"components on {len(faces)} training faces (valid curves per angle "
+            f"{int(model.n_train.min())}-{int(model.n_train.max())})")
 
 
 def radial_faces_of(mesh_paths: Mapping[str, str], attrs: Mapping[str, Mapping[str, Any]],

@@ -58,6 +58,8 @@ PRIORITY = {
     "baseline_gather": 20,
     "radial_curves": 40,
     "radial_gather": 40,
+    "radial_train_faces": 40,
+    "radial_model": 40,
     "radial_metric_fit": 40,
     "radial_block": 15,
     "radial_matrix": 15,

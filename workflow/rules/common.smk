@@ -577,6 +577,37 @@ def input_radial_batches(wildcards):
     ]
 
 
+def radial_model_file(rr):
+    """The PCA model that restores the combination's missing radial curves (None unless
+    radial.restore is pca)."""
+    if RUNS[rr].config["radial"]["restore"] != "pca":
+        return None
+    return f"{rr}/metric/radial_model.npz"
+
+
+def input_radial_gather(wildcards):
+    out = {
+        "batches": input_radial_batches(wildcards),
+        "scans": accepted_path(wildcards),
+        "table": scans_path(wildcards),
+    }
+    model = radial_model_file(wildcards.rr)
+    if model is not None:
+        out["model"] = model
+    return out
+
+
+def input_radial_metric_fit(wildcards):
+    out = {
+        "faces": f"{wildcards.rr}/metric/train/radial_faces.zarr",
+        "batches": input_train_frame_batches(wildcards),
+    }
+    model = radial_model_file(wildcards.rr)
+    if model is not None:
+        out["model"] = model
+    return out
+
+
 def params_radial_stores(wildcards):
     """Every scan's radial store (a rejection marker for a rejected scan)."""
     return {s: fgradial.radial_path(wildcards.rr, s) for s in scan_ids(wildcards)}

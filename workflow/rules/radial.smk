@@ -10,9 +10,13 @@
 #   elastic_block       with distance.curve_metrics [bending, elastic]: the level curves'
 #                       per-level closed elastic distances -> <rr>/distances_elastic/blocks/;
 #                       radial_matrix makes <rr>/distances_elastic.zarr of them
-#   radial_metric_fit   the training scans' radial faces (from their frames) and the weights
-#                       fitted on them, with the impostor statistics of the fusions
-#                       -> <rr>/metric/radial_fitted.json, <rr>/metric/train/radial_faces.zarr
+#   radial_train_faces  the training scans' radial faces, from their frames
+#                       -> <rr>/metric/train/radial_faces.zarr
+#   radial_model        with radial.restore pca: the per-angle PCA model of the training
+#                       faces' curves -> <rr>/metric/radial_model.npz (radial_gather and
+#                       radial_metric_fit restore their faces with it)
+#   radial_metric_fit   the per-angle weights fitted on the training faces, with the impostor
+#                       statistics of the fusions -> <rr>/metric/radial_fitted.json
 
 
 wildcard_constraints:
@@ -43,9 +47,7 @@ rule radial_curves:
 
 rule radial_gather:
     input:
-        batches=input_radial_batches,
-        scans=accepted_path,
-        table=scans_path,
+        unpack(input_radial_gather),
     output:
         store=directory("{rr}/radial_faces.zarr"),
     log:
@@ -114,14 +116,41 @@ rule radial_matrix:
 
 if ANY_TRAIN is not None:
 
-    rule radial_metric_fit:
+    rule radial_train_faces:
         input:
             scans="{rr}/metric/train/scans.csv",
             batches=input_train_frame_batches,
             max_level=input_max_level,
         output:
-            metric="{rr}/metric/radial_fitted.json",
             store=directory("{rr}/metric/train/radial_faces.zarr"),
+        log:
+            "logs/{rr}/metric/radial_train_faces.log",
+        benchmark:
+            "benchmarks/{rr}/metric/radial_train_faces.tsv"
+        priority: PRIORITY["radial_train_faces"]
+        params:
+            radial=stage_param("run", "radial"),
+        script:
+            "../scripts/radial_train_faces.py"
+
+    rule radial_model:
+        input:
+            faces="{rr}/metric/train/radial_faces.zarr",
+        output:
+            model="{rr}/metric/radial_model.npz",
+        log:
+            "logs/{rr}/metric/radial_model.log",
+        benchmark:
+            "benchmarks/{rr}/metric/radial_model.tsv"
+        priority: PRIORITY["radial_model"]
+        script:
+            "../scripts/radial_model.py"
+
+    rule radial_metric_fit:
+        input:
+            unpack(input_radial_metric_fit),
+        output:
+            metric="{rr}/metric/radial_fitted.json",
         log:
             "logs/{rr}/metric/radial_fit.log",
         benchmark:
