@@ -203,3 +203,29 @@ def test_pair_distances_are_the_block_entries_and_the_pairs_fit_equals_the_full_
     doc = rm.fit_radial_metric_file(training_faces, subjects, n_folds=2, max_pairs=20)
     assert doc["training"]["n_pairs"] == 20 and doc["training"]["max_pairs"] == 20
     assert doc["impostor_stats"]["radial"]["n_pairs"] == 16
+
+
+def test_curve_counts_say_what_became_of_the_curves():
+    from facegeo.geometry.radial_face import RadialFace
+    from facegeo.workflow.radial import curve_counts
+
+    angles = np.linspace(0, 2 * np.pi, 4, endpoint=False)
+    t = np.linspace(0, 1, 5)[:, None]
+    points = np.stack([t * [np.cos(a), np.sin(a), -0.2] * 50 for a in angles])
+
+    def face(valid, restored, missing):
+        return RadialFace(angles, points, np.array(valid), 50.0,
+                          {"scan_id": "s", "missing": missing,
+                           "n_restored": {"mirror": restored.count("mirror"),
+                                          "pca": restored.count("pca"),
+                                          "total": sum(1 for r in restored if r)}},
+                          restored=restored)
+
+    faces = [face([True] * 4, [""] * 4, {"hole": 0, "rim": 0}),
+             face([True, True, False, True], ["", "pca", "", ""], {"hole": 1, "rim": 1}),
+             face([True, False, True, True], ["", "", "mirror", ""], {"hole": 0, "rim": 2})]
+    c = curve_counts(faces)
+    assert c == {"n_faces": 3, "n_curves": 12, "missing": {"hole": 1, "rim": 3},
+                 "restored": {"mirror": 1, "pca": 1}, "valid": 10, "faces_complete": 1,
+                 "fewest_valid": 3}
+    assert curve_counts([])["fewest_valid"] == 0

@@ -233,6 +233,10 @@ def test_radial_curves_add_their_methods_on_the_same_scans(smoke_run, tmp_path):
     summary = json.loads((results / "recognition" / "summary.json").read_text())
     assert {"elastic", "radial", "radial_fitted", "fusion_radial", "fusion_all"} <= set(summary)
     assert summary["fusion_all"]["methods"] == ["fitted", "radial_fitted", "icp"]
+    curves = summary["radial"]["curves"]
+    assert curves == summary["radial_fitted"]["curves"] and curves["n_faces"] == len(faces)
+    assert curves["valid"] == sum(f.n_valid for f in faces) == curves["n_curves"]
+    assert curves["restored"]["pca"] == sum(curves["missing"].values())
     doc = json.loads((results / "metric" / "radial_fitted.json").read_text())
     assert len(doc["weights"]) == 12 and doc["training"]["n_subjects"] == 4
     report = (results / "report.html").read_text()

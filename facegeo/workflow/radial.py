@@ -21,7 +21,7 @@ import numpy as np
 from facegeo.workflow.jobs import curve_path, frame_paths, outputs_digest, scan_guard
 
 __all__ = ["RADIAL_OUTPUT", "radial_path", "radial_options", "restore_faces",
-           "fit_curve_model", "radial_batch",
+           "fit_curve_model", "curve_counts", "radial_batch",
            "radial_faces_of", "radial_block", "combine_block", "MISSING_DISTANCE"]
 
 #: Per-scan radial store below the combination's root.
@@ -90,6 +90,31 @@ def radial_faces_of(mesh_paths: Mapping[str, str], attrs: Mapping[str, Mapping[s
 
     return [radial_face_from_canonical(read_mesh(path), attrs=dict(attrs[scan]), **options)
             for scan, path in mesh_paths.items()]
+
+
+def curve_counts(faces: Sequence) -> dict[str, Any]:
+    """What became of the radial curves of `faces` (`facegeo.geometry.radial_face.RadialFace`
+    as `radial_face_from_canonical` makes them), for summary.json.
+
+    Returns
+    -------
+    dict
+        ``n_faces``, ``n_curves`` (in all), ``missing`` (as extracted, by reason),
+        ``restored`` (by method), ``valid`` (after restoration), ``faces_complete`` (faces
+        with every curve valid after restoration) and ``fewest_valid`` (over the faces).
+    """
+    missing: dict[str, int] = {}
+    restored = {"mirror": 0, "pca": 0}
+    for f in faces:
+        for reason, n in (f.attrs.get("missing") or {}).items():
+            missing[reason] = missing.get(reason, 0) + int(n)
+        for method in restored:
+            restored[method] += int((f.attrs.get("n_restored") or {}).get(method, 0))
+    return {"n_faces": len(faces), "n_curves": int(sum(f.n_curves for f in faces)),
+            "missing": missing, "restored": restored,
+            "valid": int(sum(f.n_valid for f in faces)),
+            "faces_complete": int(sum(f.n_valid == f.n_curves for f in faces)),
+            "fewest_valid": int(min((f.n_valid for f in faces), default=0))}
 
 
 def radial_batch(rows: Sequence[Mapping[str, Any]], frames_root: str | os.PathLike,

@@ -820,6 +820,8 @@ def input_recognition(wildcards):
     inputs.update(input_metric(wildcards))
     if radial_metric_file(rr) is not None:
         inputs["radial_metric"] = radial_metric_file(rr)
+    if radial_enabled(rr):
+        inputs["radial_faces"] = f"{rr}/radial_faces.zarr"
     return inputs
 
 

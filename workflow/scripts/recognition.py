@@ -5,7 +5,8 @@ radial and radial_fitted with config radial.enabled), fusion (fitted + icp under
 file's fusion rule) when both are there, fusion_radial and fusion_all (with the fitted radial
 weights: facegeo.eval.recognition.radial_fusions), and karcher
 (identification against Karcher means, under the fitted metric when there is one); see
-facegeo.eval.recognition.summarise. Rates are over the accepted scans; failure to acquire and the
+facegeo.eval.recognition.summarise. The radial methods also say what became of the curves
+(missing by reason, restored, valid: facegeo.workflow.radial.curve_counts). Rates are over the accepted scans; failure to acquire and the
 rates with rejected scans counted as misses follow. The matrices are read from their stores a
 band of chunk rows at a time (fusion too): no matrix is held whole.
 """
@@ -20,7 +21,8 @@ smk = snakemake  # noqa: F821
 
 from facegeo.workflow.provenance import with_provenance  # noqa: E402
 from facegeo.eval.recognition import radial_fusions, summarise  # noqa: E402
-from facegeo.io.store import MATRIX_CHUNK, open_matrix  # noqa: E402
+from facegeo.io.store import MATRIX_CHUNK, open_matrix, read_radial_faces  # noqa: E402
+from facegeo.workflow.radial import curve_counts  # noqa: E402
 
 scans = read_table(smk.input.scans, all_text=True)
 all_scans = read_table(smk.input.all_scans, all_text=True)
@@ -43,6 +45,12 @@ with step("recognition", f"methods {', '.join(matrices)}"):
         metric_doc=metric_doc, fusions=radial_fusions(metric_doc, radial_doc),
         metric_file=metric, karcher=karcher, karcher_source=str(smk.input.get("karcher")),
         rows_per_chunk=MATRIX_CHUNK)
+if "radial_faces" in smk.input.keys():
+    counts = curve_counts(read_radial_faces(smk.input.radial_faces))
+    for method in ("radial", "radial_fitted"):
+        if method in summary:
+            summary[method]["curves"] = counts
+    print(f"radial curves: {counts}")
 if metric and "fusion" not in summary:
     print("fusion not reported: no icp matrix, or the metric file has no fusion rule "
           "(written by the workflow's fit)")
