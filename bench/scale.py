@@ -56,7 +56,7 @@ TARGET = "results/recognition/summary.json"
 
 # benchmark TSV (relative to benchmarks/) -> stage: a folder is one rule's jobs
 STAGE_NAMES = {"baseline": "baseline (ICP)", "distances": "distances (geodesic)",
-               "means": "means (Karcher)"}
+               "means": "means (Karcher)", "karcher": "karcher_distances"}
 STAGE_ORDER = ["data", "frames", "max_level", "curves", "accepted", "gather_faces",
                "distances (geodesic)", "distance_gather", "baseline (ICP)", "baseline_gather",
                "means (Karcher)", "karcher_distances", "recognition"]

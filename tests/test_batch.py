@@ -242,3 +242,24 @@ def test_kernels_compile_the_decimation_only_for_data_that_may_be_dense():
     assert fb.may_be_dense({"kind": "morphable", "scanner": {"kind": "range"}})
     assert not fb.may_be_dense({"kind": "synthetic", "scanner": {"kind": "mesh"}})
     assert not fb.may_be_dense({"kind": "synthetic"}) and not fb.may_be_dense(None)
+
+
+def test_karcher_tables_gather_in_scan_order_unchanged_and_refuse_overlaps():
+    import pandas as pd
+
+    from facegeo.workflow.jobs import gather_karcher_tables
+
+    cols = ["scan_id", "subject", "a", "b"]
+    t1 = pd.DataFrame([["b2", "b", "0.30000000000000004", "0.1"]], columns=cols)
+    t0 = pd.DataFrame([["a1", "a", "0.2", "1e-300"], ["a0", "a", "0.5", "0.25"]], columns=cols)
+    out = gather_karcher_tables([t1, t0], ["a0", "a1", "b2", "c3"], ["a", "b"])
+    assert out["scan_id"].tolist() == ["a0", "a1", "b2"]
+    assert out.loc[2, "a"] == "0.30000000000000004" and out.loc[1, "b"] == "1e-300"
+    empty = gather_karcher_tables([], ["a0"], ["a", "b"])
+    assert list(empty.columns) == cols and len(empty) == 0
+    with pytest.raises(ValueError, match="in two karcher tables"):
+        gather_karcher_tables([t0, t0], ["a0", "a1"], ["a", "b"])
+    with pytest.raises(ValueError, match="not accepted: \\['b2'\\]"):
+        gather_karcher_tables([t1], ["a0"], ["a", "b"])
+    with pytest.raises(ValueError, match="other columns"):
+        gather_karcher_tables([t0, t1.rename(columns={"b": "c"})], ["a0", "a1", "b2"], ["a"])

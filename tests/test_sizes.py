@@ -52,6 +52,7 @@ def test_sizes_grow_with_the_data_set_and_jobs_stay_bounded():
                 assert counts[stage] >= p_counts[stage], (n, stage)
         assert counts["frames"] <= fs.MAX_BATCHES
         assert counts["mean_subject"] <= fs.MAX_BATCHES and counts["mean_loo"] <= fs.MAX_BATCHES
+        assert counts["karcher_batch"] == counts["mean_loo"]
         for stage in ("distance_block", "distance_block_fitted", "baseline_block"):
             assert counts[stage] <= fs.MAX_RANGES * (fs.MAX_RANGES + 1) // 2
         previous = sizes, counts
@@ -66,8 +67,8 @@ def test_sizes_grow_with_the_data_set_and_jobs_stay_bounded():
     # the DAG bound: under 2,000 jobs of the sized stages at FRGC size and ten times it
     for n in (4000, 40000):
         counts = fs.job_counts(cfg, n, n // 6)
-        means = counts.pop("mean_subject") + counts.pop("mean_loo")
-        assert sum(counts.values()) < 600 and means <= 2 * fs.MAX_BATCHES
+        means = counts.pop("mean_subject") + counts.pop("mean_loo") + counts.pop("karcher_batch")
+        assert sum(counts.values()) < 600 and means <= 3 * fs.MAX_BATCHES
     # the Karcher means of FRGC's size (4,002 scans of 667 subjects): 18 jobs, not 1,334
     counts = fs.job_counts(cfg, 4002, 667)
     assert (counts["mean_subject"], counts["mean_loo"]) == (4, 14)
@@ -113,7 +114,7 @@ def test_fixed_sizes_are_kept():
         .baseline_block
     assert fs.job_counts(cfg, 9, 3) == {"frames": 3, "curves": 3, "distance_block": 3,
                                         "distance_block_fitted": 3, "baseline_block": 3,
-                                        "mean_subject": 2, "mean_loo": 2}
+                                        "mean_subject": 2, "mean_loo": 2, "karcher_batch": 2}
 
 
 def test_schema_defaults_to_auto_and_refuses_other_words():
@@ -134,7 +135,7 @@ def test_smoke_and_default_configs_get_few_jobs():
     n = subjects * len(smoke["dataset"]["expressions"])
     assert fs.job_counts(smoke, n, subjects) == dict.fromkeys(
         ("frames", "curves", "distance_block", "distance_block_fitted", "baseline_block",
-         "mean_subject", "mean_loo"), 1)
+         "mean_subject", "mean_loo", "karcher_batch"), 1)
     default = fc.validate(_load("config.yaml"))
     subjects = default["dataset"]["subjects"]
     n = subjects * len(default["dataset"]["expressions"])

@@ -51,13 +51,13 @@ def test_smoke_dag_runs_each_mean_stage_and_the_figures_in_few_jobs(tmp_path, mo
     dag = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(dag)
     jobs = dag.dry_run(None, ROOT / "config" / "smoke.yaml", tmp_path)["jobs"]
-    assert jobs["mean_subject"] == jobs["mean_loo"] == 1
+    assert jobs["mean_subject"] == jobs["mean_loo"] == jobs["karcher_batch"] == 1
     figures = {r: n for r, n in jobs.items() if r.startswith("figure_")}
     assert figures == dict.fromkeys(("figure_faces", "figure_distance_matrices",
                                      "figure_metric", "figure_means", "figure_recognition"), 1)
     # the training scans' frames in one batch, their curves in the job that stacks them
     assert jobs["metric_train_frames"] == jobs["metric_train_faces"] == 1
-    assert jobs["total"] == 29
+    assert jobs["total"] == 30
 
 
 @pytest.mark.parametrize("override, key", [

@@ -40,7 +40,7 @@ __all__ = ["FRAME_OUTPUTS", "CURVE_OUTPUTS", "MEAN_OUTPUTS", "LOO_OUTPUT", "fram
            "ScanGuard", "scan_guard", "frames_batch", "curves_batch", "write_mean",
            "subject_means_batch", "leave_one_out_means", "leave_one_out_batch",
            "max_level_from_summaries", "KERNEL_MODULES", "kernel_sources", "warm_kernels",
-           "TRAIN_ROOT", "train_root", "train_statuses"]
+           "TRAIN_ROOT", "train_root", "train_statuses", "gather_karcher_tables"]
 
 #: Per-scan outputs of the frames stage: name -> path below the frames root.
 FRAME_OUTPUTS = {"preprocessed_mesh": "preprocessed/{scan}.ply",
@@ -827,3 +827,43 @@ def _warm_geometry(faces) -> None:
         fs.pairwise_distances(faces, weights=metric, show_progress=False)
         karcher_mean(faces, weights=metric, max_iter=2)
     fs.geodesic(faces[0], faces[1])
+
+
+def gather_karcher_tables(tables: Sequence, scan_order: Sequence[str],
+                          subjects: Sequence[str]):
+    """The karcher_batch tables as one: every row once, in `scan_order`.
+
+    Parameters
+    ----------
+    tables : sequence of DataFrame
+        ``scan_id``, ``subject`` and one column per subject (each scan's distance to every
+        subject's mean), read as text so that the values are copied unchanged.
+    scan_order : sequence of str
+        The accepted scans, in matrix order.
+    subjects : sequence of str
+        Every subject, the columns of the table when there is no row at all.
+
+    Raises
+    ------
+    ValueError
+        A scan in two tables or not among `scan_order`, or tables of other columns.
+    """
+    import pandas as pd
+
+    columns = ["scan_id", "subject", *[str(s) for s in subjects]]
+    if not tables:
+        return pd.DataFrame(columns=columns)
+    for t in tables:
+        if list(t.columns) != list(tables[0].columns):
+            raise ValueError(f"karcher tables of other columns: {list(t.columns)} and "
+                             f"{list(tables[0].columns)}")
+    table = pd.concat(list(tables), ignore_index=True)
+    ids = table["scan_id"].astype(str)
+    if ids.duplicated().any():
+        raise ValueError(f"scans in two karcher tables: {sorted(set(ids[ids.duplicated()]))}")
+    position = {s: i for i, s in enumerate(scan_order)}
+    unknown = sorted(set(ids) - set(position))
+    if unknown:
+        raise ValueError(f"karcher tables hold scans that are not accepted: {unknown}")
+    order = np.argsort(ids.map(position).to_numpy(), kind="stable")
+    return table.iloc[order].reset_index(drop=True)

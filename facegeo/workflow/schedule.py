@@ -49,6 +49,7 @@ PRIORITY = {
     "metric_train_frames": 40,
     "mean_subject": 30,
     "mean_all": 30,
+    "karcher_batch": 30,
     "karcher_distances": 30,
     "mean_loo": 20,
     "distance_block": 20,

@@ -218,7 +218,8 @@ def job_counts(config: Mapping, n_scans: int, n_subjects: int | None = None) -> 
     dealt evenly to the subjects, and both distance matrices (the paper's and the fitted
     one): ``frames``, ``curves``, ``distance_block``, ``distance_block_fitted``,
     ``baseline_block`` (mode pairwise), ``baseline_register`` (mode registered),
-    ``mean_subject`` and ``mean_loo`` (the Karcher means).
+    ``mean_subject`` and ``mean_loo`` (the Karcher means), ``karcher_batch`` (the scans of
+    each batch of leave-one-out means against every subject's mean).
     """
     from facegeo.workflow.jobs import blocks
 
@@ -232,6 +233,7 @@ def job_counts(config: Mapping, n_scans: int, n_subjects: int | None = None) -> 
            "distance_block_fitted": len(blocks(n, sizes.distance_block)),
            "mean_subject": max(1, math.ceil(s / sizes.mean_subjects)),
            "mean_loo": max(1, math.ceil(loo / sizes.loo_subjects))}
+    out["karcher_batch"] = out["mean_loo"]   # each batch of leave-one-out means to the means
     if _get(config, ("baseline", "mode")) == "registered":
         out["baseline_register"] = max(1, math.ceil(n / sizes.register_scans))
     else:

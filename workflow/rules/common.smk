@@ -767,9 +767,17 @@ def params_subject_means(wildcards):
     return [fgbatch.mean_paths(wildcards.rr, s)["store"] for s in subjects(wildcards)]
 
 
-def params_loo_means(wildcards):
-    """Each subject's folder of leave-one-out means."""
-    return [fgbatch.loo_path(wildcards.rr, s) for s in loo_subjects(wildcards)]
+def params_loo_batch_means(wildcards):
+    """The folders of leave-one-out means of the batch's subjects."""
+    batch = loo_batches(wildcards)[int(wildcards.batch)]
+    return [fgbatch.loo_path(wildcards.rr, s) for s in batch]
+
+
+def input_karcher_batches(wildcards):
+    return [
+        f"{wildcards.rr}/recognition/karcher/{b}.csv"
+        for b in range(len(loo_batches(wildcards)))
+    ]
 
 
 def figure_subject_mean(wildcards):

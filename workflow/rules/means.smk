@@ -5,6 +5,9 @@
 #   mean_subject  <rr>/means/<subject>.zarr|ply|json; status table <rr>/batches/means/<batch>.csv
 #   mean_loo      <rr>/means/loo/<subject>/<scan>.zarr|ply|json (subjects of 2 or more scans);
 #                 status table <rr>/batches/means_loo/<batch>.csv
+#   karcher_batch the scans of a batch of mean_loo against every subject's mean (their own
+#                 subject's: their leave-one-out mean) -> <rr>/recognition/karcher/<batch>.csv
+#   karcher_distances  the batches' tables in scan order -> <rr>/recognition/karcher_distances.csv
 # The rules that read the means depend on the status tables.
 
 
@@ -70,11 +73,31 @@ rule mean_all:
         "../scripts/mean.py"
 
 
-rule karcher_distances:
+rule karcher_batch:
     input:
         unpack(input_run_common_metric),
         means=input_mean_batches,
-        loo=input_loo_batches,
+        loo="{rr}/batches/means_loo/{batch}.csv",
+    output:
+        csv="{rr}/recognition/karcher/{batch}.csv",
+    log:
+        "logs/{rr}/karcher/{batch}.log",
+    benchmark:
+        "benchmarks/{rr}/karcher/{batch}.tsv"
+    priority: PRIORITY["karcher_batch"]
+    params:
+        means=params_subject_means,
+        loo=params_loo_batch_means,
+        weights=stage_param("run", "distance", "weights"),
+        geodesic=stage_param("run", "geodesic"),
+    script:
+        "../scripts/karcher_batch.py"
+
+
+rule karcher_distances:
+    input:
+        batches=input_karcher_batches,
+        scans=accepted_path,
     output:
         csv="{rr}/recognition/karcher_distances.csv",
     log:
@@ -83,10 +106,7 @@ rule karcher_distances:
         "benchmarks/{rr}/karcher_distances.tsv"
     priority: PRIORITY["karcher_distances"]
     params:
-        means=params_subject_means,
-        loo=params_loo_means,
-        weights=stage_param("run", "distance", "weights"),
-        geodesic=stage_param("run", "geodesic"),
+        subjects=subjects,
     script:
         "../scripts/karcher_distances.py"
 
