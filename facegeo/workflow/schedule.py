@@ -19,7 +19,8 @@ frames, and their ICP statistics (``metric_train_icp``) follow at once, so that 
 between it and the fit. After the curves, the jobs rank by the longest chain they start
 towards the recognition step and the report: the accepted-scans checkpoint and the faces store
 first (every pairwise and mean job waits on them), then the chain of the subjects' Karcher
-means (``mean_subject`` -> ``mean_all`` -> ``karcher_distances``), then the distance blocks,
+means (``mean_subject`` -> ``mean_all``; each batch of leave-one-out means -> its
+``karcher_batch`` -> ``karcher_distances``), then the distance blocks,
 the leave-one-out means and the gathers, then the longest figure job, then the ICP blocks
 (whose only successor is their gather); the other figures and the report last. Without this,
 ties go to the jobs with the largest inputs (the ICP blocks and the figures), and the
