@@ -100,6 +100,8 @@ __all__ = [
     "align",
     "curve_from_srvf",
     "distance",
+    "block_pairs",
+    "curve_pair_distances",
     "exp_map",
     "geodesic",
     "inner",
@@ -571,6 +573,87 @@ def distance(c1, c2, *, closed: bool = False, params: ElasticParams | None = Non
     if p.symmetric:
         ip = np.maximum(ip, _align_srvfs(q2, q1, closed, p)[0])
     return np.arccos(ip).reshape(batch)
+
+
+# --------------------------------------------------------------------------------------------
+# faces of K curves: the curve pairs of a block, batched
+
+def block_pairs(items_a, items_b) -> tuple[list, np.ndarray, np.ndarray]:
+    """The work of a block of all pairs between `items_a` and `items_b` (faces), each
+    unordered pair of distinct objects once, so that the block comes out exactly symmetric.
+
+    Returns
+    -------
+    unique : list
+        The distinct objects (by identity), in order of appearance.
+    pairs : (P, 2) int
+        Indices into `unique`, ``pairs[:, 0] <= pairs[:, 1]``, each unordered pair once.
+    inverse : (A, B) int
+        The row of `pairs` of each entry of the block.
+    """
+    index: dict[int, int] = {}
+    unique: list = []
+    for f in (*items_a, *items_b):
+        if id(f) not in index:
+            index[id(f)] = len(unique)
+            unique.append(f)
+    ua = np.array([index[id(f)] for f in items_a], dtype=np.int64)
+    ub = np.array([index[id(f)] for f in items_b], dtype=np.int64)
+    rr, cc = np.meshgrid(ua, ub, indexing="ij")
+    n_u = max(1, len(unique))
+    keys, inverse = np.unique(np.minimum(rr, cc) * n_u + np.maximum(rr, cc),
+                              return_inverse=True)
+    return unique, np.stack([keys // n_u, keys % n_u], axis=1), inverse.reshape(rr.shape)
+
+
+def curve_pair_distances(points, valid, pairs, *, closed: bool, need=None,
+                         params: ElasticParams | None = None, chunk: int | None = None,
+                         where: str = "curve_pair_distances", **overrides) -> np.ndarray:
+    """Per-curve elastic distances of listed pairs of faces of ``K`` curves each.
+
+    Parameters
+    ----------
+    points : (U, K, N, 3) float
+        The faces' curves.
+    valid : (U, K) bool
+        Which curves each face has.
+    pairs : (P, 2) int
+        Indices into the faces.
+    closed : bool
+    need : (K,) bool, optional
+        The curves to compute between distinct faces (default all); the others are NaN.
+    params, overrides
+        As `distance`.
+    chunk : int, optional
+        At most this many curve pairs per call of `distance` (a memory bound; the pairs are
+        independent, so the result is the same).
+    where : str
+        Names the caller in errors.
+
+    Returns
+    -------
+    (P, K) float, radians
+        NaN where a curve is not valid in both faces (or not needed); 0 for a face paired
+        with itself, where the curve is valid. All curve pairs go to `distance` in one batched call (per chunk).
+    """
+    if chunk is not None and not (isinstance(chunk, (int, np.integer)) and chunk >= 1):
+        raise GeometryError(f"{where}: chunk must be an integer >= 1, got {chunk!r}")
+    valid = np.asarray(valid, dtype=bool)
+    a, b = pairs[:, 0], pairs[:, 1]
+    both = valid[a] & valid[b]
+    per = np.full(both.shape, np.nan)
+    per[both & (a == b)[:, None]] = 0.0
+    compute = both & (a != b)[:, None]
+    if need is not None:
+        compute &= np.asarray(need, dtype=bool)
+    pair_idx, k_idx = np.nonzero(compute)
+    if len(pair_idx):
+        c1, c2 = points[a[pair_idx], k_idx], points[b[pair_idx], k_idx]
+        step = len(pair_idx) if chunk is None else int(chunk)
+        per[pair_idx, k_idx] = np.concatenate([
+            distance(c1[s:s + step], c2[s:s + step], closed=closed, params=params, **overrides)
+            for s in range(0, len(pair_idx), step)])
+    return per
 
 
 # --------------------------------------------------------------------------------------------

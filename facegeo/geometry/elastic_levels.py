@@ -56,39 +56,17 @@ def elastic_level_block(faces_a: Sequence[Face], faces_b: Sequence[Face] | None 
         NaN where a level is not closed in both faces; 0 between a face and itself.
     """
     faces_b = faces_a if faces_b is None else faces_b
-    index: dict[int, int] = {}
-    unique: list[Face] = []
     for f in (*faces_a, *faces_b):
         if not isinstance(f, Face):
             raise GeometryError(f"elastic_level_block needs Face objects, got {type(f).__name__}")
-        if id(f) not in index:
-            index[id(f)] = len(unique)
-            unique.append(f)
+    unique, pairs, inverse = elastic.block_pairs(faces_a, faces_b)
     if not unique:
         return np.zeros((len(faces_a), len(faces_b), 0))
     shapes = {f.velocity.shape[:2] for f in unique}
     if len(shapes) != 1:
         raise GeometryError(f"elastic_level_block: faces differ in (K, N): {sorted(shapes)}")
-    if chunk is not None and not (isinstance(chunk, (int, np.integer)) and chunk >= 1):
-        raise GeometryError(f"elastic_level_block: chunk must be an integer >= 1, got {chunk!r}")
-    k = unique[0].n_levels
-    ua = np.array([index[id(f)] for f in faces_a], dtype=np.int64)
-    ub = np.array([index[id(f)] for f in faces_b], dtype=np.int64)
     closed = np.stack([closed_levels(f) for f in unique])                # (U, K)
-    rr, cc = np.meshgrid(ua, ub, indexing="ij")
-    lo, hi = np.minimum(rr, cc), np.maximum(rr, cc)
-    n_u = len(unique)
-    keys, inverse = np.unique(lo * n_u + hi, return_inverse=True)
-    pa, pb = keys // n_u, keys % n_u
-    both = closed[pa] & closed[pb]
-    per = np.full((len(keys), k), np.nan)
-    per[(pa == pb)[:, None] & both] = 0.0
-    pair_idx, k_idx = np.nonzero(both & (pa != pb)[:, None])
-    if len(pair_idx):
-        points = np.stack([level_points(f) for f in unique])            # (U, K, N, 3)
-        c1, c2 = points[pa[pair_idx], k_idx], points[pb[pair_idx], k_idx]
-        step = len(pair_idx) if chunk is None else int(chunk)
-        per[pair_idx, k_idx] = np.concatenate([
-            elastic.distance(c1[s:s + step], c2[s:s + step], closed=True, params=params)
-            for s in range(0, len(pair_idx), step)])
-    return per[inverse.reshape(rr.shape)]
+    points = np.stack([level_points(f) for f in unique])                # (U, K, N, 3)
+    per = elastic.curve_pair_distances(points, closed, pairs, closed=True, params=params,
+                                       chunk=chunk, where="elastic_level_block")
+    return per[inverse]

@@ -396,50 +396,17 @@ def radial_distance_block(faces_a: Sequence[RadialFace],
     """
     faces_a = _check_faces(faces_a, "radial_distance_block")
     faces_b = faces_a if faces_b is None else _check_faces(faces_b, "radial_distance_block")
-    # the distinct face objects, in order of appearance
-    index: dict[int, int] = {}
-    unique: list[RadialFace] = []
-    for f in (*faces_a, *faces_b):
-        if id(f) not in index:
-            index[id(f)] = len(unique)
-            unique.append(f)
+    unique, pairs, inverse = elastic.block_pairs(faces_a, faces_b)
     _check_compatible(unique, "radial_distance_block")
     n_a, n_b = len(faces_a), len(faces_b)
     if not unique:
         return np.zeros((n_a, n_b, 0) if per_curve else (n_a, n_b))
-    K, N = unique[0].n_curves, unique[0].n_samples
+    K = unique[0].n_curves
     m = resolve_radial_metric(metric, K)
-    if chunk is not None and not (isinstance(chunk, (int, np.integer)) and chunk >= 1):
-        raise GeometryError(f"radial_distance_block: chunk must be an integer >= 1, got "
-                            f"{chunk!r}")
-    ua = np.array([index[id(f)] for f in faces_a], dtype=np.int64)
-    ub = np.array([index[id(f)] for f in faces_b], dtype=np.int64)
-    valid = np.stack([f.valid for f in unique])                         # (U, K)
-    need = np.ones(K, dtype=bool) if per_curve else m.weights > 0
-
-    # the unordered pairs of distinct faces
-    rr, cc = np.meshgrid(ua, ub, indexing="ij")
-    lo, hi = np.minimum(rr, cc), np.maximum(rr, cc)
-    n_u = len(unique)
-    keys, inverse = np.unique(lo * n_u + hi, return_inverse=True)
-    inverse = inverse.reshape(rr.shape)
-    pa, pb = keys // n_u, keys % n_u
-    same = pa == pb
-    both = valid[pa] & valid[pb]                                         # (P, K)
-    compute = both & need & ~same[:, None]
-    per = np.full((len(keys), K), np.nan)
-    per[same[:, None] & both] = 0.0
-    pair_idx, k_idx = np.nonzero(compute)
-    if len(pair_idx):
-        points = np.stack([f.points for f in unique])                    # (U, K, N, 3)
-        c1 = points[pa[pair_idx], k_idx]
-        c2 = points[pb[pair_idx], k_idx]
-        step = len(pair_idx) if chunk is None else int(chunk)
-        d = np.concatenate([
-            elastic.distance(c1[s:s + step], c2[s:s + step], closed=False, params=params,
-                             **overrides)
-            for s in range(0, len(pair_idx), step)])
-        per[pair_idx, k_idx] = d
+    per = elastic.curve_pair_distances(
+        np.stack([f.points for f in unique]), np.stack([f.valid for f in unique]), pairs,
+        closed=False, need=None if per_curve else m.weights > 0, params=params, chunk=chunk,
+        where="radial_distance_block", **overrides)
     block = per[inverse]                                                 # (A, B, K)
     if per_curve:
         return block
@@ -474,24 +441,9 @@ def radial_pair_distances(faces: Sequence[RadialFace], pairs, *,
                             f"{len(faces)} faces, got shape {p.shape}")
     if not faces or not len(p):
         return np.zeros((len(p), faces[0].n_curves if faces else 0))
-    if chunk is not None and not (isinstance(chunk, (int, np.integer)) and chunk >= 1):
-        raise GeometryError(f"radial_pair_distances: chunk must be an integer >= 1, got "
-                            f"{chunk!r}")
-    valid = np.stack([f.valid for f in faces])
-    a, b = p[:, 0], p[:, 1]
-    both = valid[a] & valid[b]
-    per = np.full(both.shape, np.nan)
-    per[both & (a == b)[:, None]] = 0.0
-    pair_idx, k_idx = np.nonzero(both & (a != b)[:, None])
-    if len(pair_idx):
-        points = np.stack([f.points for f in faces])
-        c1, c2 = points[a[pair_idx], k_idx], points[b[pair_idx], k_idx]
-        step = len(pair_idx) if chunk is None else int(chunk)
-        per[pair_idx, k_idx] = np.concatenate([
-            elastic.distance(c1[s:s + step], c2[s:s + step], closed=False, params=params,
-                             **overrides)
-            for s in range(0, len(pair_idx), step)])
-    return per
+    return elastic.curve_pair_distances(
+        np.stack([f.points for f in faces]), np.stack([f.valid for f in faces]), p,
+        closed=False, params=params, chunk=chunk, where="radial_pair_distances", **overrides)
 
 
 def radial_distance(a: RadialFace, b: RadialFace, metric=None, *, per_curve: bool = False,

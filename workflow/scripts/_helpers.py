@@ -35,6 +35,23 @@ def step(name: str, what: str):
         raise RuntimeError(f"{what}: {name} failed: {type(exc).__name__}: {exc}") from exc
 
 
+def block_faces(smk, read=read_faces):
+    """A block job's row and column scan ids, their faces (each face read once: a scan in
+    both is one object, at distance 0 from itself) and the block's name."""
+    rows, cols = list(smk.params.rows), list(smk.params.cols)
+    ids = sorted(set(rows) | set(cols))
+    faces = dict(zip(ids, read(smk.input.faces, ids)))
+    return (rows, cols, [faces[s] for s in rows], [faces[s] for s in cols],
+            f"block {smk.wildcards.row}_{smk.wildcards.col}")
+
+
+def save_per_curve_block(smk, rows, cols, per_curve) -> None:
+    """Write a block's per-curve distances (R, C, K) with its scan ids."""
+    import numpy as np
+
+    save_npz(smk.output.block, rows=np.array(rows), cols=np.array(cols), per_curve=per_curve)
+
+
 def write_csv(path, frame) -> None:
     """Write a DataFrame as CSV (no index), atomically."""
     write_text(path, frame.to_csv(index=False, lineterminator="\n"))
